@@ -1,0 +1,40 @@
+"""jaxne: distributed NE seeking in coalition games among uncertain Euler-Lagrange agents.
+
+Importing jaxne enables JAX's float64 mode (``jax_enable_x64``): the oracle, the certificates
+and the closed loop all need it (in float32 the stiff closed loop takes 100x more steps and
+gradients through it turn to NaN; certificates promise residuals of 1e-8). This is the one
+place the flag is set; set ``JAXNE_NO_X64=1`` before importing to leave JAX's default alone.
+"""
+
+import os as _os
+
+import jax as _jax
+
+if not _os.environ.get("JAXNE_NO_X64"):
+    _jax.config.update("jax_enable_x64", True)
+
+from . import assumptions as assumptions  # noqa: E402
+from . import errors as errors  # noqa: E402
+from . import theory as theory  # noqa: E402
+from .certificate import Certificate as Certificate  # noqa: E402
+from .certificate import certify as certify  # noqa: E402
+from .errors import JaxneError as JaxneError  # noqa: E402
+from .game import CoalitionGame as CoalitionGame  # noqa: E402
+from .graphs import Graph as Graph  # noqa: E402
+from .oracle import NEResult as NEResult  # noqa: E402
+from .oracle import solve_ne as solve_ne  # noqa: E402
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Certificate",
+    "CoalitionGame",
+    "Graph",
+    "JaxneError",
+    "NEResult",
+    "assumptions",
+    "certify",
+    "errors",
+    "solve_ne",
+    "theory",
+]

@@ -1,0 +1,122 @@
+"""Small convex programmes on cvxpy + clarabel, shared by the oracle and the certificate.
+
+All data here are float64 numpy arrays over ``vec(x)`` (length ``n r``) and the stacked
+constraints ``A z <= c`` of :meth:`jaxne.CoalitionGame.stacked_constraints`.
+"""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+
+from .errors import SolverError
+
+#: Clarabel settings used everywhere: tighter than the defaults (1e-8) because the
+#: certificates promise relative KKT residuals of 1e-8 and exploitability of 1e-7.
+CLARABEL_SETTINGS = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, max_iter=400)
+
+
+def solve(problem: cp.Problem, what: str, *, allow_inaccurate: bool = True) -> str:
+    """Solve ``problem`` with clarabel; raise :class:`SolverError` on failure, return status."""
+    try:
+        problem.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
+    except cp.error.SolverError as exc:
+        raise SolverError(f"{what}: clarabel failed ({exc}). Fix: check the problem data for "
+                          "huge or tiny numbers; rescale lengths or costs") from exc
+    status = problem.status
+    ok = {cp.OPTIMAL} | ({cp.OPTIMAL_INACCURATE} if allow_inaccurate else set())
+    if status not in ok:
+        raise SolverError(f"{what}: clarabel reported '{status}'. Fix: check that the "
+                          "constraints are feasible (game.check_slater()) and the game is "
+                          "monotone (jaxne.certify)")
+    return status
+
+
+def psd_part(S: np.ndarray) -> np.ndarray:
+    """The symmetric matrix ``S`` with eigenvalues clipped at 0 (removes rounding noise)."""
+    S = 0.5 * (S + S.T)
+    w, V = np.linalg.eigh(S)
+    return (V * np.clip(w, 0.0, None)) @ V.T
+
+
+def affine_vi_kkt(M: np.ndarray, q: np.ndarray, A: np.ndarray, c: np.ndarray):
+    """Solve the affine VI ``M z + q`` over ``{A z <= c}`` as one convex QP (the oracle's core).
+
+    With stationarity ``M z + q + A^T y = 0`` imposed as a constraint, the complementarity gap
+    ``y^T (c - A z)`` equals ``z^T M z + q^T z + c^T y``, convex when ``M + M^T >= 0``;
+    minimising it over feasible ``(z, y >= 0)`` gives 0 exactly at a KKT point. The QP
+    solution is then polished on its active set (one least-squares KKT solve), which brings
+    the residuals to rounding level. Returns ``(z, y, status)``.
+    """
+    nv, m = M.shape[0], A.shape[0]
+    if m == 0:
+        z = np.linalg.lstsq(M, -q, rcond=None)[0]
+        return z, np.zeros(0), "optimal"
+    z, y = cp.Variable(nv), cp.Variable(m)
+    H = psd_part(M + M.T)
+    obj = 0.5 * cp.quad_form(z, cp.psd_wrap(H)) + q @ z + c @ y
+    prob = cp.Problem(cp.Minimize(obj), [M @ z + q + A.T @ y == 0, A @ z <= c, y >= 0])
+    status = solve(prob, "solve_ne (KKT programme)")
+    zv, yv = np.asarray(z.value), np.clip(np.asarray(y.value), 0.0, None)
+    zp, yp = polish(M, q, A, c, zv, yv)
+    if kkt_error(M @ zp + q, A, c, zp, yp) <= kkt_error(M @ zv + q, A, c, zv, yv):
+        zv, yv = zp, yp
+    return zv, yv, status
+
+
+def polish(M, q, A, c, z, y):
+    """Refine a KKT pair on its active set ``{k: y_k > slack_k}`` by one least-squares solve."""
+    slack = c - A @ z
+    act = np.flatnonzero(y > slack)
+    nv = M.shape[0]
+    Aa = A[act]
+    K = np.block([[M, Aa.T], [Aa, np.zeros((len(act), len(act)))]])
+    sol = np.linalg.lstsq(K, np.concatenate([-q, c[act]]), rcond=None)[0]
+    zp = sol[:nv]
+    yp = np.zeros_like(y)
+    yp[act] = np.clip(sol[nv:], 0.0, None)
+    return zp, yp
+
+
+def kkt_error(Fz, A, c, z, y) -> float:
+    """Unscaled KKT error: max of stationarity, infeasibility and complementarity norms."""
+    st = np.linalg.norm(Fz + A.T @ y) if len(y) else np.linalg.norm(Fz)
+    s = c - A @ z
+    return max(st, np.linalg.norm(np.clip(-s, 0, None)), float(np.abs(y * s).sum()))
+
+
+class Projector:
+    """Euclidean projection onto ``{A z <= c}``, a parametrised QP built once (cvxpy DPP)."""
+
+    def __init__(self, A: np.ndarray, c: np.ndarray):
+        nv = A.shape[1]
+        self.point = cp.Parameter(nv)
+        self.z = cp.Variable(nv)
+        self.cons = [A @ self.z <= c] if A.shape[0] else []
+        self.prob = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(self.z - self.point)), self.cons)
+
+    def __call__(self, v: np.ndarray):
+        """Return ``(P(v), multipliers)``; multipliers are for ``A z <= c``."""
+        if not self.cons:
+            return v.copy(), np.zeros(0)
+        self.point.value = v
+        solve(self.prob, "projection onto the feasible set")
+        return np.asarray(self.z.value), np.clip(np.asarray(self.cons[0].dual_value), 0, None)
+
+
+def box_qp_min(g: np.ndarray, H: np.ndarray, A: np.ndarray, c: np.ndarray, z0: np.ndarray,
+               what: str):
+    """``min_z g^T (z - z0) + 1/2 (z - z0)^T H (z - z0)`` over ``{A z <= c}`` (H PSD).
+
+    Returns ``(z, value)``. Used for best responses (exactly, for quadratic costs) and as the
+    step of a sequential QP for smooth convex ones.
+    """
+    z = cp.Variable(len(z0))
+    d = z - z0
+    obj = g @ d + 0.5 * cp.quad_form(d, cp.psd_wrap(psd_part(H)))
+    cons = [A @ z <= c] if A.shape[0] else []
+    prob = cp.Problem(cp.Minimize(obj), cons)
+    solve(prob, what)
+    zv = np.asarray(z.value)
+    dv = zv - z0
+    return zv, float(g @ dv + 0.5 * dv @ H @ dv)

@@ -1,0 +1,124 @@
+"""Checks of the paper's Assumptions 1-4, each with the numbers behind its verdict.
+
+- Assumption 1 (strong convexity / monotonicity): the margin
+  ``lambda_min(sym dF/dx)`` and each coalition's own-action convexity margin.
+- Assumption 2 (Lipschitz gradients): ``||dF/dx||_2``.
+- Assumption 3 (Slater): one LP per coalition, :func:`slater_margins`.
+- Assumption 4 (graphs): coalition graphs undirected and connected, the global graph
+  strongly connected, :func:`validate_graphs`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cvxpy as cp
+import numpy as np
+
+from ._qp import solve
+from .errors import GraphError, InfeasibleError, fail
+from .game import CoalitionGame
+from .graphs import Graph
+
+__all__ = ["slater_margins", "validate_graphs", "check_assumptions"]
+
+
+def slater_margins(game: CoalitionGame, *, raise_on_failure: bool = True) -> list[float]:
+    """Largest ``t`` such that some point satisfies every row ``A_k z + t ||A_k|| <= c_k``.
+
+    One LP per coalition over its local rows and its coupling rows (rows of zeros are
+    checked directly). ``t > 0`` is the Euclidean distance of a strictly feasible point from
+    every constraint plane: Slater's condition (Assumption 3) holds. ``t = 0``: feasible but
+    not strictly; ``t < 0``: infeasible. ``t`` is capped at a length scale of the data, so an
+    unbounded feasible set reports the cap.
+    """
+    sc = game.stacked_constraints()
+    margins = []
+    for i in range(game.num_coalitions):
+        rows = game.coalition_rows(i)
+        cols = game.coalition_columns(i)
+        A, c = sc.A[rows][:, cols], sc.c[rows]
+        norms = np.linalg.norm(A, axis=1)
+        zero = norms == 0
+        if np.any(zero & (c < 0)):
+            k = int(rows[np.flatnonzero(zero & (c < 0))[0]])
+            _report(game, i, f"constraint row {k} reads 0 <= {sc.c[k]:g}, which no point satisfies",
+                    -np.inf, raise_on_failure)
+        A, c, norms = A[~zero], c[~zero], norms[~zero]
+        if len(c) == 0:
+            margins.append(np.inf)
+            continue
+        cap = 1.0 + float(np.max(np.abs(c) / norms))
+        z, t = cp.Variable(len(cols)), cp.Variable()
+        prob = cp.Problem(cp.Maximize(t), [A @ z + t * norms <= c, t <= cap])
+        solve(prob, f"Slater LP of coalition {i}")
+        tv = float(t.value)
+        margins.append(tv)
+        if tv < -1e-9 * cap:
+            _report(game, i, f"the constraints are infeasible (the most feasible point violates "
+                    f"some row by {-tv:.4g})", tv, raise_on_failure)
+        elif tv <= 1e-9 * cap:
+            _report(game, i, f"the constraints have no strictly feasible point (Slater margin "
+                    f"{tv:.3g}); Assumption 3 fails", tv, raise_on_failure)
+    return margins
+
+
+def _report(game, i, problem, value, raise_on_failure):
+    if raise_on_failure:
+        fail(f"constraints of coalition {i} (agents {list(game.coalitions[i])})", problem,
+             "loosen local_b / coupling_b so that some point satisfies every row strictly",
+             InfeasibleError)
+
+
+def validate_graphs(game: CoalitionGame, coalition_graphs: Sequence[Graph],
+                    global_graph: Graph) -> None:
+    """Check Assumption 4 and the sizes; raise :class:`jaxne.errors.GraphError` naming the graph."""
+    if isinstance(coalition_graphs, Graph) or len(coalition_graphs) != game.num_coalitions:
+        got = 1 if isinstance(coalition_graphs, Graph) else len(coalition_graphs)
+        fail("coalition_graphs", f"expected one graph per coalition ({game.num_coalitions}), got "
+             f"{got}", "pass a list [G_1, ..., G_N] of Graphs on each coalition's local indices",
+             GraphError)
+    for i, (g, m) in enumerate(zip(coalition_graphs, game.coalition_sizes)):
+        if not isinstance(g, Graph):
+            fail(f"coalition_graphs[{i}]", f"expected a jaxne.Graph, got {type(g).__name__}",
+                 "build it with Graph.from_edges", GraphError)
+        if g.n != m:
+            fail(f"coalition_graphs[{i}]", f"has {g.n} nodes but coalition {i} has {m} agents",
+                 "number the coalition's agents 0..m_i-1 in its graph", GraphError)
+        g.require_connected(f"coalition_graphs[{i}]")
+    if not isinstance(global_graph, Graph):
+        fail("global_graph", f"expected a jaxne.Graph, got {type(global_graph).__name__}",
+             "build it with Graph.from_edges(n, arrows, directed=True)", GraphError)
+    if global_graph.n != game.n:
+        fail("global_graph", f"has {global_graph.n} nodes but the game has {game.n} agents",
+             "use one node per agent, in the paper's renumbering", GraphError)
+    global_graph.require_strongly_connected("global_graph")
+
+
+def check_assumptions(game: CoalitionGame, x, coalition_graphs: Sequence[Graph] | None = None,
+                      global_graph: Graph | None = None) -> dict:
+    """Check Assumptions 1-4 at ``x`` and return a JSON-ready dict of verdicts and numbers."""
+    from .certificate import certify
+
+    cert = certify(game, x, exploitability=False)
+    slater = slater_margins(game, raise_on_failure=False)
+    out = {
+        "assumption_1_strong_monotonicity": {
+            "holds": cert.strongly_monotone and all(cert.coalition_convex),
+            "monotonicity_margin": cert.monotonicity_margin,
+            "coalition_convexity": list(cert.coalition_convexity),
+            "exact": cert.is_quadratic,
+        },
+        "assumption_2_lipschitz": {"holds": bool(np.isfinite(cert.lipschitz)),
+                                   "lipschitz": cert.lipschitz, "exact": cert.lipschitz_exact},
+        "assumption_3_slater": {"holds": all(m > 0 for m in slater),
+                                "margins": [float(m) for m in slater]},
+    }
+    if coalition_graphs is not None and global_graph is not None:
+        a4 = {"coalition_graphs_connected": [g.is_connected() and not g.directed
+                                              for g in coalition_graphs],
+              "global_graph_strongly_connected": global_graph.is_strongly_connected(),
+              "global_graph_weight_balanced": global_graph.is_weight_balanced()}
+        a4["holds"] = all(a4["coalition_graphs_connected"]) and a4["global_graph_strongly_connected"]
+        out["assumption_4_graphs"] = a4
+    return out

@@ -1,0 +1,296 @@
+"""Certificates for a candidate NE: KKT residuals, exploitability, monotonicity, convexity.
+
+:func:`certify` works on any point (the oracle's answer, the closed loop's final state, a
+user's guess). It measures, in float64:
+
+- **KKT residuals** of the NE conditions (constraint_ija-ijf of the paper's KKT lemma), each
+  named: stationarity ``||F(x) + A^T y||``, primal infeasibility ``||max(A x - c, 0)||`` and
+  complementarity ``sum_k |y_k (c - A x)_k|``, absolute and relative (scales below). When no
+  multipliers are given they are estimated as those of the projection
+  ``P_K(x - F(x)/l)``, which are exact at an NE.
+- **Exploitability** ``sum_i [J_i(x) - min_{z_i in K_i} J_i(z_i, x_-i)]``, each best response
+  solved by clarabel (a QP for quadratic costs, a sequential QP for smooth convex ones), or a
+  stated reason why it cannot be (the coalition cost is not convex in its own actions).
+- The **strong-monotonicity margin** ``lambda_min(sym dF/dx(x))`` (exact for quadratic games),
+  a **Lipschitz estimate** ``||dF/dx||_2`` and per-coalition **convexity** margins
+  ``lambda_min(d^2 J_i / dx_i^2)``.
+
+Relative scales: stationarity over ``max(||F||, ||A^T y||, l ||x||)``; infeasibility over
+``max(||c||, ||A|| ||x||)``; complementarity over ``sum_k y_k (|c_k| + |A_k| |x|)``;
+exploitability over ``sum_i max(|J_i(x)|, ||grad_i J_i|| ||x_i||, lambda_max(H_ii) ||x_i||^2)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._qp import Projector, box_qp_min
+from .errors import JaxneError, fail
+from .game import CoalitionGame
+
+__all__ = ["Certificate", "certify"]
+
+_TINY = 1e-300
+
+
+@dataclasses.dataclass(frozen=True)
+class Certificate:
+    """What :func:`certify` measured at a point ``x``. All numbers are Python floats.
+
+    ``ok(...)`` tells whether the point passes given tolerances; ``to_dict()`` is JSON-ready;
+    ``str(cert)`` is a short report.
+    """
+
+    stationarity: float
+    primal_infeasibility: float
+    complementarity: float
+    relative_stationarity: float
+    relative_primal_infeasibility: float
+    relative_complementarity: float
+    exploitability: float | None
+    relative_exploitability: float | None
+    exploitability_per_coalition: tuple[float | None, ...]
+    exploitability_reasons: tuple[str | None, ...]
+    monotonicity_margin: float
+    lipschitz: float
+    lipschitz_exact: bool
+    coalition_convexity: tuple[float, ...]
+    is_quadratic: bool
+    natural_residual: float
+    local_multipliers: np.ndarray = dataclasses.field(repr=False)
+    coupling_multipliers: np.ndarray = dataclasses.field(repr=False)
+
+    @property
+    def kkt_residual(self) -> float:
+        """The largest relative KKT residual."""
+        return max(self.relative_stationarity, self.relative_primal_infeasibility,
+                   self.relative_complementarity)
+
+    @property
+    def strongly_monotone(self) -> bool:
+        """Whether ``sym dF/dx`` is positive definite at ``x`` (Assumption 1, read as in the proof)."""
+        return self.monotonicity_margin > 0
+
+    @property
+    def coalition_convex(self) -> tuple[bool, ...]:
+        """Per coalition: whether ``J_i`` is convex in its own actions at ``x``."""
+        tol = 1e-10 * max(self.lipschitz, _TINY)
+        return tuple(m >= -tol for m in self.coalition_convexity)
+
+    def ok(self, kkt_tol: float = 1e-6, exploit_tol: float = 1e-6) -> bool:
+        """Whether the relative KKT residual and relative exploitability are within tolerance."""
+        if self.kkt_residual > kkt_tol:
+            return False
+        return self.relative_exploitability is not None and self.relative_exploitability <= exploit_tol
+
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary of every field (multipliers as nested lists)."""
+        d = dataclasses.asdict(self)
+        d["local_multipliers"] = np.asarray(self.local_multipliers).tolist()
+        d["coupling_multipliers"] = np.asarray(self.coupling_multipliers).tolist()
+        d["kkt_residual"] = self.kkt_residual
+        d["strongly_monotone"] = self.strongly_monotone
+        d["coalition_convex"] = list(self.coalition_convex)
+        for k, v in d.items():
+            if isinstance(v, tuple):
+                d[k] = list(v)
+        return json.loads(json.dumps(d, default=float))
+
+    def __str__(self) -> str:
+        ex = ("n/a: " + "; ".join(r for r in self.exploitability_reasons if r)
+              if self.exploitability is None else
+              f"{self.exploitability:.3e} (relative {self.relative_exploitability:.3e})")
+        conv = ", ".join(f"{m:+.4g}" for m in self.coalition_convexity)
+        return "\n".join([
+            "NE certificate",
+            f"  stationarity          {self.stationarity:.3e} (relative {self.relative_stationarity:.3e})",
+            f"  primal infeasibility  {self.primal_infeasibility:.3e} (relative {self.relative_primal_infeasibility:.3e})",
+            f"  complementarity       {self.complementarity:.3e} (relative {self.relative_complementarity:.3e})",
+            f"  exploitability        {ex}",
+            f"  monotonicity margin   {self.monotonicity_margin:+.6g}"
+            f" ({'strongly monotone' if self.strongly_monotone else 'NOT strongly monotone'}"
+            f"{'' if self.is_quadratic else ', local'})",
+            f"  Lipschitz {'constant' if self.lipschitz_exact else 'estimate'}    {self.lipschitz:.6g}",
+            f"  own-action convexity  [{conv}] per coalition",
+        ])
+
+
+def _split_multipliers(game: CoalitionGame, y: np.ndarray):
+    nl = game.n * game.q
+    return y[:nl].reshape(game.n, game.q), y[nl:].reshape(game.num_coalitions, game.p)
+
+
+def _join_multipliers(game: CoalitionGame, local, coupling) -> np.ndarray:
+    parts = []
+    if game.q:
+        loc = np.asarray(local, dtype=float)
+        if loc.shape != (game.n, game.q):
+            fail("local_multipliers", f"expected shape ({game.n}, {game.q}), got {loc.shape}",
+                 "pass one multiplier per local constraint row and agent")
+        parts.append(loc.reshape(-1))
+    if game.p:
+        cpl = np.asarray(coupling, dtype=float)
+        if cpl.shape != (game.num_coalitions, game.p):
+            fail("coupling_multipliers", f"expected shape ({game.num_coalitions}, {game.p}), got "
+                 f"{cpl.shape}", "pass one multiplier per coupling row and coalition")
+        parts.append(cpl.reshape(-1))
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def _best_response(game, i, xv, J_full, Fv, A, c, tol, max_iter=30):
+    """Exploitability of coalition ``i`` at ``xv``: ``J_i(x) - min_{z_i} J_i(z_i, x_-i)``."""
+    cols = game.coalition_columns(i)
+    rows = game.coalition_rows(i)
+    Ai, ci = A[rows][:, cols], c[rows]
+    Ai_nz = np.abs(Ai).sum(axis=1) > 0
+    Ai, ci = Ai[Ai_nz], ci[Ai_nz]
+    H = J_full[np.ix_(cols, cols)]
+    g = Fv[cols]
+    x0 = xv[cols]
+    if game.is_quadratic():
+        _, val = box_qp_min(g, H, Ai, ci, x0, f"best response of coalition {i}")
+        return -val
+    # sequential QP with an Armijo line search on J_i itself (smooth convex costs)
+    def Ji(z):
+        full = xv.copy()
+        full[cols] = z
+        return float(game.coalition_costs(jnp.asarray(full.reshape(game.n, game.r)))[i])
+
+    J0 = Ji(x0)
+    z = x0.copy()
+    for _ in range(max_iter):
+        full = xv.copy()
+        full[cols] = z
+        fz = jnp.asarray(full.reshape(game.n, game.r))
+        gz = np.asarray(game.pseudo_gradient(fz)).reshape(-1)[cols]
+        Hz = np.asarray(game.pseudo_gradient_jacobian(fz))[np.ix_(cols, cols)]
+        if np.linalg.eigvalsh(0.5 * (Hz + Hz.T)).min() < -1e-10 * max(np.abs(Hz).max(), _TINY):
+            raise JaxneError(f"coalition cost {i} is not convex in its own actions along the "
+                             "best-response path")
+        zn, model = box_qp_min(gz, Hz, Ai, ci, z, f"best response of coalition {i}")
+        if -model <= tol:
+            break
+        t, Jz = 1.0, Ji(z)
+        while t > 1e-8 and Ji(z + t * (zn - z)) > Jz + 1e-4 * t * model:
+            t *= 0.5
+        z = z + t * (zn - z)
+    return J0 - Ji(z)
+
+
+def certify(
+    game: CoalitionGame,
+    x: Float[Array, "n r"],
+    *,
+    local_multipliers: Float[Array, "n q"] | None = None,
+    coupling_multipliers: Float[Array, "N p"] | None = None,
+    exploitability: bool = True,
+    seed: int = 0,
+) -> Certificate:
+    """Certify how far ``x`` is from a Nash equilibrium of ``game``.
+
+    **Arguments:**
+
+    - ``game``: the :class:`jaxne.CoalitionGame`.
+    - ``x``: candidate actions, shape ``(n, r)``.
+    - ``local_multipliers``, ``coupling_multipliers``: optional ``(n, q)`` and ``(N, p)``
+      multipliers (``omega``, ``P_+(lambda)``); estimated from a projection when omitted.
+    - ``exploitability``: set ``False`` to skip the best-response programmes.
+    - ``seed``: for the Lipschitz estimate of non-quadratic games.
+
+    **Returns:** a :class:`Certificate`.
+    """
+    x = game.check_point(x)
+    xv = np.asarray(x).reshape(-1)
+    sc = game.stacked_constraints()
+    A, c = sc.A, sc.c
+    Fv = np.asarray(game.pseudo_gradient(x)).reshape(-1)
+    Jac = np.asarray(game.pseudo_gradient_jacobian(x))
+    sym = 0.5 * (Jac + Jac.T)
+    margin = float(np.linalg.eigvalsh(sym).min())
+    quad = game.is_quadratic()
+    lip = float(np.linalg.norm(Jac, 2))
+    if not quad:
+        rng = np.random.default_rng(seed)
+        rad = 0.1 * (1.0 + np.linalg.norm(xv) / np.sqrt(len(xv)))
+        for _ in range(4):
+            xp = jnp.asarray((xv + rad * rng.normal(size=xv.shape)).reshape(game.n, game.r))
+            lip = max(lip, float(np.linalg.norm(np.asarray(game.pseudo_gradient_jacobian(xp)), 2)))
+    conv = []
+    for i in range(game.num_coalitions):
+        cols = game.coalition_columns(i)
+        conv.append(float(np.linalg.eigvalsh(sym[np.ix_(cols, cols)]).min()))
+
+    # multipliers: given, or those of the projection P_K(x - F(x)/l), exact at an NE
+    step = 1.0 / max(lip, _TINY)
+    z, y_proj = Projector(A, c)(xv - step * Fv)
+    nat = float(np.linalg.norm(xv - z))
+    if local_multipliers is None and coupling_multipliers is None:
+        y = y_proj / step
+    else:
+        y = _join_multipliers(game, local_multipliers if local_multipliers is not None
+                              else np.zeros((game.n, game.q)),
+                              coupling_multipliers if coupling_multipliers is not None
+                              else np.zeros((game.num_coalitions, game.p)))
+    Aty = A.T @ y if len(y) else np.zeros_like(Fv)
+    st = float(np.linalg.norm(Fv + Aty))
+    slack = c - A @ xv
+    pi = float(np.linalg.norm(np.clip(-slack, 0, None)))
+    comp = float(np.abs(y * slack).sum())
+    st_scale = max(np.linalg.norm(Fv), np.linalg.norm(Aty), lip * np.linalg.norm(xv), _TINY)
+    pi_scale = max(np.linalg.norm(c), np.linalg.norm(A, 2) * np.linalg.norm(xv) if len(c) else 0,
+                   _TINY)
+    comp_scale = max(float(y @ (np.abs(c) + np.abs(A) @ np.abs(xv))) if len(y) else 0, _TINY)
+
+    per, reasons = [], []
+    if exploitability:
+        full_J = Jac
+        tol = 1e-13 * max(np.abs(Fv).max() * (1 + np.abs(xv).max()), _TINY)
+        for i in range(game.num_coalitions):
+            if conv[i] < -1e-10 * max(lip, _TINY):
+                per.append(None)
+                reasons.append(f"coalition {i}: its cost is not convex in its own actions "
+                               f"(min eigenvalue of its own Hessian {conv[i]:+.4g}), so the best "
+                               "response is not a convex programme")
+                continue
+            try:
+                val = float(_best_response(game, i, xv, full_J, Fv, A, c, tol))
+                rows = game.coalition_rows(i)
+                feas_tol = 1e-10 * (np.abs(c[rows]) + np.abs(A[rows]) @ np.abs(xv) + _TINY)
+                if np.all(slack[rows] >= -feas_tol):  # x_i is feasible, so the gap is >= 0
+                    val = max(val, 0.0)
+                per.append(val)
+                reasons.append(None)
+            except JaxneError as exc:
+                per.append(None)
+                reasons.append(f"coalition {i}: {exc}")
+    else:
+        reasons = ["not computed (exploitability=False)"] * game.num_coalitions
+        per = [None] * game.num_coalitions
+    total = None if any(v is None for v in per) else float(sum(per))
+    rel = None
+    if total is not None:
+        Jc = np.asarray(game.coalition_costs(x))
+        scale = 0.0
+        for i in range(game.num_coalitions):
+            cols = game.coalition_columns(i)
+            Hii = sym[np.ix_(cols, cols)]
+            xi = xv[cols]
+            scale += max(abs(Jc[i]), np.linalg.norm(Fv[cols]) * np.linalg.norm(xi),
+                         max(np.linalg.eigvalsh(Hii).max(), 0.0) * xi @ xi)
+        rel = total / max(scale, _TINY)
+    loc, cpl = _split_multipliers(game, y)
+    return Certificate(
+        stationarity=st, primal_infeasibility=pi, complementarity=comp,
+        relative_stationarity=st / st_scale, relative_primal_infeasibility=pi / pi_scale,
+        relative_complementarity=comp / comp_scale,
+        exploitability=total, relative_exploitability=rel,
+        exploitability_per_coalition=tuple(per), exploitability_reasons=tuple(reasons),
+        monotonicity_margin=margin, lipschitz=lip, lipschitz_exact=quad,
+        coalition_convexity=tuple(conv), is_quadratic=quad, natural_residual=nat,
+        local_multipliers=loc, coupling_multipliers=cpl,
+    )

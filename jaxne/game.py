@@ -1,0 +1,343 @@
+"""The coalition game (Section III): agents, coalitions, costs and linear constraints.
+
+``n`` agents with actions ``x_a in R^r`` are split into ``N`` coalitions of consecutive
+indices (the paper's renumbering: agent ``j`` of coalition ``i`` is ``sum_{l<i} m_l + j``).
+Agent ``a`` has a local cost ``J_a(x)``; coalition ``i`` minimises the mean
+``J_i = (1/m_i) sum_{j in V_i} J_ij`` over its own actions ``x_i`` subject to
+
+- local constraints ``B_ij x_ij <= b_ij`` (``local_A``, ``local_b``: ``(n, q, r)``, ``(n, q)``),
+- one coupling constraint per coalition ``sum_j G_ij x_ij <= sum_j g_ij``
+  (``coupling_A``, ``coupling_b``: ``(n, p, r)``, ``(n, p)``).
+
+Everything here is a pure function of ``x`` and jit-compiled; float64 is enabled by
+``import jaxne`` (see ``jaxne/__init__.py``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .errors import ValidationError, fail
+
+__all__ = ["CoalitionGame", "StackedConstraints"]
+
+_QUADRATIC_CACHE: dict[int, tuple[object, bool]] = {}
+
+CostFn = Callable[[Float[Array, "n r"]], Float[Array, " n"]]
+
+
+def _check_coalitions(coalitions) -> tuple[tuple[int, ...], ...]:
+    try:
+        groups = tuple(tuple(int(a) for a in c) for c in coalitions)
+    except TypeError:
+        fail("coalitions", f"expected a list of lists of agent indices, got {coalitions!r}",
+             "pass e.g. coalitions=[[0, 1, 2], [3, 4]]")
+    if len(groups) == 0 or any(len(c) == 0 for c in groups):
+        fail("coalitions", f"every coalition needs at least one agent, got {list(map(list, groups))}",
+             "remove empty coalitions")
+    flat = [a for c in groups for a in c]
+    n = len(flat)
+    if sorted(flat) != list(range(n)):
+        dup = sorted({a for a in flat if flat.count(a) > 1})
+        missing = sorted(set(range(n)) - set(flat))
+        extra = sorted(a for a in set(flat) if a < 0 or a >= n)
+        fail("coalitions", f"must partition 0..{n - 1}; duplicated {dup}, missing {missing}, "
+             f"out of range {extra}", "list every agent index exactly once")
+    if flat != list(range(n)):
+        fail("coalitions", f"coalitions must hold consecutive indices in order, got "
+             f"{list(map(list, groups))}",
+             "renumber agents so coalition i holds sum_{l<i} m_l .. sum_{l<=i} m_l - 1 "
+             "(the paper's renumbering)")
+    return groups
+
+
+def _check_pair(A, b, n, r, nameA, nameb, rows):
+    """Validate one (A, b) constraint pair; returns float64 jnp arrays or (None, None)."""
+    if A is None and b is None:
+        return None, None
+    if A is None or b is None:
+        fail(nameA if A is None else nameb, "given without its partner",
+             f"pass both {nameA} and {nameb}, or neither")
+    A = np.asarray(A, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if A.ndim != 3 or A.shape[0] != n or (r is not None and A.shape[2] != r):
+        fail(nameA, f"expected shape (n={n}, {rows}, r{'' if r is None else '=' + str(r)}), "
+             f"got {A.shape}", f"give one ({rows}, r) matrix per agent")
+    if b.shape != A.shape[:2]:
+        fail(nameb, f"expected shape {A.shape[:2]} to match {nameA} {A.shape}, got {b.shape}",
+             f"give one {rows}-vector per agent")
+    for arr, nm in ((A, nameA), (b, nameb)):
+        if not np.all(np.isfinite(arr)):
+            idx = np.argwhere(~np.isfinite(arr))[0].tolist()
+            fail(nm, f"non-finite entry {arr[tuple(idx)]} at index {idx}",
+                 "use finite numbers; drop a bound instead of setting it to inf (pad with a zero "
+                 "row and b = 0)")
+    return jnp.asarray(A), jnp.asarray(b)
+
+
+class StackedConstraints(eqx.Module):
+    """All constraints of the game as one polyhedron ``A vec(x) <= c`` (numpy, for solvers).
+
+    Rows ``0 .. n*q-1`` are the local rows (agent-major), then ``N*p`` coupling rows
+    (coalition-major). ``local_rows[a]`` and ``coupling_rows[i]`` index them.
+    """
+
+    A: np.ndarray
+    c: np.ndarray
+    n_local: int = eqx.field(static=True)
+    q: int = eqx.field(static=True)
+    p: int = eqx.field(static=True)
+
+
+class CoalitionGame(eqx.Module):
+    """An ``N``-coalition game with local and coupling linear constraints (Section III).
+
+    **Arguments:**
+
+    - ``coalitions``: lists of agent indices partitioning ``0..n-1``, consecutive and in order.
+    - ``cost``: ``J(x: (n, r)) -> (n,)``, every agent's local cost ``J_ij`` (a JAX function;
+      an ``eqx.Module`` with parameters works too).
+    - ``local_A``, ``local_b``: ``(n, q, r)``, ``(n, q)``; ``B_ij x_ij <= b_ij``. Optional.
+    - ``coupling_A``, ``coupling_b``: ``(n, p, r)``, ``(n, p)``;
+      ``sum_j G_ij x_ij <= sum_j g_ij`` within each coalition. Optional.
+    - ``action_dim``: ``r``; needed only when no constraint gives it.
+    - ``names``: optional agent names for reports.
+
+    The constructor checks shapes, the partition, and that ``cost`` returns shape ``(n,)``;
+    each failure raises :class:`jaxne.errors.ValidationError` naming the argument and the fix.
+    Feasibility and Slater's condition (Assumption 3) are checked by :meth:`check_slater`.
+    """
+
+    coalitions: tuple[tuple[int, ...], ...] = eqx.field(static=True)
+    cost: CostFn
+    local_A: Float[Array, "n q r"] | None
+    local_b: Float[Array, "n q"] | None
+    coupling_A: Float[Array, "n p r"] | None
+    coupling_b: Float[Array, "n p"] | None
+    n: int = eqx.field(static=True)
+    r: int = eqx.field(static=True)
+    names: tuple[str, ...] | None = eqx.field(static=True)
+
+    def __init__(self, coalitions, cost, local_A=None, local_b=None, coupling_A=None,
+                 coupling_b=None, *, action_dim: int | None = None,
+                 names: Sequence[str] | None = None):
+        self.coalitions = _check_coalitions(coalitions)
+        n = sum(len(c) for c in self.coalitions)
+        r = action_dim
+        if r is not None and (not isinstance(r, (int, np.integer)) or r < 1):
+            fail("action_dim", f"must be a positive integer, got {r!r}", "pass r, e.g. 3")
+        for arr in (local_A, coupling_A):
+            if r is None and arr is not None and np.ndim(arr) == 3:
+                r = int(np.shape(arr)[2])
+        if r is None:
+            fail("action_dim", "cannot infer the action dimension r without constraints",
+                 "pass action_dim=r")
+        self.n, self.r = n, int(r)
+        self.local_A, self.local_b = _check_pair(local_A, local_b, n, self.r, "local_A",
+                                                 "local_b", "q")
+        self.coupling_A, self.coupling_b = _check_pair(coupling_A, coupling_b, n, self.r,
+                                                       "coupling_A", "coupling_b", "p")
+        if not callable(cost):
+            fail("cost", f"must be callable J(x: (n, r)) -> (n,), got {type(cost).__name__}",
+                 "pass a JAX function of the (n, r) action array")
+        self.cost = cost
+        try:
+            out = jax.eval_shape(cost, jax.ShapeDtypeStruct((n, self.r), jnp.float64))
+        except Exception as exc:  # noqa: BLE001 - report any tracing failure as bad input
+            raise ValidationError(
+                f"cost: calling J on an array of shape ({n}, {self.r}) failed with "
+                f"{type(exc).__name__}: {exc}. Fix: J must take the (n, r) action array and be "
+                "written with jax.numpy") from exc
+        if not hasattr(out, "shape") or tuple(out.shape) != (n,):
+            fail("cost", f"J(x) must return shape (n,) = ({n},), one cost per agent, got "
+                 f"{getattr(out, 'shape', type(out).__name__)}",
+                 "return the vector of every agent's local cost J_ij")
+        if names is not None:
+            names = tuple(str(s) for s in names)
+            if len(names) != n:
+                fail("names", f"expected {n} names, got {len(names)}", "name every agent")
+        self.names = names
+
+    # ----------------------------------------------------------------- structure
+    @property
+    def num_coalitions(self) -> int:
+        """``N``, the number of coalitions."""
+        return len(self.coalitions)
+
+    @property
+    def coalition_sizes(self) -> tuple[int, ...]:
+        """``(m_1, ..., m_N)``."""
+        return tuple(len(c) for c in self.coalitions)
+
+    @property
+    def coalition_starts(self) -> tuple[int, ...]:
+        """Index of each coalition's first agent."""
+        return tuple(c[0] for c in self.coalitions)
+
+    @property
+    def coalition_index(self) -> np.ndarray:
+        """``(n,)`` integer array: the coalition of each agent."""
+        return np.repeat(np.arange(self.num_coalitions), self.coalition_sizes)
+
+    @property
+    def same_coalition(self) -> np.ndarray:
+        """``(n, n)`` boolean mask: ``[a, b]`` is true when agents ``a``, ``b`` share a coalition."""
+        c = self.coalition_index
+        return c[:, None] == c[None, :]
+
+    @property
+    def q(self) -> int:
+        """Rows of each local constraint (0 if none)."""
+        return 0 if self.local_A is None else int(self.local_A.shape[1])
+
+    @property
+    def p(self) -> int:
+        """Rows of each coalition's coupling constraint (0 if none)."""
+        return 0 if self.coupling_A is None else int(self.coupling_A.shape[1])
+
+    def check_point(self, x, name: str = "x") -> jnp.ndarray:
+        """Return ``x`` as a float64 ``(n, r)`` array, or raise a clear error."""
+        arr = np.asarray(x, dtype=float)
+        if arr.shape != (self.n, self.r):
+            fail(name, f"expected shape (n, r) = ({self.n}, {self.r}), got {arr.shape}",
+                 "pass one r-vector per agent")
+        if not np.all(np.isfinite(arr)):
+            fail(name, f"non-finite entries at agents {np.unique(np.argwhere(~np.isfinite(arr))[:, 0]).tolist()}",
+                 "pass finite actions")
+        return jnp.asarray(arr)
+
+    # --------------------------------------------------------------- cost maps
+    def agent_costs(self, x: Float[Array, "n r"]) -> Float[Array, " n"]:
+        """Every agent's local cost ``J_ij(x)``."""
+        return self.cost(x)
+
+    def coalition_costs(self, x: Float[Array, "n r"]) -> Float[Array, " N"]:
+        """Coalition costs ``J_i(x) = (1/m_i) sum_j J_ij(x)`` (Section III)."""
+        idx = jnp.asarray(self.coalition_index)
+        sums = jax.ops.segment_sum(self.cost(x), idx, num_segments=self.num_coalitions)
+        return sums / jnp.asarray(self.coalition_sizes, dtype=sums.dtype)
+
+    @eqx.filter_jit
+    def pseudo_gradient(self, x: Float[Array, "n r"]) -> Float[Array, "n r"]:
+        """``F(x) = col(grad_{x_1} J_1, ..., grad_{x_N} J_N)`` as an ``(n, r)`` array.
+
+        Row ``a`` is ``dJ_{c(a)}/dx_a`` with ``c(a)`` the coalition of agent ``a``; one
+        reverse pass per coalition, all inside one jitted call.
+        """
+        jac = jax.jacrev(self.coalition_costs)(x)  # (N, n, r)
+        return jac[jnp.asarray(self.coalition_index), jnp.arange(self.n)]
+
+    @eqx.filter_jit
+    def pseudo_gradient_jacobian(self, x: Float[Array, "n r"]) -> Float[Array, "nr nr"]:
+        """``dF/dx`` at ``x`` as an ``(n r, n r)`` matrix (row-major over ``(agent, coord)``)."""
+        nr = self.n * self.r
+        jac = jax.jacfwd(self.pseudo_gradient)(x)
+        return jac.reshape(nr, nr)
+
+    @eqx.filter_jit
+    def partial_gradients(self, chi: Float[Array, "n n r"]) -> Float[Array, "n n r"]:
+        """Gradient-tracker inputs ``dJ_ij(chi_ij)/dx_ik`` (TrackGrad, Gamma_i(chi_i)).
+
+        ``chi[a]`` is agent ``a``'s estimate of all actions. Entry ``[a, k]`` is the gradient
+        of ``J_a`` at ``chi[a]`` with respect to ``x_k`` when ``k`` is in ``a``'s coalition, and
+        zero otherwise (an agent only tracks its own coalition's gradient).
+        """
+        def one(a, xa):
+            return jax.grad(lambda y: self.cost(y)[a])(xa)
+
+        g = jax.vmap(one)(jnp.arange(self.n), chi)
+        return jnp.where(jnp.asarray(self.same_coalition)[:, :, None], g, 0.0)
+
+    def affine_model(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """Linearise ``F`` at ``x``: ``F(z) ~ M vec(z) + q`` with ``M = dF/dx(x)`` (numpy float64).
+
+        Exact for quadratic costs; the Josephy-Newton step of :func:`jaxne.solve_ne` otherwise.
+        """
+        x = jnp.asarray(x, dtype=jnp.float64)
+        M = np.asarray(self.pseudo_gradient_jacobian(x))
+        q = np.asarray(self.pseudo_gradient(x)).reshape(-1) - M @ np.asarray(x).reshape(-1)
+        return M, q
+
+    def is_quadratic(self, *, rtol: float = 1e-9, seed: int = 0) -> bool:
+        """Whether every cost is quadratic, i.e. ``F`` is affine.
+
+        Compares ``dF/dx`` at the origin and at two random points (spread over the scale of
+        the constraint data); equal to ``rtol`` means affine. Cached on first call.
+        """
+        cached = _QUADRATIC_CACHE.get(id(self))
+        if cached is not None and cached[0] is self:
+            return cached[1]
+        scale = 1.0
+        for b in (self.local_b, self.coupling_b):
+            if b is not None and b.size:
+                scale = max(scale, float(jnp.max(jnp.abs(b))))
+        rng = np.random.default_rng(seed)
+        J0 = np.asarray(self.pseudo_gradient_jacobian(jnp.zeros((self.n, self.r))))
+        result = True
+        for _ in range(2):
+            x = jnp.asarray(rng.normal(size=(self.n, self.r)) * scale)
+            J1 = np.asarray(self.pseudo_gradient_jacobian(x))
+            if not np.all(np.isfinite(J1)) or np.max(np.abs(J1 - J0)) > rtol * max(
+                    np.max(np.abs(J0)), np.max(np.abs(J1)), 1e-300):
+                result = False
+                break
+        _QUADRATIC_CACHE[id(self)] = (self, result)
+        return result
+
+    # ---------------------------------------------------------- constraints
+    def stacked_constraints(self) -> StackedConstraints:
+        """All constraints as ``A vec(x) <= c`` in float64 numpy (for the oracle)."""
+        n, r = self.n, self.r
+        blocks, rhs = [], []
+        if self.local_A is not None:
+            B, b = np.asarray(self.local_A), np.asarray(self.local_b)
+            q = B.shape[1]
+            Al = np.zeros((n * q, n * r))
+            for a in range(n):
+                Al[a * q:(a + 1) * q, a * r:(a + 1) * r] = B[a]
+            blocks.append(Al)
+            rhs.append(b.reshape(-1))
+        if self.coupling_A is not None:
+            G, g = np.asarray(self.coupling_A), np.asarray(self.coupling_b)
+            p = G.shape[1]
+            Ac = np.zeros((self.num_coalitions * p, n * r))
+            cc = np.zeros(self.num_coalitions * p)
+            for i, members in enumerate(self.coalitions):
+                for a in members:
+                    Ac[i * p:(i + 1) * p, a * r:(a + 1) * r] = G[a]
+                cc[i * p:(i + 1) * p] = g[list(members)].sum(axis=0)
+            blocks.append(Ac)
+            rhs.append(cc)
+        A = np.concatenate(blocks, axis=0) if blocks else np.zeros((0, n * r))
+        c = np.concatenate(rhs) if rhs else np.zeros(0)
+        return StackedConstraints(A=A, c=c, n_local=n * self.q, q=self.q, p=self.p)
+
+    def coalition_columns(self, i: int) -> np.ndarray:
+        """Indices into ``vec(x)`` (length ``n r``) of coalition ``i``'s actions."""
+        members = self.coalitions[i]
+        return np.arange(members[0] * self.r, (members[-1] + 1) * self.r)
+
+    def coalition_rows(self, i: int) -> np.ndarray:
+        """Rows of :meth:`stacked_constraints` that involve coalition ``i`` (local, then coupling)."""
+        rows = [np.arange(a * self.q, (a + 1) * self.q) for a in self.coalitions[i]]
+        if self.p:
+            rows.append(self.n * self.q + np.arange(i * self.p, (i + 1) * self.p))
+        return np.concatenate(rows).astype(int)
+
+    def check_slater(self, *, raise_on_failure: bool = True):
+        """Check feasibility and Slater's condition (Assumption 3) with one LP per coalition.
+
+        See :func:`jaxne.certificate.slater_margins`. Raises
+        :class:`jaxne.errors.InfeasibleError` when a coalition's constraints are infeasible
+        or have no strictly feasible point (unless ``raise_on_failure=False``), and returns
+        the per-coalition margins.
+        """
+        from .assumptions import slater_margins
+
+        return slater_margins(self, raise_on_failure=raise_on_failure)

@@ -1,0 +1,106 @@
+"""Random strongly monotone coalition games with box and coupling constraints.
+
+For tests, benchmarks and Monte Carlo studies: every agent's cost is a random quadratic
+``J_a(x) = 1/2 x^T P_a x + p_a^T x`` over all actions, shifted on each coalition's own block so
+that the symmetric part of ``dF/dx`` has smallest eigenvalue ``margin``; an optional
+``nonquadratic`` weight adds ``w sum log cosh`` of each coalition's own actions (convex,
+keeping strong monotonicity). Boxes and coupling constraints are placed around the
+unconstrained equilibrium so that some are active and some are not, and always leave a
+strictly feasible point (Assumption 3).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .game import CoalitionGame
+
+__all__ = ["QuadraticCost", "random_quadratic_game", "split_coalitions"]
+
+
+def split_coalitions(n: int, num_coalitions: int) -> list[list[int]]:
+    """Consecutive coalitions of near-equal size covering ``0..n-1``."""
+    sizes = [n // num_coalitions + (i < n % num_coalitions) for i in range(num_coalitions)]
+    starts = np.cumsum([0] + sizes)
+    return [list(range(starts[i], starts[i + 1])) for i in range(num_coalitions)]
+
+
+class QuadraticCost(eqx.Module):
+    """``J_a(x) = 1/2 v^T P_a v + p_a^T v + w sum_{k in own coalition} log cosh(v_k)``, ``v = vec(x)``."""
+
+    P: Float[Array, "n nr nr"]
+    p: Float[Array, "n nr"]
+    own: Float[Array, "n nr"]
+    weight: float
+
+    def __call__(self, x: Float[Array, "n r"]) -> Float[Array, " n"]:
+        v = x.reshape(-1)
+        quad = 0.5 * jnp.einsum("akl,k,l->a", self.P, v, v) + self.p @ v
+        if self.weight == 0.0:
+            return quad
+        lc = jnp.logaddexp(v, -v) - jnp.log(2.0)
+        return quad + self.weight * self.own @ lc
+
+
+def random_quadratic_game(
+    seed: int, n: int, r: int, num_coalitions: int, *, p: int = 1, margin: float = 0.5,
+    coupling_strength: float = 1.0, box: bool = True, coupling: bool = True,
+    nonquadratic: float = 0.0,
+) -> CoalitionGame:
+    """A random strongly monotone game with ``n`` agents in ``num_coalitions`` coalitions.
+
+    **Arguments:** ``seed``; sizes ``n``, ``r``, ``num_coalitions``; ``p`` coupling rows per
+    coalition; ``margin``, the smallest eigenvalue of ``sym dF/dx`` (for the quadratic part);
+    ``coupling_strength``, the scale of cross-agent terms; ``box`` / ``coupling`` to include
+    those constraints; ``nonquadratic``, the ``log cosh`` weight.
+    """
+    rng = np.random.default_rng(seed)
+    nr = n * r
+    coal = split_coalitions(n, num_coalitions)
+    cidx = np.repeat(np.arange(num_coalitions), [len(c) for c in coal])
+    P = np.empty((n, nr, nr))
+    for a in range(n):
+        Z = rng.normal(size=(nr, nr)) * coupling_strength / np.sqrt(nr)
+        P[a] = 0.5 * (Z + Z.T)
+    lin = rng.normal(size=(n, nr))
+    own = np.zeros((n, nr))
+    for a in range(n):
+        i = cidx[a]
+        own[a, coal[i][0] * r:(coal[i][-1] + 1) * r] = 1.0
+    M = np.zeros((nr, nr))
+    q = np.zeros(nr)
+    for i, members in enumerate(coal):
+        rows = slice(members[0] * r, (members[-1] + 1) * r)
+        M[rows] = P[members][:, rows, :].mean(axis=0)
+        q[rows] = lin[members][:, rows].mean(axis=0)
+    shift = margin - np.linalg.eigvalsh(0.5 * (M + M.T)).min()
+    for a in range(n):
+        P[a] += shift * np.diag(own[a])
+    M += shift * np.eye(nr)
+    xu = np.linalg.solve(M, -q).reshape(n, r)
+    spread = max(float(np.std(xu)), 1e-3)
+    kw = {}
+    if box:
+        centre = xu + rng.normal(size=(n, r)) * spread
+        half = rng.uniform(0.4, 1.2, size=(n, r)) * spread
+        B = np.concatenate([np.eye(r), -np.eye(r)])
+        kw["local_A"] = np.broadcast_to(B, (n, 2 * r, r)).copy()
+        kw["local_b"] = np.concatenate([centre + half, -(centre - half)], axis=1)
+        inner = centre
+    else:
+        inner = xu
+    if coupling:
+        G = rng.normal(size=(n, p, r))
+        g = np.zeros((n, p))
+        for members in coal:
+            at_xu = np.einsum("apr,ar->p", G[members], xu[members])
+            at_inner = np.einsum("apr,ar->p", G[members], inner[members])
+            total = at_xu + rng.uniform(-1.0, 1.0, size=p) * spread * np.sqrt(len(members))
+            total = np.maximum(total, at_inner + 0.1 * spread * np.sqrt(len(members)))
+            g[members] = total / len(members)
+        kw["coupling_A"], kw["coupling_b"] = G, g
+    cost = QuadraticCost(jnp.asarray(P), jnp.asarray(lin), jnp.asarray(own), float(nonquadratic))
+    return CoalitionGame(coal, cost, action_dim=r, **kw)

@@ -1,0 +1,82 @@
+"""certify on arbitrary points: concavity flagged, exploitability positive off the NE."""
+
+import json
+
+import jax.numpy as jnp
+import numpy as np
+
+import jaxne
+from jaxne.random_games import random_quadratic_game
+
+
+def _concave_game():
+    def J(x):
+        return jnp.array([-5.0 * jnp.sum((x[0] - x[2]) ** 2), jnp.sum(x[1] ** 2) + x[0] @ x[1],
+                          jnp.sum((x[2] - 1.0) ** 2)])
+    B = np.broadcast_to(np.vstack([np.eye(2), -np.eye(2)]), (3, 4, 2))
+    return jaxne.CoalitionGame([[0, 1], [2]], J, B, np.ones((3, 4)))
+
+
+def test_concave_coalition_flagged_with_margin():
+    game = _concave_game()
+    cert = jaxne.certify(game, np.zeros((3, 2)))
+    # coalition 0's own Hessian per coordinate: mean of [[-10, 0], [0, 0]] and [[0, 1], [1, 2]]
+    assert np.isclose(cert.coalition_convexity[0], (-4 - np.sqrt(37)) / 2)
+    assert cert.coalition_convex == (False, True)
+    assert cert.exploitability is None
+    assert "not convex in its own actions" in cert.exploitability_reasons[0]
+    assert "-5" in cert.exploitability_reasons[0]
+    assert cert.exploitability_per_coalition[1] is not None
+    assert not cert.strongly_monotone and cert.monotonicity_margin < 0
+    assert "NOT strongly monotone" in str(cert)
+
+
+def test_exploitability_of_perturbed_point_is_quadratic_in_distance():
+    game = random_quadratic_game(11, 6, 2, 2, box=False, coupling=False)
+    x_star = jaxne.solve_ne(game).x
+    d = np.random.default_rng(0).normal(size=x_star.shape)
+    e1 = jaxne.certify(game, x_star + 1e-2 * d).exploitability
+    e2 = jaxne.certify(game, x_star + 2e-2 * d).exploitability
+    assert e1 > 0 and np.isclose(e2 / e1, 4.0, rtol=1e-6)
+
+
+def test_exploitability_matches_closed_form_unconstrained():
+    # unconstrained quadratic: J_i(x) - min = 1/2 g_i^T H_ii^{-1} g_i
+    game = random_quadratic_game(12, 6, 2, 3, box=False, coupling=False)
+    x = np.random.default_rng(1).normal(size=(6, 2))
+    cert = jaxne.certify(game, x)
+    F = np.asarray(game.pseudo_gradient(jnp.asarray(x))).reshape(-1)
+    Jac = np.asarray(game.pseudo_gradient_jacobian(jnp.asarray(x)))
+    expect = 0.0
+    for i in range(3):
+        cols = game.coalition_columns(i)
+        expect += 0.5 * F[cols] @ np.linalg.solve(Jac[np.ix_(cols, cols)], F[cols])
+    assert np.isclose(cert.exploitability, expect, rtol=1e-8)
+
+
+def test_estimated_multipliers_certify_the_oracle_point():
+    game = random_quadratic_game(13, 12, 2, 3, p=2)
+    res = jaxne.solve_ne(game)
+    cert = jaxne.certify(game, res.x)  # multipliers estimated, not given
+    assert cert.kkt_residual <= 1e-7
+    assert np.allclose(cert.coupling_multipliers, res.coupling_multipliers, atol=1e-6)
+
+
+def test_monotonicity_and_lipschitz_exact_for_quadratic():
+    game = random_quadratic_game(14, 5, 2, 2, margin=0.7)
+    cert = jaxne.certify(game, np.zeros((5, 2)), exploitability=False)
+    assert np.isclose(cert.monotonicity_margin, 0.7) and cert.lipschitz_exact
+    M, _ = game.affine_model(np.zeros((5, 2)))
+    assert np.isclose(cert.lipschitz, np.linalg.norm(M, 2))
+
+
+def test_report_and_json():
+    game = random_quadratic_game(15, 4, 1, 2)
+    cert = jaxne.solve_ne(game).certificate
+    d = cert.to_dict()
+    json.dumps(d)
+    for key in ("stationarity", "primal_infeasibility", "complementarity", "exploitability",
+                "monotonicity_margin", "lipschitz", "coalition_convexity", "kkt_residual"):
+        assert key in d
+    text = str(cert)
+    assert "stationarity" in text and "exploitability" in text and "strongly monotone" in text

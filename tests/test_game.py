@@ -1,0 +1,85 @@
+"""CoalitionGame: coalition costs, pseudo-gradient, tracker inputs, quadratic detection."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxne import CoalitionGame
+from jaxne.random_games import random_quadratic_game
+
+
+def _game():
+    def J(x):  # 3 agents, r = 2, coalitions {0, 1}, {2}
+        return jnp.array([
+            jnp.sum(x[0] ** 2) + x[0] @ x[2] + 0.1 * jnp.sum(x[1] ** 4),
+            jnp.sum((x[1] - 1.0) ** 2) + 2.0 * x[0] @ x[1],
+            jnp.sum(x[2] ** 2) - x[2] @ (x[0] + x[1]),
+        ])
+    return CoalitionGame([[0, 1], [2]], J, action_dim=2)
+
+
+def test_coalition_costs_are_means():
+    g = _game()
+    x = jnp.asarray(np.random.default_rng(0).normal(size=(3, 2)))
+    Jx = g.agent_costs(x)
+    assert np.allclose(g.coalition_costs(x), [(Jx[0] + Jx[1]) / 2, Jx[2]])
+
+
+def test_pseudo_gradient_is_own_coalition_gradient():
+    g = _game()
+    x = jnp.asarray(np.random.default_rng(1).normal(size=(3, 2)))
+    full = jax.jacrev(g.coalition_costs)(x)  # (N, n, r)
+    F = g.pseudo_gradient(x)
+    assert np.allclose(F[0], full[0, 0]) and np.allclose(F[1], full[0, 1])
+    assert np.allclose(F[2], full[1, 2])
+    # central finite differences
+    eps = 1e-6
+    for a, i in [(0, 0), (1, 0), (2, 1)]:
+        for k in range(2):
+            e = jnp.zeros((3, 2)).at[a, k].set(eps)
+            fd = (g.coalition_costs(x + e)[i] - g.coalition_costs(x - e)[i]) / (2 * eps)
+            assert abs(fd - F[a, k]) < 1e-7
+
+
+def test_partial_gradients_mask_and_values():
+    g = _game()
+    rng = np.random.default_rng(2)
+    chi = jnp.asarray(rng.normal(size=(3, 3, 2)))
+    P = g.partial_gradients(chi)
+    for a in range(3):
+        grad = jax.grad(lambda y, a=a: g.cost(y)[a])(chi[a])
+        for k in range(3):
+            same = g.same_coalition[a, k]
+            assert np.allclose(P[a, k], grad[k] if same else 0.0)
+    # at consensus, the coalition mean of the tracker inputs is the pseudo-gradient
+    x = chi[0]
+    Pc = g.partial_gradients(jnp.broadcast_to(x, (3, 3, 2)))
+    mean0 = (Pc[0] + Pc[1]) / 2
+    F = g.pseudo_gradient(x)
+    assert np.allclose(mean0[0], F[0]) and np.allclose(mean0[1], F[1]) and np.allclose(Pc[2, 2], F[2])
+
+
+def test_quadratic_detection():
+    assert not _game().is_quadratic()
+    assert random_quadratic_game(0, 5, 2, 2).is_quadratic()
+    assert not random_quadratic_game(0, 5, 2, 2, nonquadratic=0.3).is_quadratic()
+
+
+def test_affine_model_exact_for_quadratic():
+    g = random_quadratic_game(3, 6, 2, 3)
+    M, q = g.affine_model(np.zeros((6, 2)))
+    x = np.random.default_rng(0).normal(size=(6, 2))
+    assert np.allclose(M @ x.reshape(-1) + q, np.asarray(g.pseudo_gradient(jnp.asarray(x))).reshape(-1))
+
+
+def test_stacked_constraints_layout():
+    g = random_quadratic_game(4, 5, 2, 2, p=2)
+    sc = g.stacked_constraints()
+    x = np.random.default_rng(1).normal(size=(5, 2))
+    lhs = sc.A @ x.reshape(-1)
+    B, b = np.asarray(g.local_A), np.asarray(g.local_b)
+    assert np.allclose(lhs[: 5 * 4], np.einsum("aqr,ar->aq", B, x).reshape(-1))
+    G = np.asarray(g.coupling_A)
+    for i, members in enumerate(g.coalitions):
+        assert np.allclose(lhs[20 + 2 * i: 22 + 2 * i], np.einsum("apr,ar->p", G[list(members)], x[list(members)]))
+        assert np.allclose(sc.c[20 + 2 * i: 22 + 2 * i], np.asarray(g.coupling_b)[list(members)].sum(0))

@@ -1,0 +1,79 @@
+"""Graphs: arrow convention, segment-sum Laplacian against the dense one, connectivity."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from jaxne import Graph
+from jaxne.errors import GraphError
+
+
+def test_arrow_convention_receiver_listens():
+    g = Graph.from_edges(3, [(0, 1), (1, 2), (2, 0)], directed=True)
+    L = g.laplacian()
+    # node 1 receives from node 0: row 1 is e1 - e0
+    assert L[1].tolist() == [-1.0, 1.0, 0.0]
+    v = jnp.array([1.0, 5.0, 7.0])
+    assert np.allclose(g.laplacian_apply(v), [1 - 7, 5 - 1, 7 - 5])
+
+
+def test_undirected_stores_both_arrows():
+    g = Graph.from_edges(3, [(0, 1), (1, 2)], directed=False)
+    assert g.num_arrows == 4
+    L = g.laplacian()
+    assert np.allclose(L, L.T) and np.allclose(L.sum(1), 0)
+    assert np.all(np.linalg.eigvalsh(L) >= -1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 9), st.data())
+def test_laplacian_apply_matches_dense(n, data):
+    pairs = [(p, q) for p in range(n) for q in range(n) if p != q]
+    edges = data.draw(st.lists(st.sampled_from(pairs), unique=True, max_size=len(pairs)))
+    w = data.draw(st.lists(st.floats(0.1, 3.0), min_size=len(edges), max_size=len(edges)))
+    g = Graph.from_edges(n, edges, directed=True, weights=w)
+    v = np.random.default_rng(n).normal(size=(n, 2, 3))
+    dense = np.einsum("qp,p...->q...", g.laplacian(), v)
+    assert np.allclose(g.laplacian_apply(jnp.asarray(v)), dense)
+    assert np.allclose(g.laplacian().sum(axis=1), 0)
+
+
+def test_connectivity_checks():
+    path = Graph.from_edges(4, [(0, 1), (1, 2), (2, 3)], directed=False)
+    assert path.is_connected() and path.is_strongly_connected()
+    split = Graph.from_edges(4, [(0, 1), (2, 3)], directed=False)
+    assert not split.is_connected()
+    chain = Graph.from_edges(3, [(0, 1), (1, 2)], directed=True)
+    assert chain.is_connected() and not chain.is_strongly_connected()
+    cycle = Graph.from_edges(3, [(0, 1), (1, 2), (2, 0)], directed=True)
+    assert cycle.is_strongly_connected() and cycle.is_weight_balanced()
+    with pytest.raises(GraphError, match="not strongly connected"):
+        chain.require_strongly_connected("global_graph")
+    with pytest.raises(GraphError, match="not connected"):
+        split.require_connected("coalition_graphs[0]")
+
+
+def test_disjoint_union_offsets():
+    a = Graph.from_edges(2, [(0, 1)], directed=False)
+    b = Graph.from_edges(3, [(0, 1), (1, 2)], directed=False)
+    u = Graph.disjoint_union([a, b])
+    L = u.laplacian()
+    assert u.n == 5 and np.allclose(L[:2, 2:], 0) and np.allclose(L[2:, 2:], b.laplacian())
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(1, 6), st.lists(st.tuples(st.integers(-3, 9), st.integers(-3, 9)), max_size=6))
+def test_bad_edges_raise_graph_error(n, edges):
+    bad = any(p == q or min(p, q) < 0 or max(p, q) >= n for p, q in edges) or len(set(edges)) < len(edges)
+    if bad:
+        with pytest.raises(GraphError):
+            Graph.from_edges(n, edges, directed=True)
+    else:
+        Graph.from_edges(n, edges, directed=True)
+
+
+def test_nonpositive_weight_named():
+    with pytest.raises(GraphError, match="weights"):
+        Graph.from_edges(2, [(0, 1)], directed=True, weights=[0.0])

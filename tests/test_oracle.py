@@ -1,0 +1,84 @@
+"""solve_ne on random strongly monotone games: certified, and equal to an independent solver."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxne
+from jaxne.errors import NotMonotoneError
+from jaxne.random_games import random_quadratic_game
+
+CASES = [  # seed, n, r, coalitions, coupling rows
+    (0, 4, 1, 2, 1),
+    (1, 9, 2, 3, 2),
+    (2, 24, 3, 4, 2),
+    (3, 60, 3, 4, 2),
+    (4, 60, 2, 4, 1),
+]
+
+
+@pytest.mark.parametrize("seed,n,r,N,p", CASES)
+def test_quadratic_games_certified_and_match_independent_solver(seed, n, r, N, p, independent_solver):
+    game = random_quadratic_game(seed, n, r, N, p=p)
+    res = jaxne.solve_ne(game)
+    cert = res.certificate
+    assert res.method == "qp"
+    assert cert.kkt_residual <= 1e-8, str(cert)
+    assert cert.relative_exploitability is not None and cert.relative_exploitability <= 1e-7, str(cert)
+    assert cert.exploitability >= 0
+    # the game has both active and inactive local and coupling constraints
+    sc = game.stacked_constraints()
+    slack = sc.c - sc.A @ res.x.reshape(-1)
+    local_active = slack[: sc.n_local] < 1e-9
+    assert local_active.any() and (~local_active).any()
+    x_ind, lam_ind, _ = independent_solver(game)
+    scale = max(1.0, np.abs(res.x).max())
+    assert np.abs(res.x - x_ind).max() <= 1e-6 * scale
+    assert np.allclose(res.coupling_multipliers.reshape(-1), lam_ind, atol=1e-6 * max(1, lam_ind.max()))
+
+
+def test_some_coupling_constraints_active_across_cases():
+    active = inactive = 0
+    for seed, n, r, N, p in CASES:
+        res = jaxne.solve_ne(random_quadratic_game(seed, n, r, N, p=p))
+        mult = res.coupling_multipliers.reshape(-1)
+        active += int((mult > 1e-9).sum())
+        inactive += int((mult <= 1e-9).sum())
+    assert active > 0 and inactive > 0
+
+
+def test_unconstrained_game_is_linear_solve():
+    game = random_quadratic_game(5, 6, 2, 2, box=False, coupling=False)
+    res = jaxne.solve_ne(game)
+    F = np.asarray(game.pseudo_gradient(jnp.asarray(res.x)))
+    assert np.abs(F).max() < 1e-12
+    assert res.certificate.exploitability <= 1e-12
+
+
+def test_nonquadratic_game_by_josephy_newton(independent_solver):
+    game = random_quadratic_game(6, 10, 2, 2, p=1, nonquadratic=0.8)
+    assert not game.is_quadratic()
+    res = jaxne.solve_ne(game)
+    assert res.method == "josephy-newton" and res.iterations < 20
+    assert res.certificate.kkt_residual <= 1e-8
+    assert res.certificate.relative_exploitability <= 1e-7
+    # fixed point of the natural map, checked by a projection done independently of the oracle
+    assert res.certificate.natural_residual <= 1e-8 * (1 + np.abs(res.x).max())
+
+
+def test_cost_scaling_leaves_ne_unchanged():
+    game = random_quadratic_game(7, 8, 2, 2, p=1)
+    scaled = jaxne.CoalitionGame(game.coalitions, lambda x: 1e-3 * game.cost(x),
+                                 game.local_A, game.local_b, game.coupling_A, game.coupling_b)
+    a, b = jaxne.solve_ne(game), jaxne.solve_ne(scaled)
+    assert np.allclose(a.x, b.x, atol=1e-9)
+    assert np.allclose(1e-3 * a.coupling_multipliers, b.coupling_multipliers, atol=1e-12)
+
+
+def test_non_monotone_game_refused_with_margin():
+    def J(x):  # coalition 0 maximises its distance from agent 2: concave in its own actions
+        return jnp.array([-jnp.sum((x[0] - x[2]) ** 2), jnp.sum(x[1] ** 2), jnp.sum(x[2] ** 2)])
+    B = np.broadcast_to(np.array([[1.0], [-1.0]]), (3, 2, 1))
+    game = jaxne.CoalitionGame([[0, 1], [2]], J, B, np.ones((3, 2)))
+    with pytest.raises(NotMonotoneError, match=r"-1"):
+        jaxne.solve_ne(game)
