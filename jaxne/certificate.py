@@ -109,8 +109,10 @@ class Certificate:
         return "\n".join([
             "NE certificate",
             f"  stationarity          {self.stationarity:.3e} (relative {self.relative_stationarity:.3e})",
-            f"  primal infeasibility  {self.primal_infeasibility:.3e} (relative {self.relative_primal_infeasibility:.3e})",
-            f"  complementarity       {self.complementarity:.3e} (relative {self.relative_complementarity:.3e})",
+            f"  primal infeasibility  {self.primal_infeasibility:.3e} "
+            f"(relative {self.relative_primal_infeasibility:.3e})",
+            f"  complementarity       {self.complementarity:.3e} "
+            f"(relative {self.relative_complementarity:.3e})",
             f"  exploitability        {ex}",
             f"  monotonicity margin   {self.monotonicity_margin:+.6g}"
             f" ({'strongly monotone' if self.strongly_monotone else 'NOT strongly monotone'}"

@@ -62,7 +62,7 @@ def _check_pair(A, b, n, r, nameA, nameb, rows):
     if A is None and b is None:
         return None, None
     if A is None or b is None:
-        fail(nameA if A is None else nameb, "given without its partner",
+        fail(nameb if A is None else nameA, "given without its partner",
              f"pass both {nameA} and {nameb}, or neither")
     A = np.asarray(A, dtype=float)
     b = np.asarray(b, dtype=float)
@@ -208,7 +208,8 @@ class CoalitionGame(eqx.Module):
             fail(name, f"expected shape (n, r) = ({self.n}, {self.r}), got {arr.shape}",
                  "pass one r-vector per agent")
         if not np.all(np.isfinite(arr)):
-            fail(name, f"non-finite entries at agents {np.unique(np.argwhere(~np.isfinite(arr))[:, 0]).tolist()}",
+            bad = np.unique(np.argwhere(~np.isfinite(arr))[:, 0]).tolist()
+            fail(name, f"non-finite entries at agents {bad}",
                  "pass finite actions")
         return jnp.asarray(arr)
 

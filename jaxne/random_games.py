@@ -72,7 +72,7 @@ def random_quadratic_game(
         own[a, coal[i][0] * r:(coal[i][-1] + 1) * r] = 1.0
     M = np.zeros((nr, nr))
     q = np.zeros(nr)
-    for i, members in enumerate(coal):
+    for members in coal:
         rows = slice(members[0] * r, (members[-1] + 1) * r)
         M[rows] = P[members][:, rows, :].mean(axis=0)
         q[rows] = lin[members][:, rows].mean(axis=0)

@@ -77,7 +77,7 @@ def test_stacked_constraints_layout():
     sc = g.stacked_constraints()
     x = np.random.default_rng(1).normal(size=(5, 2))
     lhs = sc.A @ x.reshape(-1)
-    B, b = np.asarray(g.local_A), np.asarray(g.local_b)
+    B = np.asarray(g.local_A)
     assert np.allclose(lhs[: 5 * 4], np.einsum("aqr,ar->aq", B, x).reshape(-1))
     G = np.asarray(g.coupling_A)
     for i, members in enumerate(g.coalitions):

@@ -1,0 +1,134 @@
+"""Theorem 1's constants and bounds, against hand computations."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg
+
+import jaxne
+from jaxne import Graph
+from jaxne.errors import GraphError
+from jaxne.theory import estimator_lambda, gain_bounds, tracker_matrix
+
+
+def _hand_game():
+    """2 coalitions of 2 agents, r = 1, J_a = h_a x_a^2 / 2 with h = (2, 4, 6, 8), box |x| <= 1."""
+    h = jnp.array([2.0, 4.0, 6.0, 8.0])
+    B = np.broadcast_to(np.array([[1.0], [-1.0]]), (4, 2, 1))
+    return jaxne.CoalitionGame([[0, 1], [2, 3]], lambda x: 0.5 * h * x[:, 0] ** 2, B, np.ones((4, 2)))
+
+
+def _hand_graphs():
+    edge = Graph.from_edges(2, [(0, 1)], directed=False)
+    cycle = Graph.from_edges(4, [(0, 1), (1, 2), (2, 3), (3, 0)], directed=True)
+    return [edge, edge], cycle
+
+
+def test_gain_bounds_hand_computation():
+    """By hand: F = diag(1, 2, 3, 4) x (h / m_i), so hbar = 1, l_F = 4; Gamma's Jacobian has
+    entries h_a, so l = 8. ||B||^2 = 2, n = 4. The directed 4-cycle with one node removed is a
+    3-path: L_-l + L_-l^T = tridiag(-1, 2, -1), lambda_L = 2 - 2 cos(pi/4) = 2 - sqrt(2).
+    For one edge, in the basis (1, 1)/sqrt2, (1, -1)/sqrt2, zeta: M = diag(-1, [[-3, -2], [2, 0]]);
+    the Lyapunov pair with Q = I is P = diag(1/2, [[1/3, 1/4], [1/4, 17/24]]), eigenvalues
+    1/2, 5/6, 5/24, so c_p = 5/6."""
+    cg, gg = _hand_graphs()
+    out = gain_bounds(_hand_game(), cg, gg, None)
+    k = out["constants"]
+    hbar, ell, nB2, n, lamL, cp = 1.0, 8.0, 2.0, 4, 2 - np.sqrt(2), 5 / 6
+    assert np.isclose(k["hbar"], hbar) and np.isclose(k["ell_F"], 4.0) and np.isclose(k["ell"], ell)
+    assert np.isclose(k["norm_B"] ** 2, nB2) and k["n"] == n
+    assert np.isclose(k["lambda_L"], lamL) and np.isclose(k["c_p"], cp)
+    assert k["lambda_min_Q"] == 1.0 and k["exact"]
+    assert np.isclose(out["alpha"], 2 + nB2 + 2 * ell**2 / hbar + n / 2)  # = 134
+    assert np.isclose(out["alpha"], 134.0)
+    assert np.isclose(out["beta"], ell * cp + 8 * ell**2 * cp**2 / hbar + 1 / hbar + 0.5)
+    assert np.isclose(out["kappa"], 2 / lamL * (0.5 + ell * cp + ell**2 / hbar + ell**2 / 2))
+    assert out["gamma"] == 0.25 and out["reasons"] == {}
+
+
+def test_B_argument_forms_agree():
+    cg, gg = _hand_graphs()
+    game = _hand_game()
+    a = gain_bounds(game, cg, gg, None)["alpha"]
+    assert np.isclose(gain_bounds(game, cg, gg, np.sqrt(2.0))["alpha"], a)
+    assert np.isclose(gain_bounds(game, cg, gg, np.asarray(game.local_A))["alpha"], a)
+    assert np.isclose(gain_bounds(game, cg, gg, np.kron(np.eye(4), [[1.0], [-1.0]]))["alpha"], a)
+
+
+def _xi(n, r=1):
+    """The paper's Xi = diag(Xi_1..Xi_n), Xi_p = [[I_{p-1}, 0, 0], [0, 0, I_{n-p}]] (x) I_r."""
+    blocks = []
+    for p in range(n):
+        keep = np.delete(np.eye(n), p, axis=0)
+        blocks.append(np.kron(keep, np.eye(r)))
+    return scipy.linalg.block_diag(*blocks)
+
+
+def _fig2c():
+    red = [(k, k + 1) for k in range(5)]
+    blue = [(6 + k, 7 + k) for k in range(5)]
+    cross = [(11, 0), (5, 6), (11, 2), (9, 4)]  # M6->N1, N6->M1, M6->N3, M4->N5
+    return red + blue + cross
+
+
+@pytest.mark.parametrize("edges,n", [([(0, 1), (1, 2), (2, 0), (0, 2)], 3),
+                                     ([(0, 1), (1, 2), (2, 3), (3, 0), (1, 3)], 4)])
+def test_estimator_lambda_matches_explicit_xi(edges, n):
+    Lbar = Graph.from_edges(n, edges, directed=True).laplacian()
+    L = np.kron(Lbar, np.eye(n))  # Lbar (x) I_{nr}, r = 1
+    Xi = _xi(n)
+    explicit = np.linalg.eigvalsh(Xi @ (L + L.T) @ Xi.T).min()
+    lam, hur = estimator_lambda(Lbar)
+    assert np.isclose(lam, explicit)
+    assert np.isclose(hur, np.linalg.eigvals(-Xi @ L @ Xi.T).real.max())
+
+
+def test_fig2c_digraph_lambda_is_negative_under_either_convention():
+    for edges in (_fig2c(), [(q, p) for p, q in _fig2c()]):
+        g = Graph.from_edges(12, edges, directed=True)
+        assert g.is_strongly_connected() and not g.is_weight_balanced()
+        lam, hur = estimator_lambda(g.laplacian())
+        assert np.isclose(lam, -0.098, atol=1e-3)  # NOTES.md, erratum 9
+        assert np.isclose(hur, -0.042, atol=1e-3)
+
+
+def test_tracker_lyapunov_matches_kronecker_form():
+    L = Graph.from_edges(3, [(0, 1), (1, 2)], directed=False).laplacian()
+    small = tracker_matrix(L)
+    k = 2 * 3  # r m_i with r = 2
+    big = np.kron(small, np.eye(k))
+    assert np.linalg.eigvals(small).real.max() < 0
+    P_big = scipy.linalg.solve_continuous_lyapunov(big.T, -np.eye(big.shape[0]))
+    P_small = scipy.linalg.solve_continuous_lyapunov(small.T, -np.eye(small.shape[0]))
+    assert np.isclose(np.linalg.eigvalsh(P_big).max(), np.linalg.eigvalsh(P_small).max())
+
+
+def test_bounds_refused_for_non_monotone_and_unbalanced():
+    cg, gg = _hand_graphs()
+    h = jnp.array([2.0, -4.0, 6.0, 8.0])
+    bad = jaxne.CoalitionGame([[0, 1], [2, 3]], lambda x: 0.5 * h * x[:, 0] ** 2, action_dim=1)
+    out = gain_bounds(bad, cg, gg)
+    assert out["alpha"] is None and out["beta"] is None and out["kappa"] is None
+    assert "not strongly monotone" in out["reasons"]["alpha"] and "-2" in out["reasons"]["alpha"]
+    unbalanced = Graph.from_edges(4, [(0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (0, 3)], directed=True)
+    lam, _ = estimator_lambda(unbalanced.laplacian())
+    out = gain_bounds(_hand_game(), cg, unbalanced)
+    if lam <= 0:
+        assert out["kappa"] is None and "weight-balanced" in out["reasons"]["kappa"]
+    else:
+        assert out["kappa"] > 0
+
+
+def test_graph_assumption_errors_name_the_graph():
+    cg, gg = _hand_graphs()
+    game = _hand_game()
+    split = Graph.from_edges(2, [], directed=False)
+    with pytest.raises(GraphError, match=r"coalition_graphs\[1\].*not connected"):
+        gain_bounds(game, [cg[0], split], gg)
+    chain = Graph.from_edges(4, [(0, 1), (1, 2), (2, 3)], directed=True)
+    with pytest.raises(GraphError, match="global_graph.*not strongly connected"):
+        gain_bounds(game, cg, chain)
+    with pytest.raises(GraphError, match="coalition_graphs.*one graph per coalition"):
+        gain_bounds(game, cg[:1], gg)
+    with pytest.raises(GraphError, match=r"coalition_graphs\[0\].*3 nodes"):
+        gain_bounds(game, [Graph.from_edges(3, [(0, 1), (1, 2)], directed=False), cg[1]], gg)

@@ -1,0 +1,123 @@
+"""Bad input raises the project's own errors, naming the argument and the fix."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import jaxne
+from jaxne.errors import InfeasibleError, JaxneError, ValidationError
+
+
+def _cost(x):
+    return jnp.sum(x**2, axis=1)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.lists(st.integers(-2, 8), max_size=4), max_size=4))
+def test_coalitions_must_partition_consecutively(groups):
+    flat = [a for g in groups for a in g]
+    valid = bool(groups) and all(groups) and flat == list(range(len(flat)))
+    if valid:
+        jaxne.CoalitionGame(groups, _cost, action_dim=2)
+    else:
+        with pytest.raises(ValidationError, match="coalitions"):
+            jaxne.CoalitionGame(groups, _cost, action_dim=2)
+
+
+def test_non_consecutive_coalitions_message_gives_the_fix():
+    with pytest.raises(ValidationError, match="consecutive.*renumber"):
+        jaxne.CoalitionGame([[0, 2], [1]], _cost, action_dim=1)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(1, 4), st.integers(1, 3), st.integers(0, 3), st.integers(0, 4), st.integers(1, 3),
+       st.integers(0, 3))
+def test_constraint_shapes_checked(n_a, q_a, r_a, n_b, q_b, which):
+    n, r = 3, 2
+    A = np.zeros((n_a, q_a, r_a)) if which != 3 else np.zeros((n, q_a, r))
+    b = np.zeros((n_b, q_b))
+    ok = A.shape == (n, q_a, r) and b.shape == (n, q_a)
+    kw = {"local_A": A, "local_b": b} if which % 2 == 0 else {"coupling_A": A, "coupling_b": b}
+    if ok:
+        jaxne.CoalitionGame([[0, 1], [2]], _cost, action_dim=r, **kw)
+    else:
+        names = "local_A|local_b" if which % 2 == 0 else "coupling_A|coupling_b"
+        with pytest.raises(ValidationError, match=names):
+            jaxne.CoalitionGame([[0, 1], [2]], _cost, action_dim=r, **kw)
+
+
+def test_half_a_constraint_pair_and_nonfinite():
+    with pytest.raises(ValidationError, match="local_b.*without its partner"):
+        jaxne.CoalitionGame([[0]], _cost, local_b=np.ones((1, 1)), action_dim=1)
+    with pytest.raises(ValidationError, match="local_b: non-finite"):
+        jaxne.CoalitionGame([[0]], _cost, np.ones((1, 1, 1)), np.array([[np.inf]]))
+    with pytest.raises(ValidationError, match="action_dim"):
+        jaxne.CoalitionGame([[0]], _cost)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.sampled_from([(), (2,), (3, 1), (1, 3), (4,)]))
+def test_cost_must_return_one_value_per_agent(shape):
+    def J(x):
+        return jnp.zeros(shape) + x.sum()
+    if shape == (3,):
+        jaxne.CoalitionGame([[0, 1], [2]], J, action_dim=2)
+    else:
+        with pytest.raises(ValidationError, match=r"cost: J\(x\) must return shape \(n,\)"):
+            jaxne.CoalitionGame([[0, 1], [2]], J, action_dim=2)
+
+
+def test_cost_that_fails_to_trace_is_reported():
+    def J(x):
+        return np.asarray(x).sum(axis=1)  # numpy on a tracer
+    with pytest.raises(ValidationError, match="cost: calling J"):
+        jaxne.CoalitionGame([[0]], J, action_dim=1)
+
+
+def _box_game(lo, hi, coupling=None):
+    B = np.array([[[1.0], [-1.0]]] * 2)
+    b = np.array([[hi, -lo]] * 2)
+    kw = {}
+    if coupling is not None:
+        kw = {"coupling_A": np.ones((2, 1, 1)), "coupling_b": np.full((2, 1), coupling / 2)}
+    return jaxne.CoalitionGame([[0, 1]], _cost, B, b, **kw)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-2, 2), st.floats(-2, 2), st.one_of(st.none(), st.floats(-6, 6)))
+def test_infeasible_and_slater_violations_reported(lo, hi, total):
+    game = _box_game(lo, hi, total)
+    # feasible iff lo <= hi and 2 lo <= total; strictly iff lo < hi and 2 lo < total
+    strict = lo < hi - 1e-6 and (total is None or 2 * lo < total - 1e-6)
+    degenerate = lo <= hi + 1e-9 and (total is None or 2 * lo <= total + 1e-9)
+    if strict:
+        assert min(game.check_slater()) > 0
+    elif not degenerate or (hi - lo > 1e-6 and (total is None or abs(2 * lo - total) > 1e-6)):
+        with pytest.raises(InfeasibleError, match="constraints of coalition 0"):
+            game.check_slater()
+    else:  # on the boundary between the two cases: either message is right
+        with pytest.raises(InfeasibleError):
+            game.check_slater()
+
+
+def test_slater_messages_distinguish_infeasible_from_no_interior():
+    with pytest.raises(InfeasibleError, match="infeasible"):
+        jaxne.solve_ne(_box_game(1.0, -1.0))
+    with pytest.raises(InfeasibleError, match="no strictly feasible point"):
+        jaxne.solve_ne(_box_game(0.5, 0.5))
+
+
+def test_certify_checks_the_point():
+    game = _box_game(-1, 1)
+    with pytest.raises(ValidationError, match=r"x: expected shape \(n, r\) = \(2, 1\)"):
+        jaxne.certify(game, np.zeros((3, 1)))
+    with pytest.raises(ValidationError, match="x: non-finite"):
+        jaxne.certify(game, np.array([[np.nan], [0.0]]))
+
+
+def test_all_errors_are_jaxne_errors():
+    for cls in (ValidationError, InfeasibleError, jaxne.errors.GraphError,
+                jaxne.errors.NotMonotoneError, jaxne.errors.SolverError):
+        assert issubclass(cls, JaxneError)
