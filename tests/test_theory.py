@@ -4,6 +4,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import jaxne
 from jaxne import Graph
@@ -132,3 +134,27 @@ def test_graph_assumption_errors_name_the_graph():
         gain_bounds(game, cg[:1], gg)
     with pytest.raises(GraphError, match=r"coalition_graphs\[0\].*3 nodes"):
         gain_bounds(game, [Graph.from_edges(3, [(0, 1), (1, 2)], directed=False), cg[1]], gg)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(2, 5), st.integers(2, 5), st.data())
+def test_graph_validation_matches_connectivity(m1, m2, data):
+    """validate_graphs raises GraphError exactly when a graph breaks Assumption 4."""
+    from jaxne.assumptions import validate_graphs
+
+    def undirected(m):
+        pairs = [(p, q) for p in range(m) for q in range(p + 1, m)]
+        return Graph.from_edges(m, data.draw(st.lists(st.sampled_from(pairs), unique=True)), directed=False)
+
+    n = m1 + m2
+    arrows = [(p, q) for p in range(n) for q in range(n) if p != q]
+    gg = Graph.from_edges(n, data.draw(st.lists(st.sampled_from(arrows), unique=True)), directed=True)
+    cg = [undirected(m1), undirected(m2)]
+    h = jnp.arange(1.0, n + 1)
+    game = jaxne.CoalitionGame([list(range(m1)), list(range(m1, n))], lambda x: h * x[:, 0] ** 2, action_dim=1)
+    good = all(g.is_connected() for g in cg) and gg.is_strongly_connected()
+    if good:
+        validate_graphs(game, cg, gg)
+    else:
+        with pytest.raises(GraphError, match="coalition_graphs|global_graph"):
+            validate_graphs(game, cg, gg)
