@@ -1,0 +1,189 @@
+"""The assembled closed loop: plants + (EL_controller) + (AuxSys) + (LagMulti) + (TrackGrad) + (EstAct).
+
+:class:`ClosedLoop` is one pure vector field ``f(t, state, gains)`` over a :class:`LoopState`,
+vmapped over agents, with all consensus terms as segment sums over edge lists. It is what
+:func:`jaxne.simulate` hands to diffrax.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..assumptions import validate_graphs
+from ..errors import fail
+from ..game import CoalitionGame
+from ..graphs import Graph
+from ..plants.base import ELPlant
+from .action_estimation import estimate_actions
+from .auxiliary import ne_seeking_auxiliary
+from .controller import adaptive_el_controller
+from .gradient_tracking import track_coalition_gradient
+from .multipliers import coupling_multiplier_consensus, local_multiplier_flow
+from .state import Gains, LoopState
+
+__all__ = ["ClosedLoop", "stack_plants"]
+
+
+def stack_plants(plants, n: int) -> ELPlant:
+    """One plant for all agents (broadcast), or ``n`` plants of one class stacked on axis 0."""
+    if isinstance(plants, ELPlant):
+        return jax.tree.map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), plants)
+    plants = list(plants)
+    if len(plants) != n:
+        fail("plants", f"expected one plant or {n} (one per agent), got {len(plants)}",
+             "pass a single ELPlant or a list with one per agent")
+    kinds = {type(p) for p in plants}
+    if len(kinds) != 1 or not isinstance(plants[0], ELPlant):
+        fail("plants", f"all plants must be ELPlants of one class, got {sorted(k.__name__ for k in kinds)}",
+             "simulate one plant class per run")
+    return jax.tree.map(lambda *a: jnp.stack(a), *plants)
+
+
+def _sign(kind: str, epsilon: float):
+    if kind == "exact":
+        return jnp.sign
+    if kind == "tanh":
+        return lambda e: jnp.tanh(e / epsilon)
+    fail("sign", f"unknown sign {kind!r}", "use 'exact' (the paper) or 'tanh'")
+
+
+class ClosedLoop(eqx.Module):
+    """The closed-loop vector field of the paper's algorithm on ``game`` with ``plants``.
+
+    **Arguments:** ``game``; ``plants`` (one :class:`jaxne.plants.ELPlant` or one per agent);
+    ``coalition_graphs`` (one undirected connected graph per coalition, local indices);
+    ``global_graph`` (strongly connected digraph over all agents); ``disturbance`` (a callable
+    ``d(t) -> (n, r)``, physical frame); ``sign`` (``"exact"`` or ``"tanh"``), ``epsilon`` (the
+    tanh boundary layer); ``adaptation_gain`` (multiplies (EL_controller b), paper: 1);
+    ``cost_scale`` (every cost multiplied by ``c > 0``: the NE is unchanged, the loop slower).
+    """
+
+    game: CoalitionGame
+    plant: ELPlant
+    coalition_graph: Graph
+    global_graph: Graph
+    disturbance: object
+    B: jax.Array
+    b: jax.Array
+    G: jax.Array
+    g: jax.Array
+    member_index: jax.Array
+    member_mask: jax.Array
+    own_slot: jax.Array
+    sign: str = eqx.field(static=True)
+    epsilon: float = eqx.field(static=True)
+    adaptation_gain: float = eqx.field(static=True)
+    cost_scale: float = eqx.field(static=True)
+
+    def __init__(self, game: CoalitionGame, plants, coalition_graphs: Sequence[Graph],
+                 global_graph: Graph, disturbance, *, sign: str = "exact", epsilon: float = 0.05,
+                 adaptation_gain: float = 1.0, cost_scale: float = 1.0):
+        validate_graphs(game, coalition_graphs, global_graph)
+        n, r = game.n, game.r
+        self.plant = stack_plants(plants, n)
+        dof = self.plant.dof
+        if dof != r:
+            fail("plants", f"the plants have {dof} degrees of freedom but the game's actions have "
+                 f"r = {r}", "use plants whose configuration is the agent's action")
+        for name, val in (("epsilon", epsilon), ("adaptation_gain", adaptation_gain),
+                          ("cost_scale", cost_scale)):
+            if not (np.isfinite(val) and val > 0):
+                fail(name, f"must be finite and positive, got {val!r}", f"pass {name} > 0")
+        _sign(sign, epsilon)
+        self.game = game
+        self.coalition_graph = Graph.disjoint_union(list(coalition_graphs))
+        self.global_graph = global_graph
+        self.disturbance = disturbance
+        zeros = lambda *s: jnp.zeros(s)
+        self.B = game.local_A if game.local_A is not None else zeros(n, 0, r)
+        self.b = game.local_b if game.local_b is not None else zeros(n, 0)
+        self.G = game.coupling_A if game.coupling_A is not None else zeros(n, 0, r)
+        self.g = game.coupling_b if game.coupling_b is not None else zeros(n, 0)
+        m_max = max(game.coalition_sizes)
+        idx = np.zeros((n, m_max), dtype=np.int32)
+        mask = np.zeros((n, m_max), dtype=bool)
+        own = np.zeros(n, dtype=np.int32)
+        for members in game.coalitions:
+            for j, a in enumerate(members):
+                idx[a, : len(members)] = members
+                idx[a, len(members):] = a
+                mask[a, : len(members)] = True
+                own[a] = j
+        self.member_index, self.member_mask = jnp.asarray(idx), jnp.asarray(mask)
+        self.own_slot = jnp.asarray(own)
+        self.sign, self.epsilon = sign, float(epsilon)
+        self.adaptation_gain, self.cost_scale = float(adaptation_gain), float(cost_scale)
+
+    @property
+    def m_max(self) -> int:
+        """Size of the largest coalition (the tracker's padded member axis)."""
+        return int(self.member_index.shape[1])
+
+    def initial_state(self, x0, xdot0=None, *, eta0="zero", estimates0="zero") -> LoopState:
+        """The paper's initial conditions (all algorithm states zero) at plant state ``x0``.
+
+        ``eta0``: ``"zero"`` (the paper) or ``"x0"`` (start the auxiliary agent at the plant,
+        which removes the initial reference jump). ``estimates0``: ``"zero"`` (the paper) or
+        ``"eta0"`` (every agent starts knowing the others' initial ``eta``).
+        """
+        n, r = self.game.n, self.game.r
+        x0 = self.game.check_point(x0, "x0")
+        xdot0 = jnp.zeros((n, r)) if xdot0 is None else self.game.check_point(xdot0, "xdot0")
+        if eta0 not in ("zero", "x0"):
+            fail("eta0", f"unknown choice {eta0!r}", "use 'zero' (the paper) or 'x0'")
+        if estimates0 not in ("zero", "eta0"):
+            fail("estimates0", f"unknown choice {estimates0!r}", "use 'zero' (the paper) or 'eta0'")
+        eta = x0 if eta0 == "x0" else jnp.zeros((n, r))
+        s = jnp.broadcast_to(eta, (n, n, r)) if estimates0 == "eta0" else jnp.zeros((n, n, r))
+        v = self.plant.num_params // n  # the plant is stacked over agents
+        q, p, m = self.B.shape[1], self.G.shape[1], self.m_max
+        z = jnp.zeros
+        return LoopState(x=x0, xdot=xdot0, mu_hat=z((n, v)), d_hat=z(n), eta=eta,
+                         theta=z((n, r)), omega=z((n, q)), lam=z((n, p)), rho=z((n, p)),
+                         xi=z((n, m, r)), zeta=z((n, m, r)), s=jnp.asarray(s))
+
+    def tracker_inputs(self, estimates):
+        """``dJ_ij(chi_ij)/dx_ik`` on the padded member axis, times ``cost_scale``."""
+        full = self.game.partial_gradients(estimates)  # (n, n, r)
+        picked = jnp.take_along_axis(full, self.member_index[:, :, None], axis=1)
+        return self.cost_scale * jnp.where(self.member_mask[:, :, None], picked, 0.0)
+
+    def _parts(self, t, y: LoopState, gains: Gains):
+        S = y.estimates()
+        grad_in = self.tracker_inputs(S)
+        xi_own = jnp.take_along_axis(y.xi, self.own_slot[:, None, None], axis=1)[:, 0]
+        deta, dtheta = jax.vmap(ne_seeking_auxiliary, in_axes=(0,) * 8 + (None,))(
+            y.eta, y.theta, xi_own, y.lam, y.omega, self.B, self.b, self.G, gains.alpha)
+        domega = local_multiplier_flow(y.eta, y.theta, y.omega, self.B, self.b)
+        dlam, drho = coupling_multiplier_consensus(y.eta, y.lam, y.rho, self.G, self.g,
+                                                   self.coalition_graph)
+        dxi, dzeta = track_coalition_gradient(y.xi, y.zeta, grad_in, self.coalition_graph,
+                                              gains.beta)
+        ds = estimate_actions(S, self.global_graph, gains.kappa)
+        sign = _sign(self.sign, self.epsilon)
+
+        def agent(plant, x, xd, eta, theta, dth, mu_hat, d_hat, d):
+            u, dmu, dd, e = adaptive_el_controller(plant, x, xd, eta, theta, dth, mu_hat, d_hat,
+                                                   gains.gamma, sign, self.adaptation_gain)
+            return plant.acceleration(x, xd, u, d), u, dmu, dd, e
+
+        d = self.disturbance(t)
+        xdd, u, dmu, dd, e = jax.vmap(agent)(self.plant, y.x, y.xdot, y.eta, y.theta, dtheta,
+                                             y.mu_hat, y.d_hat, d)
+        dy = LoopState(x=y.xdot, xdot=xdd, mu_hat=dmu, d_hat=dd, eta=deta, theta=dtheta,
+                       omega=domega, lam=dlam, rho=drho, xi=dxi, zeta=dzeta, s=ds)
+        return dy, u, e
+
+    def __call__(self, t, y: LoopState, gains: Gains) -> LoopState:
+        """The vector field ``dy/dt`` (diffrax signature ``f(t, y, args)``)."""
+        return self._parts(t, y, gains)[0]
+
+    def controls(self, t, y: LoopState, gains: Gains):
+        """``(u, e)``: EL-coordinate control inputs and tracking errors at ``(t, y)``, ``(n, r)`` each."""
+        _, u, e = self._parts(t, y, gains)
+        return u, e

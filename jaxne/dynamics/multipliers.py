@@ -1,0 +1,34 @@
+"""(LagMulti): local multipliers by primal-dual flow, coupling multipliers with consensus."""
+
+from __future__ import annotations
+
+import jax
+from jaxtyping import Array, Float
+
+__all__ = ["local_multiplier_flow", "coupling_multiplier_consensus"]
+
+
+def local_multiplier_flow(eta: Float[Array, "n r"], theta: Float[Array, "n r"],
+                          omega: Float[Array, "n q"], B: Float[Array, "n q r"],
+                          b: Float[Array, "n q"]) -> Float[Array, "n q"]:
+    """(LagMulti) first line: ``omega' = B vartheta - omega + P_+(omega + B eta - b)``."""
+    Beta = jax.numpy.einsum("aqr,ar->aq", B, eta)
+    Btheta = jax.numpy.einsum("aqr,ar->aq", B, theta)
+    return Btheta - omega + jax.nn.relu(omega + Beta - b)
+
+
+def coupling_multiplier_consensus(eta: Float[Array, "n r"], lam: Float[Array, "n p"],
+                                  rho: Float[Array, "n p"], G: Float[Array, "n p r"],
+                                  g: Float[Array, "n p"], coalition_graph):
+    """(LagMulti) second and third lines, over each coalition's graph ``G_i``:
+
+    ``lambda' = -lambda + P_+(lambda) + G eta - g - L rho - L P_+(lambda)``,
+    ``rho' = L P_+(lambda)``, with ``L`` the coalition Laplacian applied by segment sums
+    (``coalition_graph`` is the disjoint union of the ``G_i``). ``sum_j rho_ij`` is invariant.
+
+    **Returns:** ``(lambda', rho')``.
+    """
+    pl = jax.nn.relu(lam)
+    L_pl = coalition_graph.laplacian_apply(pl)
+    Geta = jax.numpy.einsum("apr,ar->ap", G, eta)
+    return -lam + pl + Geta - g - coalition_graph.laplacian_apply(rho) - L_pl, L_pl

@@ -1,0 +1,77 @@
+"""The closed loop's state and gains as pytrees with named fields."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+__all__ = ["Gains", "LoopState"]
+
+
+class Gains(eqx.Module):
+    """The algorithm's four gains, a differentiable pytree (paper: gamma=3, alpha=3, beta=13, kappa=19).
+
+    - ``alpha``: auxiliary damping (AuxSys);
+    - ``beta``: gradient tracking (TrackGrad);
+    - ``gamma``: the EL controller's feedback gain (EL_controller), Theorem 1 needs > 1/4;
+    - ``kappa``: action estimation (EstAct).
+    """
+
+    alpha: Float[Array, ""]
+    beta: Float[Array, ""]
+    gamma: Float[Array, ""]
+    kappa: Float[Array, ""]
+
+    def __init__(self, alpha=3.0, beta=13.0, gamma=3.0, kappa=19.0, *, check: bool = True):
+        vals = dict(alpha=alpha, beta=beta, gamma=gamma, kappa=kappa)
+        if check:
+            from ..errors import fail
+            for k, v in vals.items():
+                try:
+                    fv = float(v)
+                except (TypeError, ValueError):
+                    continue  # traced values (inside jit or grad) are not checked
+                if not (fv > 0 and fv < float("inf")):
+                    fail(f"gains.{k}", f"must be a finite positive number, got {v!r}",
+                         f"pass {k} > 0 (the paper uses alpha=3, beta=13, gamma=3, kappa=19)")
+        self.alpha, self.beta = jnp.asarray(alpha, float), jnp.asarray(beta, float)
+        self.gamma, self.kappa = jnp.asarray(gamma, float), jnp.asarray(kappa, float)
+
+    def to_dict(self) -> dict:
+        """``{"alpha": ..., "beta": ..., "gamma": ..., "kappa": ...}`` as floats."""
+        return {k: float(getattr(self, k)) for k in ("alpha", "beta", "gamma", "kappa")}
+
+
+class LoopState(eqx.Module):
+    """Every agent's state, agent axis first (the paper's symbols in brackets).
+
+    - ``x``, ``xdot``: plant configuration and velocity ``(n, r)``;
+    - ``mu_hat``: parameter estimate ``(n, v)``; ``d_hat``: disturbance-bound estimate ``(n,)``;
+    - ``eta``, ``theta``: the auxiliary NE-seeking system [eta, vartheta] ``(n, r)``;
+    - ``omega``: local multipliers ``(n, q)``; ``lam``, ``rho``: coupling multiplier and its
+      integral [lambda, rho] ``(n, p)``;
+    - ``xi``, ``zeta``: gradient tracker ``(n, m_max, r)``; ``xi[a, j]`` is agent ``a``'s
+      estimate of its coalition's gradient with respect to the coalition's ``j``-th member;
+    - ``s``: action estimates ``(n, n, r)``; ``s[p, l]`` is agent ``p``'s estimate of
+      ``eta_l``; the diagonal is unused (``s_{p,p} = eta_p``, see :meth:`estimates`).
+    """
+
+    x: Float[Array, "n r"]
+    xdot: Float[Array, "n r"]
+    mu_hat: Float[Array, "n v"]
+    d_hat: Float[Array, " n"]
+    eta: Float[Array, "n r"]
+    theta: Float[Array, "n r"]
+    omega: Float[Array, "n q"]
+    lam: Float[Array, "n p"]
+    rho: Float[Array, "n p"]
+    xi: Float[Array, "n m r"]
+    zeta: Float[Array, "n m r"]
+    s: Float[Array, "n n r"]
+
+    def estimates(self) -> Float[Array, "... n n r"]:
+        """``s`` with its diagonal set to ``eta`` (``chi_p`` of (TrackGrad) is row ``p``)."""
+        n = self.eta.shape[-2]
+        eye = jnp.eye(n, dtype=bool)[..., None]
+        return jnp.where(eye, self.eta[..., None, :, :], self.s)

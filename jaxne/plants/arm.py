@@ -1,0 +1,47 @@
+"""A planar two-link arm with gravity: the EL interface on a plant with a configuration term.
+
+``E(q) = [[p1 + 2 p3 cos q2, p2 + p3 cos q2], [p2 + p3 cos q2, p2]]``,
+``C(q, qd) = p3 sin q2 [[-qd2, -(qd1 + qd2)], [qd1, 0]]``,
+``D(q) = [p4 cos q1 + p5 cos(q1 + q2), p5 cos(q1 + q2)]`` (gravity), with
+``p1 = m1 lc1^2 + m2 (l1^2 + lc2^2) + I1 + I2``, ``p2 = m2 lc2^2 + I2``, ``p3 = m2 l1 lc2``,
+``p4 = (m1 lc1 + m2 l1) g``, ``p5 = m2 lc2 g``; all five are the unknown ``mu``.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from .base import ELPlant
+
+__all__ = ["TwoLinkArm", "arm_parameters"]
+
+
+def arm_parameters(m1=1.0, m2=0.8, l1=0.5, lc1=0.25, lc2=0.2, I1=0.02, I2=0.015, g=9.81) -> dict:
+    """The five lumped parameters ``p1..p5`` from link masses, lengths and inertias."""
+    return dict(p1=m1 * lc1**2 + m2 * (l1**2 + lc2**2) + I1 + I2, p2=m2 * lc2**2 + I2,
+                p3=m2 * l1 * lc2, p4=(m1 * lc1 + m2 * l1) * g, p5=m2 * lc2 * g)
+
+
+class TwoLinkArm(ELPlant):
+    """Planar two-link arm, ``x = (q1, q2)`` joint angles; gravity acts along ``-y``."""
+
+    def __init__(self, mu: dict | None = None):
+        mu = arm_parameters() if mu is None else mu
+        self.mu = {k: jnp.asarray(float(mu[k])) for k in ("p1", "p2", "p3", "p4", "p5")}
+
+    @property
+    def dof(self) -> int:
+        return 2
+
+    def inertia(self, x, mu):
+        c2 = jnp.cos(x[1])
+        off = mu["p2"] + mu["p3"] * c2
+        return jnp.array([[mu["p1"] + 2 * mu["p3"] * c2, off], [off, mu["p2"]]])
+
+    def coriolis(self, x, xd, mu):
+        h = mu["p3"] * jnp.sin(x[1])
+        return h * jnp.array([[-xd[1], -(xd[0] + xd[1])], [xd[0], 0.0 * xd[0]]])
+
+    def d_term(self, x, xd, y, mu):
+        c12 = jnp.cos(x[0] + x[1])
+        return jnp.array([mu["p4"] * jnp.cos(x[0]) + mu["p5"] * c12, mu["p5"] * c12])

@@ -1,0 +1,87 @@
+"""The Euler-Lagrange plant interface (EL_Sys) and its autodiff regressor (Lemma 2(3)).
+
+A plant is ``E(x) xdd + C(x, xd) xd + D = S(x) (u_phys + d)`` where ``D`` is the plant's
+``d_term(x, xd, y)`` evaluated at ``y = xd`` (gravity ``D(x)`` for an arm, which ignores
+``y``; damping ``D(x) y`` for the USV, NOTES.md) and ``S(x)`` maps physical inputs and
+disturbances into EL coordinates (the USV's rotation ``Psi``; the identity for an arm).
+
+Lemma 2(3): ``E yhat + C ytilde + d_term(x, xd, ytilde)`` is affine in the unknown parameters
+``mu``. The regressor ``Upsilon`` is its Jacobian in ``mu``, taken by ``jax.jacfwd`` (never
+written by hand), and ``known`` is its value at ``mu = 0`` (the part from known constants such
+as the USV's mass), so that ``expression = Upsilon mu + known`` exactly.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
+from jaxtyping import Array, Float
+
+__all__ = ["ELPlant"]
+
+
+class ELPlant(eqx.Module):
+    """Abstract EL plant with true parameters ``mu`` (a pytree of scalars).
+
+    Subclasses implement :meth:`inertia`, :meth:`coriolis`, :meth:`d_term` and may override
+    :meth:`input_map`. Everything is per agent (one ``r``-vector ``x``); the closed loop vmaps.
+    """
+
+    mu: dict
+
+    @property
+    @abc.abstractmethod
+    def dof(self) -> int:
+        """``r``, the number of generalised coordinates."""
+
+    @abc.abstractmethod
+    def inertia(self, x: Float[Array, " r"], mu: dict) -> Float[Array, "r r"]:
+        """``E(x)``, symmetric positive definite."""
+
+    @abc.abstractmethod
+    def coriolis(self, x: Float[Array, " r"], xd: Float[Array, " r"], mu: dict) -> Float[Array, "r r"]:
+        """``C(x, xd)`` with ``dE/dt - 2C`` skew-symmetric."""
+
+    @abc.abstractmethod
+    def d_term(self, x: Float[Array, " r"], xd: Float[Array, " r"], y: Float[Array, " r"],
+               mu: dict) -> Float[Array, " r"]:
+        """The ``D`` term of (EL_Sys) as it enters the regressor with ``ytilde = y``."""
+
+    def input_map(self, x: Float[Array, " r"]) -> Float[Array, "r r"]:
+        """``S(x)``: physical input and disturbance to EL coordinates (identity by default)."""
+        return jnp.eye(self.dof)
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def num_params(self) -> int:
+        """``v``, the length of the flattened parameter vector."""
+        return int(ravel_pytree(self.mu)[0].shape[0])
+
+    def mu_vector(self) -> Float[Array, " v"]:
+        """The true parameters as a flat vector (order of ``ravel_pytree``)."""
+        return ravel_pytree(self.mu)[0]
+
+    def expression(self, x, xd, yhat, ytilde, mu_vec):
+        """``E(x) yhat + C(x, xd) ytilde + d_term(x, xd, ytilde)`` at flat parameters ``mu_vec``."""
+        mu = ravel_pytree(self.mu)[1](mu_vec)
+        return self.inertia(x, mu) @ yhat + self.coriolis(x, xd, mu) @ ytilde + self.d_term(
+            x, xd, ytilde, mu)
+
+    def regressor(self, x: Float[Array, " r"], xd: Float[Array, " r"], yhat: Float[Array, " r"],
+                  ytilde: Float[Array, " r"]) -> tuple[Float[Array, "r v"], Float[Array, " r"]]:
+        """``(Upsilon, known)`` with ``E yhat + C ytilde + D = Upsilon mu + known`` (Lemma 2(3))."""
+        zero = jnp.zeros_like(self.mu_vector())
+        f = lambda m: self.expression(x, xd, yhat, ytilde, m)
+        known, Ups = jax.linearize(f, zero)
+        return jax.vmap(Ups, out_axes=1)(jnp.eye(zero.shape[0], dtype=zero.dtype)), known
+
+    def acceleration(self, x: Float[Array, " r"], xd: Float[Array, " r"], u: Float[Array, " r"],
+                     d: Float[Array, " r"]) -> Float[Array, " r"]:
+        """``xdd`` from (EL_Sys) with EL-coordinate input ``u`` and physical disturbance ``d``."""
+        mu = self.mu
+        rhs = u + self.input_map(x) @ d - self.coriolis(x, xd, mu) @ xd - self.d_term(x, xd, xd, mu)
+        return jnp.linalg.solve(self.inertia(x, mu), rhs)

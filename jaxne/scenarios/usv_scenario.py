@@ -1,0 +1,138 @@
+"""Reading the USV-confrontation tables of a scenario file into game, plants, graphs, x0."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..disturbances import NoDisturbance, Sinusoids, SquareWaves, paper_disturbance
+from ..errors import fail
+from ..graphs import Graph
+from ..plants import USV3DOF
+from ..plants.usv import TABLE_I, TABLE_I_PRINTED, USV_PARAM_NAMES
+from .usv_game import SwarmSpec, usv_confrontation_game
+
+__all__ = ["build_usv"]
+
+
+def _swarm(t, box_line: float):
+    positions = t.get("initial_positions", ("array", (None, 2)))
+    m = len(positions)
+    n_iv = t.get("n_intruders", int)
+    if not 1 <= n_iv < m:
+        fail(f"{t.path}.n_intruders", f"must be between 1 and {m - 1} (the swarm has {m} USVs), got {n_iv}",
+             "list intruders first, then at least one defender")
+    n_df = m - n_iv
+    iv_w = t.get("intruder_weights", ("array", (None,)))
+    df_w = t.get("defender_weights", ("array", (None,)))
+    iv_w = np.broadcast_to(iv_w, (n_iv, 4)) if iv_w.shape == (4,) else iv_w
+    df_w = np.broadcast_to(df_w, (n_df, 5)) if df_w.shape == (5,) else df_w
+    if iv_w.shape != (n_iv, 4):
+        fail(f"{t.path}.intruder_weights", f"expected 4 weights (or {n_iv} rows of 4), got {iv_w.shape}",
+             "give l_hat_j1..l_hat_j4")
+    if df_w.shape != (n_df, 5):
+        fail(f"{t.path}.defender_weights", f"expected 5 weights (or {n_df} rows of 5), got {df_w.shape}",
+             "give l_hat_j1..l_hat_j5")
+    assign = t.get("assignments", ("array", (n_df,)))
+    spec = SwarmSpec(
+        n_intruders=n_iv, intruder_weights=np.array(iv_w), defender_weights=np.array(df_w),
+        delta=t.get("delta", ("array", (m, 2))),
+        attack_angles=np.deg2rad(t.get("attack_angles_deg", ("array", (n_iv,)))),
+        assignments=assign.astype(int) - 1, g_tilde=t.get("g_tilde", ("array", (m,))),
+        command_centre=t.get("command_centre", ("array", (2,))), supply_line=box_line)
+    x0 = np.zeros((m, 3))
+    x0[:, :2] = positions
+    x0[:, 2] = np.deg2rad(t.get("initial_heading_deg", float))
+    return spec, x0, assign
+
+
+def _edges(t, key, labels, directed):
+    raw = t.data.get(key)
+    t.used.add(key)
+    name = f"{t.path}.{key}"
+    if not isinstance(raw, list) or not all(isinstance(e, list) and len(e) == 2 for e in raw):
+        fail(name, f"expected a list of pairs, got {raw!r}", 'write edges as [["R1", "R2"], ...] or [[1, 2], ...]')
+    out = []
+    for e in raw:
+        pair = []
+        for v in e:
+            if v not in labels:
+                fail(name, f"unknown node {v!r}", f"use one of {list(labels)}")
+            pair.append(labels[v])
+        out.append(tuple(pair))
+    return out
+
+
+def build_usv(top) -> dict:
+    """Build the USV confrontation's game, plants, graphs, initial state and disturbance."""
+    bf = top.table("battlefield")
+    box = tuple(bf.get(k, float) for k in ("x_min", "x_max", "y_min", "y_max"))
+    if not (box[0] < box[1] and box[2] < box[3]):
+        fail("battlefield", f"x_min < x_max and y_min < y_max required, got {box}", "fix the box")
+    line_r, line_b = bf.get("x_line_red", float), bf.get("x_line_blue", float)
+    bf.done()
+    costs = top.table("costs", required=False)
+    target = costs.get("defender_target", str, "midpoint")
+    if target not in ("midpoint", "printed"):
+        fail("costs.defender_target", f"unknown choice {target!r}", "use 'midpoint' or 'printed'")
+    costs.done()
+    red_t, blue_t = top.table("red"), top.table("blue")
+    red, x_red, as_red = _swarm(red_t, line_r)
+    blue, x_blue, as_blue = _swarm(blue_t, line_b)
+    for spec, assign, t, other in ((red, as_red, red_t, blue), (blue, as_blue, blue_t, red)):
+        if np.any(assign < 1) or np.any(assign > other.n_intruders) or np.any(assign % 1):
+            fail(f"{t.path}.assignments", f"must be enemy intruder numbers 1..{other.n_intruders}, got "
+                 f"{assign.tolist()}", "assign each defender to an enemy intruder")
+    red_t.done()
+    blue_t.done()
+    game = usv_confrontation_game(red, blue, box, defender_target=target)
+
+    pl = top.table("plant")
+    model = pl.get("model", str)
+    if model != "USV3DOF":
+        fail("plant.model", f"unknown model {model!r}", "use 'USV3DOF'")
+    table = pl.get("table", str, "corrected")
+    if table not in ("corrected", "printed"):
+        fail("plant.table", f"unknown choice {table!r}", "use 'corrected' (erratum 8) or 'printed'")
+    mu = dict(TABLE_I if table == "corrected" else TABLE_I_PRINTED)
+    mu_t = pl.table("mu", required=False)
+    for k in USV_PARAM_NAMES:
+        mu[k] = mu_t.get(k, float, mu[k])
+    mu_t.done()
+    plant = USV3DOF(mu, mass=pl.get("mass", float, 23.8), x_g=pl.get("x_g", float, 0.046),
+                    I_z=pl.get("I_z", float, 1.76))
+    pl.done()
+
+    gr = top.table("graphs")
+    conv = gr.get("arrow_convention", str, "receiver-listens")
+    if conv not in ("receiver-listens", "sender-listens"):
+        fail("graphs.arrow_convention", f"unknown choice {conv!r}",
+             "use 'receiver-listens' (p -> q: q listens to p) or 'sender-listens'")
+    m1, m2 = red.size, blue.size
+    local = lambda m: {k: k - 1 for k in range(1, m + 1)}
+    cg = [Graph.from_edges(m1, _edges(gr, "red", local(m1), False), directed=False, name="graphs.red"),
+          Graph.from_edges(m2, _edges(gr, "blue", local(m2), False), directed=False, name="graphs.blue")]
+    labels = {f"R{k + 1}": k for k in range(m1)} | {f"B{k + 1}": m1 + k for k in range(m2)}
+    arrows = _edges(gr, "global", labels, True)
+    if conv == "sender-listens":
+        arrows = [(q, p) for p, q in arrows]
+    gg = Graph.from_edges(m1 + m2, arrows, directed=True, name="graphs.global")
+    gr.done()
+
+    n = m1 + m2
+    dt = top.table("disturbance")
+    kind = dt.get("kind", str)
+    if kind == "paper":
+        dist = paper_disturbance(n)
+    elif kind == "none":
+        dist = NoDisturbance(n, 3)
+    elif kind in ("sinusoid", "square"):
+        amp = dt.get("amplitude", ("array", (3,)))
+        freq = dt.get("frequency", ("array", (3,)))
+        A, W = np.broadcast_to(amp, (n, 3)), np.broadcast_to(freq, (n, 3))
+        dist = (Sinusoids(A[..., None], W[..., None], np.zeros((n, 3, 1))) if kind == "sinusoid"
+                else SquareWaves(A, W, np.zeros((n, 3))))
+    else:
+        fail("disturbance.kind", f"unknown kind {kind!r}", "use 'paper', 'none', 'sinusoid' or 'square'")
+    dt.done()
+    return dict(game=game, plants=plant, coalition_graphs=cg, global_graph=gg,
+                x0=np.concatenate([x_red, x_blue]), disturbance=dist)

@@ -1,0 +1,76 @@
+"""EL plants: regressor identity, skew symmetry, positive inertia, USV body-frame equivalence."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from jaxne.plants import TABLE_I, TABLE_I_PRINTED, USV3DOF, TwoLinkArm
+from jaxne.plants.usv import rotation
+
+PLANTS = [USV3DOF(), USV3DOF(TABLE_I_PRINTED), TwoLinkArm()]
+vec = st.lists(st.floats(-3, 3), min_size=3, max_size=3)
+
+
+def _draw(plant, *vs):
+    return [jnp.asarray(v[: plant.dof]) for v in vs]
+
+
+@pytest.mark.parametrize("plant", PLANTS, ids=["usv", "usv-printed", "arm"])
+@settings(max_examples=40, deadline=None)
+@given(x=vec, xd=vec, yh=vec, yt=vec)
+def test_regressor_reproduces_expression(plant, x, xd, yh, yt):
+    x, xd, yh, yt = _draw(plant, x, xd, yh, yt)
+    Ups, known = plant.regressor(x, xd, yh, yt)
+    mu = plant.mu
+    expr = plant.inertia(x, mu) @ yh + plant.coriolis(x, xd, mu) @ yt + plant.d_term(x, xd, yt, mu)
+    assert np.allclose(Ups @ plant.mu_vector() + known, expr, atol=1e-10)
+    # affine in mu: the same regressor holds at any other parameter vector
+    other = plant.mu_vector() * 1.7 + 0.3
+    assert np.allclose(Ups @ other + known, plant.expression(x, xd, yh, yt, other), atol=1e-9)
+
+
+@pytest.mark.parametrize("plant", PLANTS, ids=["usv", "usv-printed", "arm"])
+@settings(max_examples=40, deadline=None)
+@given(x=vec, xd=vec, w=vec)
+def test_Edot_minus_2C_is_skew_and_E_positive(plant, x, xd, w):
+    x, xd, w = _draw(plant, x, xd, w)
+    mu = plant.mu
+    E = plant.inertia(x, mu)
+    Edot = jax.jvp(lambda y: plant.inertia(y, mu), (x,), (xd,))[1]
+    S = Edot - 2 * plant.coriolis(x, xd, mu)
+    assert np.allclose(S, -S.T, atol=1e-10)
+    assert np.allclose(E, E.T, atol=1e-12) and np.linalg.eigvalsh(E).min() > 0
+
+
+@settings(max_examples=40, deadline=None)
+@given(x=vec, nu=vec, tau=vec, d=vec)
+def test_usv_el_form_matches_body_frame_model(x, nu, tau, d):
+    plant = USV3DOF()
+    x, nu, tau, d = map(jnp.asarray, (x, nu, tau, d))
+    P = rotation(x[2])
+    xd = P @ nu
+    xdd = plant.acceleration(x, xd, P @ tau, d)
+    nud = plant.body_acceleration(nu, tau, d)
+    # xdd = Psi nu' + Psi' nu, Psi' = phidot dPsi/dphi, phidot = nu[2]
+    Pdot = jax.jacfwd(rotation)(x[2]) * nu[2]
+    assert np.allclose(xdd, P @ nud + Pdot @ nu, atol=1e-10)
+
+
+def test_table_I_errata():
+    M = USV3DOF().mass_matrix(USV3DOF().mu)
+    assert np.isclose(M[1, 2], 1.0948) and np.isclose(M[2, 1], 1.0948)  # erratum 1
+    assert TABLE_I["N_theta"] == -1.9 and TABLE_I_PRINTED["N_theta"] == 1.9  # erratum 8
+    # physical yaw damping with erratum 8: Phi's yaw-sway block is positive definite
+    Phi = USV3DOF().damping_matrix(USV3DOF().mu)
+    assert np.linalg.eigvalsh(0.5 * (Phi + Phi.T)).min() > 0
+    Phi_p = USV3DOF(TABLE_I_PRINTED).damping_matrix(USV3DOF(TABLE_I_PRINTED).mu)
+    assert np.linalg.eigvalsh(0.5 * (Phi_p + Phi_p.T)).min() < 0
+
+
+def test_bad_usv_parameters_named():
+    from jaxne.errors import ValidationError
+    with pytest.raises(ValidationError, match="mu: USV parameters missing"):
+        USV3DOF({"X_rho": 1.0})
