@@ -14,27 +14,43 @@ if not _os.environ.get("JAXNE_NO_X64"):
     _jax.config.update("jax_enable_x64", True)
 
 from . import assumptions as assumptions  # noqa: E402
+from . import disturbances as disturbances  # noqa: E402
+from . import dynamics as dynamics  # noqa: E402
 from . import errors as errors  # noqa: E402
+from . import plants as plants  # noqa: E402
+from . import scenarios as scenarios  # noqa: E402
 from . import theory as theory  # noqa: E402
 from .certificate import Certificate as Certificate  # noqa: E402
 from .certificate import certify as certify  # noqa: E402
+from .dynamics import Gains as Gains  # noqa: E402
 from .errors import JaxneError as JaxneError  # noqa: E402
 from .game import CoalitionGame as CoalitionGame  # noqa: E402
 from .graphs import Graph as Graph  # noqa: E402
 from .oracle import NEResult as NEResult  # noqa: E402
 from .oracle import solve_ne as solve_ne  # noqa: E402
+from .simulate import SimulationOptions as SimulationOptions  # noqa: E402
+from .simulate import Trajectory as Trajectory  # noqa: E402
+from .simulate import simulate as simulate  # noqa: E402
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Certificate",
     "CoalitionGame",
+    "Gains",
     "Graph",
     "JaxneError",
     "NEResult",
+    "SimulationOptions",
+    "Trajectory",
     "assumptions",
     "certify",
+    "disturbances",
+    "dynamics",
     "errors",
+    "plants",
+    "scenarios",
+    "simulate",
     "solve_ne",
     "theory",
 ]

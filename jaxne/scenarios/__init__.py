@@ -20,7 +20,8 @@ from ..errors import ValidationError, fail
 from ..game import CoalitionGame
 from ..graphs import Graph
 from ..simulate import SimulationOptions
-from .usv_game import SwarmSpec, usv_confrontation_game
+from .usv_game import SwarmSpec as SwarmSpec
+from .usv_game import usv_confrontation_game as usv_confrontation_game
 
 __all__ = ["Scenario", "load", "scenario_dirs"]
 

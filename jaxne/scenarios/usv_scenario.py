@@ -50,7 +50,8 @@ def _edges(t, key, labels, directed):
     t.used.add(key)
     name = f"{t.path}.{key}"
     if not isinstance(raw, list) or not all(isinstance(e, list) and len(e) == 2 for e in raw):
-        fail(name, f"expected a list of pairs, got {raw!r}", 'write edges as [["R1", "R2"], ...] or [[1, 2], ...]')
+        fail(name, f"expected a list of pairs, got {raw!r}",
+             'write edges as [["R1", "R2"], ...] or [[1, 2], ...]')
     out = []
     for e in raw:
         pair = []
@@ -78,7 +79,7 @@ def build_usv(top) -> dict:
     red_t, blue_t = top.table("red"), top.table("blue")
     red, x_red, as_red = _swarm(red_t, line_r)
     blue, x_blue, as_blue = _swarm(blue_t, line_b)
-    for spec, assign, t, other in ((red, as_red, red_t, blue), (blue, as_blue, blue_t, red)):
+    for assign, t, other in ((as_red, red_t, blue), (as_blue, blue_t, red)):
         if np.any(assign < 1) or np.any(assign > other.n_intruders) or np.any(assign % 1):
             fail(f"{t.path}.assignments", f"must be enemy intruder numbers 1..{other.n_intruders}, got "
                  f"{assign.tolist()}", "assign each defender to an enemy intruder")

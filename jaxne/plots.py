@@ -1,0 +1,159 @@
+"""Figures of a rollout: battlefield, headings, multipliers (the paper's Figs. 3-4), error.
+
+Every figure has a title, axis labels with units, a legend, and one colour per swarm
+(coalition): red and blue for the USV confrontation, a colour cycle otherwise.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+
+from ._io import atomic_savefig  # noqa: E402
+
+__all__ = ["plot_all"]
+
+_COALITION_COLOURS = ["#be1e2d", "#003366", "#316745", "#d08c00", "#6a3d9a"]
+
+
+def _colour(game, a):
+    return _COALITION_COLOURS[int(game.coalition_index[a]) % len(_COALITION_COLOURS)]
+
+
+def _team(game, i):
+    names = game.names
+    if names and names[game.coalitions[i][0]].startswith(("red", "blue")):
+        return names[game.coalitions[i][0]].rstrip("0123456789")
+    return f"coalition {i + 1}"
+
+
+def _team_legend(ax, game, extra=()):
+    handles = [Line2D([], [], color=_COALITION_COLOURS[i % 5], label=_team(game, i))
+               for i in range(game.num_coalitions)]
+    ax.legend(handles=handles + list(extra), loc="best", fontsize=8)
+
+
+def _name(game, a):
+    return game.names[a] if game.names else f"agent {a}"
+
+
+def battlefield(traj, game, path, *, x_star=None, box=None, centres=None, supply=None,
+                title="Battlefield"):
+    """Trajectories in the plane, start (circle), end (square), NE (cross), box, centres, lines."""
+    pos = np.asarray(traj.positions)
+    fig, ax = plt.subplots(figsize=(7.5, 6.5))
+    if box is not None:
+        x0, x1, y0, y1 = box
+        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="-", lw=1.2,
+                                   ec="0.4"))
+    for a in range(game.n):
+        c = _colour(game, a)
+        ax.plot(pos[:, a, 0], pos[:, a, 1], color=c, lw=1.1, alpha=0.85)
+        ax.plot(*pos[0, a], "o", color=c, ms=5, mfc="white")
+        ax.plot(*pos[-1, a], "s", color=c, ms=5)
+        ax.annotate(_name(game, a), pos[-1, a], fontsize=6, xytext=(3, 3), textcoords="offset points")
+    extra = [Line2D([], [], ls="", marker="o", mfc="white", mec="k", label="start"),
+             Line2D([], [], ls="", marker="s", color="k", label="end")]
+    if x_star is not None:
+        xs = np.asarray(x_star)
+        ax.plot(xs[:, 0], xs[:, 1], "x", color="k", ms=7, mew=1.5)
+        extra.append(Line2D([], [], ls="", marker="x", color="k", label="NE (oracle)"))
+    if centres is not None:
+        for i, c in enumerate(centres):
+            ax.plot(*c, "*", ms=15, color=_COALITION_COLOURS[i], mec="k")
+        extra.append(Line2D([], [], ls="", marker="*", ms=10, color="0.5", mec="k",
+                            label="command centre"))
+    if supply is not None:
+        for i, (line, front) in enumerate(supply):
+            ax.axvline(line, color=_COALITION_COLOURS[i], ls="--", lw=1)
+            ax.axvline(front, color=_COALITION_COLOURS[i], ls=":", lw=1)
+        extra += [Line2D([], [], color="0.3", ls="--", label="supply line"),
+                  Line2D([], [], color="0.3", ls=":", label="mean-x limit (coupling)")]
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    ax.set_aspect("equal", adjustable="datalim")
+    _team_legend(ax, game, extra)
+    fig.tight_layout()
+    atomic_savefig(fig, path, dpi=110)
+    plt.close(fig)
+
+
+def _time_series(ts, values, game, path, *, ylabel, title, per_agent_cols=1, log=False, hlines=()):
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    v = np.asarray(values).reshape(len(ts), game.n, -1)
+    for a in range(game.n):
+        for k in range(v.shape[2]):
+            ax.plot(ts, v[:, a, k], color=_colour(game, a), lw=0.9, alpha=0.8)
+    for y, lab in hlines:
+        ax.axhline(y, color="0.4", ls=":", lw=1)
+        ax.annotate(lab, (ts[0], y), fontsize=7, xytext=(2, 2), textcoords="offset points")
+    if log:
+        ax.set_yscale("log")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    _team_legend(ax, game)
+    fig.tight_layout()
+    atomic_savefig(fig, path, dpi=110)
+    plt.close(fig)
+
+
+def error_plot(ts, err, path, *, title, ylabel, levels=(1e-2, 1e-3)):
+    """One curve on a log axis, with the ``levels`` (default 1e-2 and 1e-3) marked."""
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.semilogy(ts, np.maximum(np.asarray(err), 1e-16), color="k", lw=1.2)
+    for y in levels:
+        ax.axhline(y, color="0.5", ls=":", lw=1)
+        ax.annotate(f"{y:g}", (ts[-1], y), fontsize=8, ha="right", xytext=(0, 2),
+                    textcoords="offset points")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    atomic_savefig(fig, path, dpi=110)
+    plt.close(fig)
+
+
+def plot_all(traj, game, out, *, x_star=None, box=None, centres=None, supply=None,
+             name="") -> list[str]:
+    """Write every figure of a run to ``out`` and return their file names."""
+    out = pathlib.Path(out)
+    ts = np.asarray(traj.ts)
+    files = []
+    battlefield(traj, game, out / "battlefield.png", x_star=x_star, box=box, centres=centres,
+                supply=supply, title=f"{name}: USV trajectories" if name else "Trajectories")
+    files.append("battlefield.png")
+    if game.r >= 3:
+        _time_series(ts, np.rad2deg(np.asarray(traj.headings)), game, out / "headings.png",
+                     ylabel="heading phi (deg)", title=f"{name}: heading angles")
+        files.append("headings.png")
+    if game.q:
+        _time_series(ts, traj.local_multipliers, game, out / "local_multipliers.png",
+                     ylabel="omega_ij (force units)",
+                     title=f"{name}: multipliers of the local (box) constraints")
+        files.append("local_multipliers.png")
+    if game.p:
+        _time_series(ts, traj.coupling_multipliers, game, out / "coupling_multipliers.png",
+                     ylabel="P+(lambda_ij)",
+                     title=f"{name}: multipliers of the coupling (supply-line) constraints")
+        files.append("coupling_multipliers.png")
+    if x_star is not None:
+        error_plot(ts, traj.error_to(x_star), out / "error.png",
+                   title=f"{name}: distance to the oracle's NE",
+                   ylabel="||x(t) - x*|| / ||x(0) - x*||")
+    else:
+        x = np.asarray(traj.x).reshape(len(ts), -1)
+        error_plot(ts, np.linalg.norm(x, axis=1) / max(np.linalg.norm(x[0]), 1e-300),
+                   out / "error.png", ylabel="||x(t)|| / ||x(0)||", levels=(),
+                   title=f"{name}: state size (no NE to compare with: the game is not monotone)")
+    files.append("error.png")
+    return files
