@@ -105,7 +105,8 @@ def run_scenario(scenario, *, t1: float | None = None, out="results", gains=None
     choices = scenario.simulation_choices()
     if t1 is not None:
         choices["t1"] = float(t1)
-    printed = {"eta0": "zero", "estimates0": "zero", "cost_scale": 1.0, "adaptation_gain": 1.0}
+    printed = {"eta0": "zero", "estimates0": "zero", "cost_scale": 1.0, "adaptation_gain": 1.0,
+               "mu_hat0": "zero", "d_hat0": 0.0}
     changed = {k: choices[k] for k, v in printed.items() if choices[k] != v}
     if changed:
         warnings.append("numerical options differ from the printed set-up (same equations, same "

@@ -143,7 +143,8 @@ def _solve_chunk(loop, gains, y0, t0, t1, ts, opts: SimulationOptions):
 def simulate(
     game, plants, coalition_graphs, global_graph, x0, t1: float, *,
     gains: Gains | None = None, disturbance=None, saveat: float | None = None,
-    xdot0=None, eta0: str = "zero", estimates0: str = "zero", sign: str = "exact",
+    xdot0=None, eta0: str = "zero", estimates0: str = "zero", mu_hat0="zero", d_hat0=0.0,
+    sign: str = "exact",
     epsilon: float = 0.05, adaptation_gain: float = 1.0, cost_scale: float = 1.0,
     options: SimulationOptions | None = None, x_star=None, progress: bool = True,
 ) -> Trajectory:
@@ -153,7 +154,8 @@ def simulate(
     ``global_graph``; ``x0`` ``(n, r)`` initial configurations; ``t1`` horizon (s);
     ``gains`` (default the paper's); ``disturbance`` (default none); ``saveat`` seconds between
     saved states (overrides ``options.save_every``); ``xdot0``; ``eta0``/``estimates0``
-    (``"zero"`` as printed, or ``"x0"``/``"eta0"``); ``sign``, ``epsilon``,
+    (``"zero"`` as printed, or ``"x0"``/``"eta0"``); ``mu_hat0``/``d_hat0`` (initial parameter
+    and disturbance-bound estimates, see :meth:`ClosedLoop.initial_state`); ``sign``, ``epsilon``,
     ``adaptation_gain``, ``cost_scale`` (see :class:`jaxne.dynamics.ClosedLoop`); ``options``
     (:class:`SimulationOptions`); ``x_star`` (enables the divergence test on the error);
     ``progress`` (a tqdm bar over chunks).
@@ -173,7 +175,8 @@ def simulate(
         fail("options", f"dt, save_every must be > 0 and chunks >= 1, got {opts}", "fix the options")
     loop = ClosedLoop(game, plants, coalition_graphs, global_graph, disturbance, sign=sign,
                       epsilon=epsilon, adaptation_gain=adaptation_gain, cost_scale=cost_scale)
-    y = loop.initial_state(x0, xdot0, eta0=eta0, estimates0=estimates0)
+    y = loop.initial_state(x0, xdot0, eta0=eta0, estimates0=estimates0, mu_hat0=mu_hat0,
+                           d_hat0=d_hat0)
     _check_inertia(loop, y)
     n_chunks = max(1, min(opts.chunks, int(math.ceil(t1 / opts.save_every))))
     per = max(1, int(round(t1 / opts.save_every / n_chunks)))

@@ -22,9 +22,11 @@ Two facts the paper does not say are checked here (NOTES.md, erratum 9):
 - With ``h <= 0`` (a game that is not strongly monotone, as the printed USV example) none of
   the alpha, beta, kappa bounds exists.
 
-Choice of ``l``: the proof uses one ``l`` both for ``F`` and for the tracker inputs
-``Gamma`` (each ``dJ_ij/dx_ik``, undivided by ``m_i``), so ``l = max(l_F, l_Gamma)``; both
-are returned.
+Choice of ``l``: the proof uses one ``l`` both for ``F`` (ch5_vvv2) and for the tracker
+inputs ``H = Gamma`` (ch5_vvv4: each ``dJ_ij/dx_ik``, undivided by ``m_i``), so the bounds use
+``l = max(l_F, l_Gamma)``; both constants are returned, and ``with_ell_F`` repeats the bounds
+with ``l = l_F`` alone (the reading of NOTES.md erratum 9: alpha > 709, beta > 8185 on
+``usv-monotone``), which is not sufficient by the proof when ``l_Gamma > l_F``.
 """
 
 from __future__ import annotations
@@ -130,6 +132,19 @@ def gain_bounds(game: CoalitionGame, coalition_graphs: Sequence[Graph], global_g
         cps.append(float(np.linalg.eigvalsh(0.5 * (P + P.T)).max()))
     c_p = max(cps)
     n = game.n
+    out, reasons = _bounds(hbar, ell, norm_B, n, lam_L, hurwitz, c_p, lamQ)
+    out["with_ell_F"] = _bounds(hbar, ell_F, norm_B, n, lam_L, hurwitz, c_p, lamQ)[0]
+    out["reasons"] = reasons
+    out["constants"] = {
+        "hbar": hbar, "ell": ell, "ell_F": ell_F, "ell_Gamma": ell_G, "norm_B": norm_B,
+        "n": n, "lambda_L": lam_L, "estimator_hurwitz_abscissa": hurwitz,
+        "lambda_min_Q": lamQ, "c_p": c_p, "c_p_per_coalition": cps,
+        "exact": game.is_quadratic(),
+    }
+    return out
+
+
+def _bounds(hbar, ell, norm_B, n, lam_L, hurwitz, c_p, lamQ):
     reasons = {}
     out = {"gamma": 0.25}
     if hbar <= 0:
@@ -150,11 +165,4 @@ def gain_bounds(game: CoalitionGame, coalition_graphs: Sequence[Graph], global_g
                 "cites needs that), so the kappa bound has no meaning; the estimator itself "
                 f"{'converges' if hurwitz < 0 else 'may not converge'} (max Re eig of "
                 f"-Xi L Xi^T = {hurwitz:+.4g})")
-    out["reasons"] = reasons
-    out["constants"] = {
-        "hbar": hbar, "ell": ell, "ell_F": ell_F, "ell_Gamma": ell_G, "norm_B": norm_B,
-        "n": n, "lambda_L": lam_L, "estimator_hurwitz_abscissa": hurwitz,
-        "lambda_min_Q": lamQ, "c_p": c_p, "c_p_per_coalition": cps,
-        "exact": game.is_quadratic(),
-    }
-    return out
+    return out, reasons

@@ -124,12 +124,16 @@ class ClosedLoop(eqx.Module):
         """Size of the largest coalition (the tracker's padded member axis)."""
         return int(self.member_index.shape[1])
 
-    def initial_state(self, x0, xdot0=None, *, eta0="zero", estimates0="zero") -> LoopState:
+    def initial_state(self, x0, xdot0=None, *, eta0="zero", estimates0="zero", mu_hat0="zero",
+                      d_hat0: float = 0.0) -> LoopState:
         """The paper's initial conditions (all algorithm states zero) at plant state ``x0``.
 
         ``eta0``: ``"zero"`` (the paper) or ``"x0"`` (start the auxiliary agent at the plant,
         which removes the initial reference jump). ``estimates0``: ``"zero"`` (the paper) or
-        ``"eta0"`` (every agent starts knowing the others' initial ``eta``).
+        ``"eta0"`` (every agent starts knowing the others' initial ``eta``). ``mu_hat0``:
+        ``"zero"`` (the paper), ``"plant"`` (the simulated plant's own parameters, i.e. a
+        correct prior) or an ``(n, v)`` array (a nominal model). ``d_hat0``: the initial
+        disturbance-bound estimate (paper: 0).
         """
         n, r = self.game.n, self.game.r
         x0 = self.game.check_point(x0, "x0")
@@ -143,7 +147,18 @@ class ClosedLoop(eqx.Module):
         v = self.plant.num_params // n  # the plant is stacked over agents
         q, p, m = self.B.shape[1], self.G.shape[1], self.m_max
         z = jnp.zeros
-        return LoopState(x=x0, xdot=xdot0, mu_hat=z((n, v)), d_hat=z(n), eta=eta,
+        if isinstance(mu_hat0, str):
+            if mu_hat0 not in ("zero", "plant"):
+                fail("mu_hat0", f"unknown choice {mu_hat0!r}", "use 'zero', 'plant' or an (n, v) array")
+            mu0 = z((n, v)) if mu_hat0 == "zero" else jax.vmap(lambda pl: pl.mu_vector())(self.plant)
+        else:
+            mu0 = jnp.asarray(mu_hat0, dtype=float)
+            if mu0.shape != (n, v):
+                fail("mu_hat0", f"expected shape ({n}, {v}), got {mu0.shape}",
+                     "give one parameter vector per agent")
+        if not (np.isfinite(d_hat0) and d_hat0 >= 0):
+            fail("d_hat0", f"must be finite and >= 0, got {d_hat0!r}", "pass d_hat0 >= 0")
+        return LoopState(x=x0, xdot=xdot0, mu_hat=mu0, d_hat=jnp.full(n, float(d_hat0)), eta=eta,
                          theta=z((n, r)), omega=z((n, q)), lam=z((n, p)), rho=z((n, p)),
                          xi=z((n, m, r)), zeta=z((n, m, r)), s=jnp.asarray(s))
 

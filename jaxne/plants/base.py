@@ -57,6 +57,12 @@ class ELPlant(eqx.Module):
 
     # ------------------------------------------------------------------ derived
     @property
+    def param_names(self) -> tuple[str, ...]:
+        """Names of the entries of the flat parameter vector (and of ``mu_hat``'s columns):
+        the keys of ``mu`` in sorted order, as ``ravel_pytree`` lays out a dict."""
+        return tuple(sorted(self.mu))
+
+    @property
     def num_params(self) -> int:
         """``v``, the length of the flattened parameter vector."""
         return int(ravel_pytree(self.mu)[0].shape[0])

@@ -52,6 +52,8 @@ class Scenario:
     estimates0: str
     cost_scale: float
     adaptation_gain: float
+    mu_hat0: str
+    d_hat0: float
     options: SimulationOptions
     raw: dict
 
@@ -62,7 +64,8 @@ class Scenario:
                 "save_every": o.save_every, "chunks": o.chunks, "sign": self.sign,
                 "epsilon": self.epsilon if self.sign == "tanh" else None, "eta0": self.eta0,
                 "estimates0": self.estimates0, "cost_scale": self.cost_scale,
-                "adaptation_gain": self.adaptation_gain, "t1": self.t1}
+                "adaptation_gain": self.adaptation_gain, "mu_hat0": self.mu_hat0,
+                "d_hat0": self.d_hat0, "t1": self.t1}
 
     def simulate(self, *, t1: float | None = None, gains: Gains | None = None, x_star=None,
                  progress: bool = True, **overrides):
@@ -71,7 +74,8 @@ class Scenario:
 
         kw = dict(disturbance=self.disturbance, eta0=self.eta0, estimates0=self.estimates0,
                   sign=self.sign, epsilon=self.epsilon, adaptation_gain=self.adaptation_gain,
-                  cost_scale=self.cost_scale, options=self.options)
+                  cost_scale=self.cost_scale, mu_hat0=self.mu_hat0, d_hat0=self.d_hat0,
+                  options=self.options)
         kw.update(overrides)
         return simulate(self.game, self.plants, self.coalition_graphs, self.global_graph,
                         self.x0, self.t1 if t1 is None else t1, gains=gains or self.gains,
@@ -213,14 +217,17 @@ def load(name_or_path) -> Scenario:
     choice = dict(sign=sign, epsilon=sim.get("epsilon", float, 0.05),
                   eta0=sim.get("eta0", str, "zero"), estimates0=sim.get("estimates0", str, "zero"),
                   cost_scale=sim.get("cost_scale", float, 1.0),
-                  adaptation_gain=sim.get("adaptation_gain", float, 1.0))
+                  adaptation_gain=sim.get("adaptation_gain", float, 1.0),
+                  mu_hat0=sim.get("mu_hat0", str, "zero"), d_hat0=sim.get("d_hat0", float, 0.0))
     sim.done()
     for key, allowed in (("sign", ("exact", "tanh")), ("eta0", ("zero", "x0")),
-                         ("estimates0", ("zero", "eta0"))):
+                         ("estimates0", ("zero", "eta0")), ("mu_hat0", ("zero", "plant"))):
         if choice[key] not in allowed:
             fail(f"simulation.{key}", f"unknown choice {choice[key]!r}", f"use one of {allowed}")
     if solver not in ("heun", "euler", "tsit5"):
         fail("simulation.solver", f"unknown solver {solver!r}", "use 'heun', 'euler' or 'tsit5'")
+    if choice["d_hat0"] < 0:
+        fail("simulation.d_hat0", f"must be >= 0, got {choice['d_hat0']}", "set d_hat0 >= 0")
     for key in ("epsilon", "cost_scale", "adaptation_gain"):
         if not choice[key] > 0:
             fail(f"simulation.{key}", f"must be positive, got {choice[key]}", f"set {key} > 0")

@@ -118,6 +118,9 @@ def build_usv(top) -> dict:
         arrows = [(q, p) for p, q in arrows]
     gg = Graph.from_edges(m1 + m2, arrows, directed=True, name="graphs.global")
     gr.done()
+    cg[0].require_connected("graphs.red")
+    cg[1].require_connected("graphs.blue")
+    gg.require_strongly_connected("graphs.global")
 
     n = m1 + m2
     dt = top.table("disturbance")

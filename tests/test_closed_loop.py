@@ -1,0 +1,120 @@
+"""The closed loop: agreement with an independent scipy implementation, invariants, convergence."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxne
+from benchmarks.scipy_baseline import NumpyClosedLoop, NumpyUSV, quadratic_model
+from jaxne.disturbances import NoDisturbance, paper_disturbance
+from jaxne.dynamics import ClosedLoop, Gains
+from jaxne.plants import USV3DOF, TwoLinkArm
+from jaxne.plants.usv import USV_PARAM_NAMES
+from jaxne.random_games import random_quadratic_game
+
+
+def _setup(r=3, seed=0):
+    game = random_quadratic_game(seed, 4, r, 2, p=1, margin=1.0)
+    cg = [jaxne.Graph.from_edges(2, [(0, 1)], directed=False)] * 2
+    gg = jaxne.Graph.from_edges(4, [(0, 1), (1, 2), (2, 3), (3, 0), (0, 2)], directed=True)
+    ne = jaxne.solve_ne(game)
+    return game, cg, gg, ne
+
+
+def test_matches_independent_scipy_implementation():
+    """Smooth sign, short horizon: jaxne (Tsit5) and numpy + solve_ivp (RK45) agree to 1e-6."""
+    game, cg, gg, ne = _setup()
+    x0 = np.asarray(ne.x) + np.random.default_rng(0).normal(size=(4, 3)) * 0.5
+    gains = Gains(3.0, 13.0, 3.0, 19.0)
+    dist = paper_disturbance(4)
+    t1, eps, c = 2.0, 0.1, 0.7
+    ts = np.linspace(0, t1, 9)[1:]
+    opts = jaxne.SimulationOptions(solver="tsit5", dt=1e-3, rtol=1e-11, atol=1e-11, save_every=t1 / 8,
+                                   chunks=1)
+    traj = jaxne.simulate(game, USV3DOF(), cg, gg, x0, t1, gains=gains, disturbance=dist, sign="tanh",
+                          epsilon=eps, cost_scale=c, options=opts, progress=False)
+    assert traj.status == "ok"
+    H, h0 = quadratic_model(game)
+    mu = [jaxne.plants.TABLE_I[k] for k in USV_PARAM_NAMES]
+    Lc = np.kron(np.eye(2), cg[0].laplacian())
+    base = NumpyClosedLoop(H, h0, game.coalitions, Lc, gg.laplacian(), game.local_A, game.local_b,
+                           game.coupling_A, game.coupling_b, NumpyUSV(mu), (3.0, 13.0, 3.0, 19.0),
+                           lambda t: np.asarray(dist(t)), epsilon=eps, cost_scale=c)
+    z = np.zeros
+    y0 = base.pack(dict(x=x0, xd=z((4, 3)), mu=z((4, 10)), dh=z(4), eta=z((4, 3)), th=z((4, 3)),
+                        om=z((4, 6)), lam=z((4, 1)), rho=z((4, 1)), xi=z((4, 4, 3)), zeta=z((4, 4, 3)),
+                        s=z((4, 4, 3))))
+    sol = base.solve(y0, t1, ts, rtol=1e-11, atol=1e-11)
+    assert sol.success
+    xs = np.stack([base.unpack(sol.y[:, k])["x"] for k in range(len(ts))])
+    mus = np.stack([base.unpack(sol.y[:, k])["mu"] for k in range(len(ts))])
+    order = [USV_PARAM_NAMES.index(k) for k in USV3DOF().param_names]  # jaxne: sorted names
+    mus = mus[..., order]
+    assert np.allclose(traj.ts[1:], ts)
+    scale = np.abs(xs).max()
+    assert np.abs(np.asarray(traj.x[1:]) - xs).max() <= 1e-6 * scale
+    assert np.abs(np.asarray(traj.states.mu_hat[1:]) - mus).max() <= 1e-6 * max(1, np.abs(mus).max())
+    # jaxne's padded tracker equals the baseline's full one on each coalition's members
+    lam_b = np.stack([base.unpack(sol.y[:, k])["lam"] for k in range(len(ts))])
+    assert np.abs(np.asarray(traj.states.lam[1:]) - lam_b).max() <= 1e-6 * max(1, np.abs(lam_b).max())
+
+
+def test_consensus_invariants_along_trajectory():
+    game, cg, gg, ne = _setup()
+    x0 = np.asarray(ne.x) + 1.0
+    traj = jaxne.simulate(game, USV3DOF(), cg, gg, x0, 5.0, disturbance=paper_disturbance(4),
+                          options=jaxne.SimulationOptions(dt=1e-3, save_every=0.25, chunks=2),
+                          progress=False)
+    st = traj.states
+    rho = np.asarray(st.rho)  # (T, n, p): sum over each coalition's agents is invariant
+    zeta = np.asarray(st.zeta)
+    for members in game.coalitions:
+        idx = list(members)
+        assert np.abs(rho[:, idx].sum(1) - rho[0, idx].sum(0)).max() < 1e-10
+        assert np.abs(zeta[:, idx].sum(1) - zeta[0, idx].sum(0)).max() < 1e-10
+    assert np.abs(rho).max() > 1e-3 and np.abs(zeta).max() > 1e-3  # not trivially zero
+
+
+def test_vector_field_invariants_random_states():
+    """(LagMulti) and (TrackGrad) conserve coalition sums of rho and zeta for any state."""
+    game, cg, gg, _ = _setup()
+    loop = ClosedLoop(game, USV3DOF(), cg, gg, NoDisturbance(4, 3))
+    y = loop.initial_state(np.ones((4, 3)))
+    key = jax.random.PRNGKey(0)
+    leaves, tree = jax.tree.flatten(y)
+    keys = jax.random.split(key, len(leaves))
+    y = jax.tree.unflatten(tree, [jax.random.normal(k, a.shape) for k, a in zip(keys, leaves)])
+    dy = loop(0.3, y, Gains())
+    for members in game.coalitions:
+        idx = jnp.asarray(members)
+        assert np.abs(dy.rho[idx].sum(0)).max() < 1e-12
+        assert np.abs(dy.zeta[idx].sum(0)).max() < 1e-12
+    assert np.allclose(np.diagonal(np.asarray(dy.s), axis1=0, axis2=1), 0.0)
+
+
+@pytest.mark.parametrize("case", ["usv-no-disturbance", "usv-paper-disturbance", "arm"])
+def test_converges_to_certified_ne(case):
+    """Exact sgn, fixed-step Heun, the paper's gains: the full loop reaches and stays below 1e-3."""
+    r = 2 if case == "arm" else 3
+    game, cg, gg, ne = _setup(r=r)
+    assert ne.certificate.ok(1e-8, 1e-7)
+    x0 = np.asarray(ne.x) + 0.5
+    kw = dict(eta0="x0", estimates0="eta0")
+    if case == "usv-paper-disturbance":
+        kw.update(disturbance=paper_disturbance(4), d_hat0=4.0)  # d_hat(0) above the bound |d| = 3.6
+    if case == "arm":
+        kw.update(mu_hat0="plant")  # a correct prior: the light arm's gravity is not relearned here
+    plant = TwoLinkArm() if case == "arm" else USV3DOF()
+    traj = jaxne.simulate(game, plant, cg, gg, x0, 30.0, x_star=ne.x, progress=False,
+                          options=jaxne.SimulationOptions(dt=1e-3, save_every=0.25, chunks=2), **kw)
+    assert traj.status == "ok", traj.message
+    err = np.asarray(traj.error_to(ne.x))
+    late = traj.ts >= 25.0
+    assert err[late].max() < 1e-3, err[late].max()
+    final = jaxne.certify(game, np.asarray(traj.x[-1]))
+    assert final.relative_exploitability < 1e-5
+    # at the end eta ~ x and every agent's estimates agree with eta
+    assert np.abs(np.asarray(traj.eta[-1]) - np.asarray(traj.x[-1])).max() < 1e-3
+    est = np.asarray(traj.estimates[-1])
+    assert np.abs(est - np.asarray(traj.eta[-1])[None]).max() < 1e-3

@@ -1,0 +1,153 @@
+"""Scenario files, the loader's errors, the CLI, and fault reporting of simulate."""
+
+import json
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import jaxne
+from jaxne.cli import main
+from jaxne.errors import ValidationError
+from jaxne.scenarios import load
+
+EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
+
+
+def test_paper_scenario_has_every_printed_value():
+    sc = load("usv-paper")
+    raw = sc.raw
+    assert sc.gains.to_dict() == {"alpha": 3.0, "beta": 13.0, "gamma": 3.0, "kappa": 19.0}
+    assert raw["red"]["intruder_weights"] == [0.01, 5.0, 1.0, 20.0]
+    assert raw["blue"]["defender_weights"] == [2.0, 5.0, 10.0, 1.0, 3.0]
+    assert raw["red"]["attack_angles_deg"] == [120.0, 60.0]
+    assert raw["blue"]["attack_angles_deg"] == [225.0, 270.0, 315.0]
+    assert raw["plant"]["mu"]["N_theta"] == -1.9 and raw["plant"]["mass"] == 23.8
+    assert sc.x0[:6, 2].tolist() == [0.0] * 6 and np.allclose(sc.x0[6:, 2], np.pi)
+    assert sc.game.n == 12 and sc.game.coalition_sizes == (6, 6)
+    assert sc.global_graph.is_strongly_connected() and not sc.global_graph.is_weight_balanced()
+    assert all(g.is_connected() for g in sc.coalition_graphs)
+    cert = jaxne.certify(sc.game, sc.x0, exploitability=False)
+    assert np.isclose(cert.monotonicity_margin, -14.30, atol=0.01)  # NOTES.md erratum 7
+    sc.game.check_slater()
+
+
+def test_monotone_scenario_certified():
+    sc = load("usv-monotone")
+    ne = jaxne.solve_ne(sc.game)
+    assert ne.certificate.ok(1e-8, 1e-7)
+    assert np.isclose(ne.certificate.monotonicity_margin, 0.946, atol=1e-3)
+    assert np.isclose(ne.certificate.lipschitz, 18.19, atol=0.01)
+    assert (ne.coupling_multipliers > 0).all()  # both supply lines active
+
+
+def _write(tmp_path, text, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _variant(tmp_path, extra):
+    return _write(tmp_path, f'[scenario]\nextends = "{EXAMPLES / "usv-paper"}"\n' + extra)
+
+
+@pytest.mark.parametrize("extra,field", [
+    ("[gains]\nalpha = -1.0\n", "gains.alpha"),
+    ("[gains]\nalfa = 3.0\n", "gains.alfa"),
+    ("[red]\ndelta = [[0.0, 1.0]]\n", "red.delta"),
+    ("[simulation]\nt1 = 0.0\n", "simulation.t1"),
+    ("[simulation]\nsign = \"smooth\"\n", "simulation.sign"),
+    ("[graphs]\nglobal = [[\"R1\", \"R9\"]]\n", "graphs.global"),
+    ("[graphs]\nred = [[1, 2], [3, 4]]\n", "graphs.red.*not connected"),
+    ("[graphs]\nglobal = [[\"R1\", \"R2\"]]\n", "graphs.global.*not strongly connected"),
+    ("[blue]\nassignments = [1, 1, 7]\n", "blue.assignments"),
+    ("[battlefield]\nx_min = 2000.0\n", "battlefield"),
+    ("[plant]\nmodel = \"boat\"\n", "plant.model"),
+    ("[disturbance]\nkind = \"wind\"\n", "disturbance.kind"),
+    ("[simulation]\ndt = \"fast\"\n", "simulation.dt"),
+])
+def test_loader_errors_name_the_field(tmp_path, extra, field):
+    path = _variant(tmp_path, extra)
+    with pytest.raises(jaxne.JaxneError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        load(path)
+
+
+def test_loader_rejects_malformed_toml_and_unknown_names(tmp_path):
+    with pytest.raises(ValidationError, match="malformed TOML"):
+        load(_write(tmp_path, "[scenario\nname = 1"))
+    with pytest.raises(ValidationError, match="usv-monotone"):
+        load("no-such-scenario")
+
+
+def test_cli_run_writes_summary_and_figures(tmp_path):
+    rc = main(["run", "usv-monotone", "--t1", "1.0", "--out", str(tmp_path), "--quiet"])
+    assert rc == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("final_relative_error", "time_to_1e-2", "time_to_1e-3", "certificate",
+                "assumptions", "warnings", "gains", "simulation", "wall_time_s"):
+        assert key in summary
+    assert summary["certificate"]["reference_ne"]["kkt_residual"] < 1e-8
+    assert summary["simulation"]["cost_scale"] == 0.03
+    for f in ("battlefield.png", "headings.png", "local_multipliers.png",
+              "coupling_multipliers.png", "error.png"):
+        assert (tmp_path / f).stat().st_size > 1000
+    assert not list(tmp_path.glob(".*tmp"))  # atomic writes leave no temporaries
+
+
+def test_cli_paper_reports_failed_assumption(tmp_path, capsys):
+    rc = main(["run", "usv-paper", "--t1", "1.0", "--out", str(tmp_path), "--quiet"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    first = out.splitlines()[1]
+    assert "Assumption 1 FAILS" in first and "-14.3" in first
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    a1 = summary["assumptions"]["assumption_1_strong_monotonicity"]
+    assert not a1["holds"] and abs(a1["monotonicity_margin"] + 14.30) < 0.01
+    assert summary["certificate"]["reference_ne"] is None
+    assert "not monotone" in summary["certificate"]["reference_ne_unavailable"]
+    assert summary["final_relative_error"] is None and summary["time_to_1e-3"] is None
+
+
+def test_cli_errors_are_one_line_without_traceback(tmp_path):
+    bad = _variant(tmp_path, "[gains]\nkappa = 0.0\n")
+    proc = subprocess.run([sys.executable, "-m", "jaxne.cli", "run", str(bad), "--out", str(tmp_path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith("error: gains.kappa") and "Traceback" not in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "jaxne.cli", "run", "usv-paper", "--t1", "-1"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "--t1" in proc.stderr
+
+
+def test_simulate_flags_non_finite_and_divergence():
+    sc = load("usv-paper")
+    import dataclasses
+    hot = dataclasses.replace(sc, cost_scale=0.03)  # measured: non-finite at t ~ 0.32 s
+    tr = hot.simulate(t1=2.0, progress=False,
+                      options=jaxne.SimulationOptions(dt=1e-3, save_every=0.05, chunks=2))
+    assert tr.status == "non-finite" and tr.t_fault is not None and tr.t_fault < 1.0
+    assert len(tr.fault_agents) >= 1 and "non-finite" in tr.message
+    assert np.all(np.isfinite(np.asarray(tr.x)))  # nothing after the fault is returned
+    div = sc.simulate(t1=20.0, progress=False,
+                      options=jaxne.SimulationOptions(dt=1e-3, save_every=0.5, chunks=2,
+                                                      divergence_factor=1e-4))
+    assert div.status == "diverged" and "exceeded" in div.message
+
+
+def test_simulate_reports_max_steps():
+    sc = load("usv-monotone")
+    tr = sc.simulate(t1=5.0, progress=False, options=jaxne.SimulationOptions(
+        solver="tsit5", dt=1e-3, save_every=1.0, chunks=1, max_steps=50))
+    assert tr.status == "max_steps" and "max_steps" in tr.message
+
+
+def test_bad_simulate_arguments():
+    sc = load("usv-monotone")
+    with pytest.raises(ValidationError, match="t1"):
+        sc.simulate(t1=-1.0, progress=False)
+    with pytest.raises(ValidationError, match="gains.beta"):
+        jaxne.Gains(beta=0.0)
+    with pytest.raises(ValidationError, match="x0"):
+        jaxne.simulate(sc.game, sc.plants, sc.coalition_graphs, sc.global_graph, np.zeros((3, 3)), 1.0)
