@@ -1,0 +1,51 @@
+"""Fixed step against adaptive steps on the exact sgn and on its tanh boundary layer.
+
+Why `jaxne.simulate` defaults to fixed-step Heun for the exact sgn: measured here on
+`usv-monotone` (12 USVs, the paper's gains and disturbance) over a short horizon, in one run.
+
+    python -m benchmarks.sign_solvers [--t1 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import jaxne
+from jaxne.scenarios import load
+
+
+def main(t1: float = 20.0):
+    sc = load("usv-monotone")
+    ne = jaxne.solve_ne(sc.game)
+    rows = []
+    cases = [("exact", "heun", 1e-3), ("exact", "tsit5", 1e-3), ("tanh", "tsit5", 1e-3),
+             ("tanh", "heun", 1e-3)]
+    ref = None
+    for sign, solver, dt in cases:
+        opts = jaxne.SimulationOptions(solver=solver, dt=dt, rtol=1e-6, atol=1e-8, save_every=t1 / 4,
+                                       chunks=1, max_steps=400_000)
+        sc.simulate(t1=min(t1, 0.5), sign=sign, options=opts, progress=False)  # compile
+        t = time.perf_counter()
+        tr = sc.simulate(t1=t1, sign=sign, options=opts, x_star=ne.x, progress=False)
+        wall = time.perf_counter() - t
+        x = np.asarray(tr.x[-1])
+        if ref is None:
+            ref = x
+        steps = int(round(t1 / dt)) if solver == "heun" else None
+        rows.append((sign, solver, tr.status, steps, wall, float(np.abs(x - ref).max()),
+                     float(np.asarray(tr.error_to(ne.x))[-1])))
+    print(f"usv-monotone, t1 = {t1} s, tanh epsilon = {sc.epsilon}")
+    print("| sign | solver | status | fixed steps | wall (s) | max |x - x_heun,exact| (m) | rel. error to NE |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3] if r[3] else 'adaptive'} | {r[4]:.1f} | {r[5]:.3g} | {r[6]:.3g} |")
+    return rows
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--t1", type=float, default=20.0)
+    main(ap.parse_args().t1)
