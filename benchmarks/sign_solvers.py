@@ -38,10 +38,12 @@ def main(t1: float = 20.0):
         rows.append((sign, solver, tr.status, steps, wall, float(np.abs(x - ref).max()),
                      float(np.asarray(tr.error_to(ne.x))[-1])))
     print(f"usv-monotone, t1 = {t1} s, tanh epsilon = {sc.epsilon}")
-    print("| sign | solver | status | fixed steps | wall (s) | max |x - x_heun,exact| (m) | rel. error to NE |")
+    print("| sign | solver | status | fixed steps | wall (s) | max |x - x_heun,exact| (m) "
+          "| rel. error to NE |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3] if r[3] else 'adaptive'} | {r[4]:.1f} | {r[5]:.3g} | {r[6]:.3g} |")
+        steps = r[3] if r[3] else "adaptive"
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {steps} | {r[4]:.1f} | {r[5]:.3g} | {r[6]:.3g} |")
     return rows
 
 

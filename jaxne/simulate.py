@@ -178,6 +178,7 @@ def simulate(
     y = loop.initial_state(x0, xdot0, eta0=eta0, estimates0=estimates0, mu_hat0=mu_hat0,
                            d_hat0=d_hat0)
     _check_inertia(loop, y)
+    y = jax.tree.map(lambda a: jnp.asarray(np.asarray(a, dtype=np.float64)), y)  # one compilation
     n_chunks = max(1, min(opts.chunks, int(math.ceil(t1 / opts.save_every))))
     per = max(1, int(round(t1 / opts.save_every / n_chunks)))
     edges = np.linspace(0.0, t1, n_chunks + 1)
