@@ -1,4 +1,5 @@
-"""The command line: ``jaxne run SCENARIO [--t1 T] [--out DIR] [--debug]``.
+"""The command line: ``jaxne run SCENARIO [--t1 T] [--out DIR]``, ``jaxne montecarlo SCENARIO
+--samples N [--chunk C] [--t1 T] [--out DIR] [--resume]``.
 
 Errors of the project's own type print one line (``error: ...``) and exit with status 2;
 ``--debug`` shows the traceback instead.
@@ -26,6 +27,33 @@ def _run(args) -> int:
     return 0
 
 
+def _montecarlo(args) -> int:
+    import jax
+
+    from ._io import atomic_write_json  # noqa: F401  (results are written atomically)
+    from .montecarlo import montecarlo
+    from .plots import montecarlo_figures
+    from .scenarios import load
+
+    if args.coordinator:
+        jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+    sc = load(args.scenario)
+    res = montecarlo(sc, args.samples, args.seed, chunk=args.chunk, t1=args.t1, out=args.out,
+                     resume=args.resume, progress=not args.quiet)
+    if res is None:
+        print(f"process {jax.process_index()}: my chunks are written; run again with --resume "
+              "once every process has finished to aggregate")
+        return 0
+    figs = montecarlo_figures(res, args.out, name=sc.name)
+    st = res.stats
+    print(f"{sc.name}: {st['samples']} samples, {st['non_finite']} non-finite; final relative error "
+          f"median {st['final_relative_error']['q50']:.3g} (5-95 %: "
+          f"{st['final_relative_error']['q05']:.3g} - {st['final_relative_error']['q95']:.3g}); "
+          f"never below 1e-3: {st['never_below_1e-3_share']:.0%}")
+    print(f"wrote {args.out}/montecarlo.npz, montecarlo_summary.json, " + ", ".join(figs))
+    return 0
+
+
 def main(argv=None) -> int:
     """Entry point of the ``jaxne`` command."""
     ap = argparse.ArgumentParser(prog="jaxne", description="Distributed NE seeking in coalition "
@@ -39,6 +67,20 @@ def main(argv=None) -> int:
                      "subfolder per scenario when several are given)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--debug", action="store_true", help="show tracebacks")
+    mc = sub.add_parser("montecarlo", help="batched rollouts over random disturbances and plants")
+    mc.add_argument("scenario", help="scenario name or .toml path")
+    mc.add_argument("--samples", type=int, required=True, help="number of samples")
+    mc.add_argument("--chunk", type=int, default=64, help="samples per vmapped rollout (default 64)")
+    mc.add_argument("--t1", type=float, default=None, help="horizon in seconds")
+    mc.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    mc.add_argument("--out", default="results/montecarlo", help="output folder")
+    mc.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    mc.add_argument("--coordinator", default=None,
+                    help="host:port of process 0, for multi-process runs (jax.distributed)")
+    mc.add_argument("--num-processes", type=int, default=1)
+    mc.add_argument("--process-id", type=int, default=0)
+    mc.add_argument("--quiet", action="store_true", help="no progress bar")
+    mc.add_argument("--debug", action="store_true", help="show tracebacks")
     args = ap.parse_args(argv)
     from .errors import JaxneError
 
@@ -48,6 +90,8 @@ def main(argv=None) -> int:
                 raise SystemExit(_error("--t1: must be a positive number of seconds, got "
                                         f"{args.t1}. Fix: pass --t1 T with T > 0", args))
             return _run(args)
+        if args.verb == "montecarlo":
+            return _montecarlo(args)
     except JaxneError as exc:
         return _error(str(exc), args, exc)
     return 0

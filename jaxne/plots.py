@@ -157,3 +157,55 @@ def plot_all(traj, game, out, *, x_star=None, box=None, centres=None, supply=Non
                    title=f"{name}: state size (no NE to compare with: the game is not monotone)")
     files.append("error.png")
     return files
+
+
+def montecarlo_figures(result, out, *, name="") -> list[str]:
+    """Fan chart of the relative error (median, 25-75 % and 5-95 % bands) and histograms."""
+    out = pathlib.Path(out)
+    ts, err = np.asarray(result.ts), np.asarray(result.error)
+    ok = np.asarray(result.finite)
+    e = np.maximum(err[ok], 1e-16)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    if len(e):
+        q = np.quantile(e, [0.05, 0.25, 0.5, 0.75, 0.95], axis=0)
+        ax.fill_between(ts, q[0], q[4], color="#003366", alpha=0.15, label="5-95 %")
+        ax.fill_between(ts, q[1], q[3], color="#003366", alpha=0.3, label="25-75 %")
+        ax.plot(ts, q[2], color="#003366", lw=1.5, label="median")
+    ax.set_yscale("log")
+    for y in (1e-2, 1e-3):
+        ax.axhline(y, color="0.5", ls=":", lw=1)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("||x(t) - x*|| / ||x(0) - x*||")
+    ax.set_title(f"{name}: relative error over {len(err)} samples ({int((~ok).sum())} non-finite)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_savefig(fig, out / "mc_fan_chart.png", dpi=110)
+    plt.close(fig)
+
+    from .montecarlo import _time_to
+
+    t3 = _time_to(ts, err, 1e-3)
+    panels = [
+        ("final relative error (log10)", np.log10(np.maximum(err[:, -1], 1e-16))),
+        (f"time to 1e-3 (s); never: {np.mean(~np.isfinite(t3)):.0%}", t3[np.isfinite(t3)]),
+        ("peak control ||u_a|| (N or N m)", np.asarray(result.peak_u).reshape(-1)),
+        ("integrated effort int sum ||u||^2 dt (log10)", np.log10(np.maximum(result.effort[:, -1], 1e-300))),
+        ("final d_hat (max over agents)", np.asarray(result.d_hat).max(axis=1)),
+        ("final ||mu_hat - mu|| (max over agents)", np.asarray(result.mu_error).max(axis=1)),
+    ]
+    fig, axes = plt.subplots(2, 3, figsize=(11, 6))
+    for ax, (title, v) in zip(axes.ravel(), panels):
+        v = np.asarray(v, dtype=float)
+        v = v[np.isfinite(v)]
+        if len(v):
+            ax.hist(v, bins=min(30, max(5, len(v) // 4)), color="#003366", alpha=0.8)
+        else:
+            ax.text(0.5, 0.5, "no finite values", ha="center", transform=ax.transAxes)
+        ax.set_title(title, fontsize=9)
+        ax.set_ylabel("samples", fontsize=8)
+    fig.suptitle(f"{name}: Monte Carlo over {len(err)} disturbance and plant samples")
+    fig.tight_layout()
+    atomic_savefig(fig, out / "mc_histograms.png", dpi=110)
+    plt.close(fig)
+    return ["mc_fan_chart.png", "mc_histograms.png"]

@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._progress import progress_bar
 from .dynamics import ClosedLoop, Gains, LoopState
 from .errors import fail
 
@@ -188,7 +189,7 @@ def simulate(
     bound = opts.divergence_factor * (base + 1.0)
     ts_all, ys_all = [np.array([0.0])], [jax.tree.map(lambda a: np.asarray(a)[None], y)]
     status, message, t_fault, agents = "ok", "completed", None, ()
-    bar = _progress(n_chunks, progress)
+    bar = progress_bar(n_chunks, "simulating", "chunk", progress)
     start = time.perf_counter()
     for k in range(n_chunks):
         t0c, t1c = float(edges[k]), float(edges[k + 1])
@@ -256,21 +257,3 @@ def _check_inertia(loop: ClosedLoop, y: LoopState) -> None:
         fail("plants", f"the inertia matrix E is not positive definite at x0 for agents "
              f"{bad.tolist()} (smallest eigenvalue {w.min():.4g})",
              "check the plant parameters (for the USV: erratum 1 makes M symmetric)")
-
-
-class _NoBar:
-    def update(self, k):
-        pass
-
-    def close(self):
-        pass
-
-
-def _progress(total: int, enabled: bool):
-    if not enabled:
-        return _NoBar()
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:  # pragma: no cover
-        return _NoBar()
-    return tqdm(total=total, desc="simulating", unit="chunk", leave=False)

@@ -1,0 +1,358 @@
+"""Batched Monte Carlo over disturbances and plant uncertainty, sharded across devices.
+
+Each sample draws, from ``jax.random.fold_in(key, sample_index)`` (so a sample's inputs do not
+depend on chunking, sharding or the number of processes):
+
+- a disturbance: random sinusoids (amplitude, frequency, phase per channel), a discontinuous
+  square wave, and bounded piecewise-constant noise, all within ``MCConfig``'s bounds;
+- the true plant parameters ``mu = mu_nominal (1 + delta)``, ``delta ~ U(-mu_spread, mu_spread)``
+  per parameter and agent (the controller never sees them: ``mu_hat`` starts at 0, or at the
+  nominal ``mu`` when the scenario says ``mu_hat0 = "plant"``).
+
+A chunk of samples is one ``vmap``-ed, jitted, fixed-step diffrax rollout whose sample axis is
+sharded over every local device (``jax.sharding.NamedSharding`` on a 1-D mesh). Several
+processes (``jax.distributed.initialize``) split the chunks between them, chunk ``k`` going to
+process ``k mod process_count``. Every chunk is written to ``out/chunks/chunk_KKKKK.npz`` with
+its seed and index as soon as it is done, so an interrupted run resumes where it stopped
+(``resume=True``) and ends with files identical to an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import pathlib
+import tempfile
+import time
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from ._io import atomic_write_json
+from ._progress import progress_bar
+from .disturbances import Sinusoids, SquareWaves
+from .dynamics import ClosedLoop
+from .errors import fail
+
+__all__ = ["MCConfig", "MCDisturbance", "MCResult", "montecarlo", "sample_inputs"]
+
+_FIELDS = ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")
+
+
+@dataclasses.dataclass(frozen=True)
+class MCConfig:
+    """Bounds of the random inputs (physical units of the plant's frame).
+
+    ``amplitude``: total sinusoid amplitude per channel; ``max_frequency`` (rad/s);
+    ``components``: sinusoids per channel; ``square_amplitude``, ``square_max_frequency``;
+    ``noise_amplitude`` and ``noise_interval`` (s) of the piecewise-constant noise;
+    ``mu_spread``: relative spread of the true plant parameters around the nominal ones.
+    """
+
+    amplitude: float = 3.0
+    max_frequency: float = 1.0
+    components: int = 2
+    square_amplitude: float = 0.5
+    square_max_frequency: float = 0.5
+    noise_amplitude: float = 0.2
+    noise_interval: float = 1.0
+    mu_spread: float = 0.2
+
+    def bound(self) -> float:
+        """A bound on ``|d|`` per channel: the sum of the three parts' amplitudes."""
+        return self.amplitude + self.square_amplitude + self.noise_amplitude
+
+
+class PiecewiseNoise(eqx.Module):
+    """Bounded, discontinuous noise: ``values[floor(t / interval)]``, values ``(K, n, r)``."""
+
+    values: jax.Array
+    interval: float = eqx.field(static=True)
+
+    def __call__(self, t):
+        k = jnp.clip(jnp.floor(t / self.interval).astype(jnp.int32), 0, self.values.shape[0] - 1)
+        return self.values[k]
+
+
+class MCDisturbance(eqx.Module):
+    """Sum of random sinusoids, a square wave and piecewise-constant noise, ``d(t) -> (n, r)``."""
+
+    sinusoids: Sinusoids
+    square: SquareWaves
+    noise: PiecewiseNoise
+
+    def __call__(self, t):
+        return self.sinusoids(t) + self.square(t) + self.noise(t)
+
+
+def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, cfg: MCConfig):
+    """The random inputs of sample ``index``: ``(MCDisturbance, mu)`` with ``mu`` like ``nominal_mu``."""
+    k = jax.random.fold_in(key, index)
+    ks = jax.random.split(k, 8)
+    m = cfg.components
+    share = jax.random.dirichlet(ks[0], jnp.ones(m), (n, r))
+    amp = share * jax.random.uniform(ks[1], (n, r, 1), maxval=cfg.amplitude)
+    sin = Sinusoids(amp, jax.random.uniform(ks[2], (n, r, m), maxval=cfg.max_frequency),
+                    jax.random.uniform(ks[3], (n, r, m), maxval=2 * jnp.pi))
+    sq = SquareWaves(jax.random.uniform(ks[4], (n, r), minval=-1, maxval=1) * cfg.square_amplitude,
+                     jax.random.uniform(ks[5], (n, r), maxval=cfg.square_max_frequency),
+                     jax.random.uniform(ks[6], (n, r), maxval=2 * jnp.pi))
+    K = int(math.ceil(t1 / cfg.noise_interval)) + 1
+    kn, km = jax.random.split(ks[7])
+    noise = PiecewiseNoise(jax.random.uniform(kn, (K, n, r), minval=-1, maxval=1) * cfg.noise_amplitude,
+                           cfg.noise_interval)
+    names = sorted(nominal_mu)
+    deltas = jax.random.uniform(km, (len(names), n), minval=-cfg.mu_spread, maxval=cfg.mu_spread)
+    mu = {name: jnp.broadcast_to(nominal_mu[name], (n,)) * (1 + deltas[i]) for i, name in enumerate(names)}
+    return MCDisturbance(sin, sq, noise), mu
+
+
+@dataclasses.dataclass(frozen=True)
+class MCResult:
+    """Per-sample results (numpy, sample axis first) and their statistics.
+
+    ``ts`` ``(T,)`` save times; ``error`` ``(S, T)`` relative error ``||x - x*|| / ||x(0) - x*||``;
+    ``effort`` ``(S, T)`` integrated control effort ``int sum_a ||u_a||^2 dt``; ``peak_u``
+    ``(S,)`` the largest ``||u_a||`` over agents and save times; ``d_hat`` ``(S, n)`` final
+    disturbance-bound estimates; ``mu_error`` ``(S, n)`` final ``||mu_hat - mu||``;
+    ``finite`` ``(S,)``; ``stats``: quantiles and shares (see :func:`statistics`).
+    """
+
+    ts: np.ndarray
+    error: np.ndarray
+    effort: np.ndarray
+    peak_u: np.ndarray
+    d_hat: np.ndarray
+    mu_error: np.ndarray
+    finite: np.ndarray
+    stats: dict
+
+
+def _time_to(ts, err, thr):
+    below = err < thr
+    ok = below[:, -1]
+    # first index after the last index that was not below
+    last_bad = np.where(~below, np.arange(len(ts))[None, :], -1).max(axis=1)
+    idx = np.clip(last_bad + 1, 0, len(ts) - 1)
+    return np.where(ok, ts[idx], np.nan)
+
+
+def statistics(ts, error, effort, peak_u, d_hat, mu_error, finite) -> dict:
+    """Quantiles of the final error, time-to-1e-3 (and the share that never got there),
+    peak and integrated control effort, final ``d_hat`` and ``||mu_hat - mu||``."""
+    q = [0.05, 0.25, 0.5, 0.75, 0.95]
+
+    def quant(v):
+        v = np.asarray(v, dtype=float)
+        v = v[np.isfinite(v)]
+        return {f"q{int(100 * p):02d}": (float(np.quantile(v, p)) if v.size else None) for p in q}
+
+    t3 = _time_to(ts, error, 1e-3)
+    return {
+        "samples": int(len(error)),
+        "non_finite": int((~finite).sum()),
+        "final_relative_error": quant(error[:, -1]),
+        "time_to_1e-3": quant(t3),
+        "never_below_1e-3_share": float(np.mean(~np.isfinite(t3))),
+        "peak_control": quant(peak_u),
+        "integrated_control_effort": quant(effort[:, -1]),
+        "d_hat_final": quant(d_hat.max(axis=1)),
+        "mu_error_final": quant(mu_error.max(axis=1)),
+    }
+
+
+def _config_hash(scenario, n_samples, seed, t1, chunk, cfg) -> str:
+    blob = json.dumps({"raw": scenario.raw, "n": n_samples, "seed": seed, "t1": t1,
+                       "chunk": chunk, "cfg": dataclasses.asdict(cfg)}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _build(scenario, t1, cfg, x_star):
+    game = scenario.game
+    template, mu0 = sample_inputs(jax.random.PRNGKey(0), 0, game.n, game.r, scenario.plants.mu, t1, cfg)
+    loop = ClosedLoop(game, scenario.plants, scenario.coalition_graphs, scenario.global_graph,
+                      template, sign=scenario.sign, epsilon=scenario.epsilon,
+                      adaptation_gain=scenario.adaptation_gain, cost_scale=scenario.cost_scale)
+    nominal = jax.vmap(lambda p: p.mu_vector())(loop.plant)
+    y0 = loop.initial_state(scenario.x0, eta0=scenario.eta0, estimates0=scenario.estimates0,
+                            mu_hat0=nominal if scenario.mu_hat0 == "plant" else "zero",
+                            d_hat0=scenario.d_hat0)
+    y0 = jax.tree.map(lambda a: jnp.asarray(np.asarray(a, dtype=np.float64)), y0)
+    return loop, y0, jnp.asarray(x_star)
+
+
+def _one_rollout(loop, y0, x_star, gains, dist, mu, ts, t1, dt):
+    """One sample: fixed-step Heun with the integrated effort as an extra state."""
+    plant = eqx.tree_at(lambda p: p.mu, loop.plant, mu)
+    lp = eqx.tree_at(lambda lo: (lo.plant, lo.disturbance), loop, (plant, dist))
+    solver = diffrax.Heun() if loop.sign == "exact" else diffrax.Tsit5()
+
+    def field(t, z, args):
+        dy, u, _ = lp._parts(t, z[0], args)
+        return dy, jnp.sum(u**2)
+
+    def save(t, z, args):
+        y, eff = z
+        _, u, _ = lp._parts(t, y, args)
+        return (jnp.sqrt(jnp.sum((y.x - x_star) ** 2)), eff,
+                jnp.max(jnp.sqrt(jnp.sum(u**2, axis=-1))))
+
+    steps = int(round(t1 / dt))
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field), solver, 0.0, t1, dt, (y0, jnp.zeros(())), args=gains,
+        saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=save), diffrax.SubSaveAt(t1=True)]),
+        stepsize_controller=diffrax.ConstantStepSize(), max_steps=steps + 16, throw=False)
+    (err, eff, peak), (yT, _) = sol.ys
+    yT = jax.tree.map(lambda a: a[-1], yT)
+    mu_true = jax.vmap(lambda p: p.mu_vector())(plant)
+    e0 = jnp.sqrt(jnp.sum((y0.x - x_star) ** 2))
+    err = err / jnp.maximum(e0, 1e-300)
+    finite = jnp.all(jnp.isfinite(err)) & (sol.result == diffrax.RESULTS.successful)
+    return dict(error=err, effort=eff, peak_u=jnp.max(peak), d_hat=yT.d_hat,
+                mu_error=jnp.sqrt(jnp.sum((yT.mu_hat - mu_true) ** 2, axis=-1)), finite=finite)
+
+
+@eqx.filter_jit
+def _batch(loop, y0, x_star, gains, dists, mus, ts, t1: float, dt: float):
+    f = lambda d, m: _one_rollout(loop, y0, x_star, gains, d, m, ts, t1, dt)
+    return jax.vmap(f)(dists, mus)
+
+
+def _mesh(devices):
+    try:
+        from jax.sharding import AxisType
+        return Mesh(np.array(devices), ("samples",), axis_types=(AxisType.Auto,))
+    except (ImportError, TypeError):  # older jax: Auto is the default
+        return Mesh(np.array(devices), ("samples",))
+
+
+def _save_chunk(path: pathlib.Path, arrays: dict, meta: dict) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz")
+    os.close(fd)
+    try:
+        np.savez(tmp, **arrays, meta=json.dumps(meta, sort_keys=True))
+        os.replace(tmp, path)
+    except BaseException:
+        pathlib.Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _load_chunk(path: pathlib.Path, expect: dict):
+    with np.load(path) as z:
+        meta = json.loads(str(z["meta"]))
+        if {k: meta.get(k) for k in expect} != expect:
+            fail(str(path), f"was written by a different run ({ {k: meta.get(k) for k in expect} })",
+                 "use another --out folder, or the same scenario, seed, samples, chunk and t1")
+        return {k: z[k] for k in _FIELDS}
+
+
+def montecarlo(scenario, n_samples: int, key, *, chunk: int = 64, t1: float | None = None,
+               out=None, resume: bool = False, config: MCConfig | None = None, gains=None,
+               devices=None, progress: bool = True, process_index: int | None = None,
+               process_count: int | None = None) -> MCResult | None:
+    """Run ``n_samples`` closed-loop rollouts of ``scenario`` over random disturbances and plants.
+
+    **Arguments:** ``scenario`` (a :class:`jaxne.scenarios.Scenario`); ``n_samples``; ``key``
+    (a ``jax.random`` key or an integer seed); ``chunk`` samples per vmapped rollout;
+    ``t1`` horizon (default the scenario's); ``out`` folder for per-chunk files and the
+    aggregate (none: keep in memory); ``resume`` (reuse finished chunk files); ``config``
+    (:class:`MCConfig`); ``gains``; ``devices`` (default every local device: the sample axis
+    is sharded over them); ``progress`` (a bar over chunks with samples per second);
+    ``process_index``/``process_count`` (default from ``jax.process_index()`` /
+    ``jax.process_count()``: with several processes each runs its own chunks).
+
+    **Returns:** an :class:`MCResult` once every chunk exists (``None`` on a process whose
+    peers have not finished yet: aggregate later with ``resume=True``).
+    """
+    from .oracle import solve_ne
+
+    if not isinstance(n_samples, (int, np.integer)) or n_samples < 1:
+        fail("n_samples", f"must be a positive integer, got {n_samples!r}", "pass --samples N >= 1")
+    if not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        fail("chunk", f"must be a positive integer, got {chunk!r}", "pass --chunk C >= 1")
+    seed = int(key) if isinstance(key, (int, np.integer)) else int(jax.random.key_data(key).ravel()[-1])
+    key = jax.random.PRNGKey(seed)
+    t1 = float(scenario.t1 if t1 is None else t1)
+    if not (math.isfinite(t1) and t1 > 0):
+        fail("t1", f"must be a positive number of seconds, got {t1!r}", "pass --t1 T > 0")
+    if scenario.options.solver not in ("heun",) and scenario.sign == "exact":
+        fail("scenario.simulation.solver", f"Monte Carlo uses fixed steps, got {scenario.options.solver!r}",
+             "use solver = 'heun'")
+    cfg = config or MCConfig()
+    gains = gains or scenario.gains
+    dt = float(scenario.options.dt)
+    save_every = float(scenario.options.save_every)
+    ts = jnp.linspace(0.0, t1, max(2, int(round(t1 / save_every)) + 1))
+    x_star = solve_ne(scenario.game).x
+    loop, y0, xs = _build(scenario, t1, cfg, x_star)
+    devices = list(devices or jax.local_devices())
+    per_dev = -(-chunk // len(devices))
+    width = per_dev * len(devices)  # padded chunk width, divisible by the devices
+    sharding = NamedSharding(_mesh(devices), PartitionSpec("samples"))
+    n_chunks = -(-n_samples // chunk)
+    pi = jax.process_index() if process_index is None else process_index
+    pc = jax.process_count() if process_count is None else process_count
+    meta_common = {"seed": seed, "n_samples": int(n_samples), "chunk": int(chunk), "t1": t1,
+                   "config": _config_hash(scenario, n_samples, seed, t1, chunk, cfg)}
+    out = None if out is None else pathlib.Path(out)
+    cdir = None
+    if out is not None:
+        cdir = out / "chunks"
+        cdir.mkdir(parents=True, exist_ok=True)
+        existing = sorted(cdir.glob("chunk_*.npz"))
+        if existing and not resume:
+            fail("out", f"{out} already holds {len(existing)} chunk files",
+                 "pass --resume to continue that run, or choose another --out")
+    results: dict[int, dict] = {}
+    mine = [k for k in range(n_chunks) if k % pc == pi]
+    bar = progress_bar(len(mine), "Monte Carlo", "chunk", progress)
+    start, done_samples = time.perf_counter(), 0
+    nominal = scenario.plants.mu
+    for k in mine:
+        path = None if cdir is None else cdir / f"chunk_{k:05d}.npz"
+        lo, hi = k * chunk, min((k + 1) * chunk, n_samples)
+        if path is not None and path.exists():
+            results[k] = _load_chunk(path, {**meta_common, "chunk_index": k})
+            bar.update(1)
+            continue
+        idx = list(range(lo, hi)) + [hi - 1] * (width - (hi - lo))  # pad by repeating the last
+        pairs = [sample_inputs(key, i, scenario.game.n, scenario.game.r, nominal, t1, cfg) for i in idx]
+        dists = jax.tree.map(lambda *a: jnp.stack(a), *[p[0] for p in pairs])
+        mus = jax.tree.map(lambda *a: jnp.stack(a), *[p[1] for p in pairs])
+        dists, mus = jax.device_put((dists, mus), sharding)
+        res = _batch(loop, y0, xs, gains, dists, mus, ts, t1, dt)
+        arrays = {f: np.asarray(res[f])[: hi - lo] for f in _FIELDS}
+        results[k] = arrays
+        if path is not None:
+            _save_chunk(path, arrays, {**meta_common, "chunk_index": k,
+                                       "samples": [lo, hi]})
+        done_samples += hi - lo
+        bar.update(1)
+        bar.set_postfix(samples_per_s=f"{done_samples / (time.perf_counter() - start):.2f}")
+    bar.close()
+    if cdir is not None:
+        for k in range(n_chunks):
+            if k not in results:
+                path = cdir / f"chunk_{k:05d}.npz"
+                if not path.exists():
+                    return None  # another process has not written it yet
+                results[k] = _load_chunk(path, {**meta_common, "chunk_index": k})
+    arrays = {f: np.concatenate([results[k][f] for k in range(n_chunks)]) for f in _FIELDS}
+    tsn = np.asarray(ts)
+    arrays["finite"] = arrays["finite"].astype(bool)
+    stats = statistics(tsn, arrays["error"], arrays["effort"], arrays["peak_u"].reshape(-1),
+                       arrays["d_hat"], arrays["mu_error"], arrays["finite"])
+    result = MCResult(ts=tsn, stats=stats, **arrays)
+    if out is not None:
+        _save_chunk(out / "montecarlo.npz", {"ts": tsn, **arrays}, meta_common)
+        atomic_write_json(out / "montecarlo_summary.json",
+                          {"scenario": scenario.name, **meta_common, "mc_config": dataclasses.asdict(cfg),
+                           "gains": gains.to_dict(), "stats": stats})
+    return result
