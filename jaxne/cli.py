@@ -27,14 +27,29 @@ def _run(args) -> int:
     return 0
 
 
+def _use_all_cpu_cores(count: int | None) -> None:
+    """Expose one CPU device per core (the sample axis is sharded over devices); a no-op when
+    the user set ``XLA_FLAGS=--xla_force_host_platform_device_count`` or JAX has started."""
+    import os
+
+    import jax
+
+    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+        return
+    try:
+        jax.config.update("jax_num_cpu_devices", int(count or os.cpu_count() or 1))
+    except Exception:  # noqa: BLE001 - older JAX, or backends already initialised
+        pass
+
+
 def _montecarlo(args) -> int:
     import jax
 
-    from ._io import atomic_write_json  # noqa: F401  (results are written atomically)
     from .montecarlo import montecarlo
     from .plots import montecarlo_figures
     from .scenarios import load
 
+    _use_all_cpu_cores(args.cpu_devices)
     if args.coordinator:
         jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     sc = load(args.scenario)
@@ -79,6 +94,8 @@ def main(argv=None) -> int:
                     help="host:port of process 0, for multi-process runs (jax.distributed)")
     mc.add_argument("--num-processes", type=int, default=1)
     mc.add_argument("--process-id", type=int, default=0)
+    mc.add_argument("--cpu-devices", type=int, default=None,
+                    help="CPU devices to shard over (default: one per core)")
     mc.add_argument("--quiet", action="store_true", help="no progress bar")
     mc.add_argument("--debug", action="store_true", help="show tracebacks")
     args = ap.parse_args(argv)

@@ -200,8 +200,10 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
         v = v[np.isfinite(v)]
         if len(v):
             ax.hist(v, bins=min(30, max(5, len(v) // 4)), color="#003366", alpha=0.8)
+            ax.ticklabel_format(axis="x", useOffset=False)
         else:
-            ax.text(0.5, 0.5, "no finite values", ha="center", transform=ax.transAxes)
+            ax.text(0.5, 0.5, "no sample has a value\n(e.g. none reached 1e-3 by t1)", ha="center",
+                    va="center", transform=ax.transAxes, fontsize=8)
         ax.set_title(title, fontsize=9)
         ax.set_ylabel("samples", fontsize=8)
     fig.suptitle(f"{name}: Monte Carlo over {len(err)} disturbance and plant samples")

@@ -118,3 +118,24 @@ def test_converges_to_certified_ne(case):
     assert np.abs(np.asarray(traj.eta[-1]) - np.asarray(traj.x[-1])).max() < 1e-3
     est = np.asarray(traj.estimates[-1])
     assert np.abs(est - np.asarray(traj.eta[-1])[None]).max() < 1e-3
+
+
+@pytest.mark.parametrize("scenario", ["usv-monotone", None])
+def test_affine_tracker_fast_path_equals_autodiff(scenario):
+    """Quadratic games read the tracker inputs off a precomputed Hessian: same numbers."""
+    if scenario:
+        from jaxne.scenarios import load
+
+        sc = load(scenario)
+        loop = ClosedLoop(sc.game, sc.plants, sc.coalition_graphs, sc.global_graph, NoDisturbance(12, 3),
+                          cost_scale=0.03)
+        n = 12
+    else:
+        game, cg, gg, _ = _setup()
+        loop = ClosedLoop(game, USV3DOF(), cg, gg, NoDisturbance(4, 3))
+        n = 4
+    assert loop.quad_H is not None
+    S = jax.random.normal(jax.random.PRNGKey(1), (n, n, 3)) * 100
+    fast = loop.tracker_inputs(S)
+    slow = loop.tracker_inputs(S, exact_autodiff=True)
+    assert np.allclose(fast, slow, rtol=1e-10, atol=1e-8 * float(np.abs(slow).max()))

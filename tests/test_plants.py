@@ -74,3 +74,27 @@ def test_bad_usv_parameters_named():
     from jaxne.errors import ValidationError
     with pytest.raises(ValidationError, match="mu: USV parameters missing"):
         USV3DOF({"X_rho": 1.0})
+
+
+@pytest.mark.parametrize("r", [1, 2, 3, 4])
+def test_small_solve_matches_linalg(r):
+    from jaxne.plants.base import small_solve
+
+    rng = np.random.default_rng(r)
+    A = rng.normal(size=(r, r)) + 3 * np.eye(r)
+    b = rng.normal(size=r)
+    assert np.allclose(small_solve(jnp.asarray(A), jnp.asarray(b)), np.linalg.solve(A, b), atol=1e-12)
+
+
+def test_controller_vjp_form_equals_explicit_regressor():
+    """u and mu_hat' from the pullback equal Upsilon mu_hat + known and -Upsilon^T e."""
+    from jaxne.dynamics.controller import adaptive_el_controller
+
+    plant = USV3DOF()
+    rng = np.random.default_rng(0)
+    x, xd, eta, th, dth = (jnp.asarray(rng.normal(size=3)) for _ in range(5))
+    mu_hat = jnp.asarray(rng.normal(size=10))
+    u, dmu, dd, e = adaptive_el_controller(plant, x, xd, eta, th, dth, mu_hat, 0.7, 3.0, jnp.sign, 1.0)
+    ups, known = plant.regressor(x, xd, dth - xd + th, th - (x - eta))
+    assert np.allclose(u, ups @ mu_hat + known - 3.0 * e - 0.7 * jnp.sign(e), atol=1e-10)
+    assert np.allclose(dmu, -ups.T @ e, atol=1e-10)

@@ -44,6 +44,29 @@ def stack_plants(plants, n: int) -> ELPlant:
     return jax.tree.map(lambda *a: jnp.stack(a), *plants)
 
 
+_AFFINE_LIMIT = 20_000_000  # entries of the (n, m_max r, n r) Hessian kept for quadratic games
+
+
+def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray):
+    """``(H, h)`` with ``dJ_a/dx_{member j}(chi) = H[a, j] vec(chi) + h[a, j]``, or ``(None, None)``.
+
+    Exact for quadratic costs; skipped when the game is not quadratic or the array would be big.
+    """
+    n, r = game.n, game.r
+    m = idx.shape[1]
+    if n * m * r * n * r > _AFFINE_LIMIT or not game.is_quadratic():
+        return None, None
+    zero = jnp.zeros(n * r)
+    flat = lambda v: game.cost(v.reshape(n, r))
+    h_full = np.asarray(jax.jacrev(flat)(zero)).reshape(n, n, r)  # (n, n, r)
+    H_full = np.asarray(jax.jacfwd(jax.jacrev(flat))(zero)).reshape(n, n, r, n * r)
+    rows = np.take_along_axis(H_full, idx[:, :, None, None], axis=1)  # (n, m, r, nr)
+    hs = np.take_along_axis(h_full, idx[:, :, None], axis=1)  # (n, m, r)
+    rows = np.where(mask[:, :, None, None], rows, 0.0).reshape(n, m * r, n * r)
+    hs = np.where(mask[:, :, None], hs, 0.0).reshape(n, m * r)
+    return jnp.asarray(rows), jnp.asarray(hs)
+
+
 def _sign(kind: str, epsilon: float):
     if kind == "exact":
         return jnp.sign
@@ -75,6 +98,8 @@ class ClosedLoop(eqx.Module):
     member_index: jax.Array
     member_mask: jax.Array
     own_slot: jax.Array
+    quad_H: jax.Array | None
+    quad_h: jax.Array | None
     sign: str = eqx.field(static=True)
     epsilon: float = eqx.field(static=True)
     adaptation_gain: float = eqx.field(static=True)
@@ -116,6 +141,7 @@ class ClosedLoop(eqx.Module):
                 own[a] = j
         self.member_index, self.member_mask = jnp.asarray(idx), jnp.asarray(mask)
         self.own_slot = jnp.asarray(own)
+        self.quad_H, self.quad_h = _affine_tracker_model(game, idx, mask)
         self.sign, self.epsilon = sign, float(epsilon)
         self.adaptation_gain, self.cost_scale = float(adaptation_gain), float(cost_scale)
 
@@ -162,8 +188,18 @@ class ClosedLoop(eqx.Module):
                          theta=z((n, r)), omega=z((n, q)), lam=z((n, p)), rho=z((n, p)),
                          xi=z((n, m, r)), zeta=z((n, m, r)), s=jnp.asarray(s))
 
-    def tracker_inputs(self, estimates):
-        """``dJ_ij(chi_ij)/dx_ik`` on the padded member axis, times ``cost_scale``."""
+    def tracker_inputs(self, estimates, *, exact_autodiff: bool = False):
+        """``dJ_ij(chi_ij)/dx_ik`` on the padded member axis, times ``cost_scale``.
+
+        For quadratic games of moderate size the gradients are affine in the estimates and
+        are read off a precomputed Hessian (one batched matrix-vector product); otherwise, or
+        with ``exact_autodiff=True``, by autodiff of the costs at every agent's estimate.
+        """
+        n, r = self.game.n, self.game.r
+        if self.quad_H is not None and not exact_autodiff:
+            g = jnp.einsum("akl,al->ak", self.quad_H, estimates.reshape(n, n * r)) + self.quad_h
+            g = g.reshape(n, self.m_max, r)
+            return self.cost_scale * jnp.where(self.member_mask[:, :, None], g, 0.0)
         full = self.game.partial_gradients(estimates)  # (n, n, r)
         picked = jnp.take_along_axis(full, self.member_index[:, :, None], axis=1)
         return self.cost_scale * jnp.where(self.member_mask[:, :, None], picked, 0.0)

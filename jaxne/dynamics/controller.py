@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
@@ -23,12 +24,17 @@ def adaptive_el_controller(plant, x: Float[Array, " r"], xdot: Float[Array, " r"
     constants such as the USV's mass; see :mod:`jaxne.plants.base`). ``adaptation_gain``
     multiplies (b); the paper's value is 1. ``sign`` is ``jnp.sign`` or a smooth surrogate.
 
+    Because ``E yhat + C ytilde + D`` is affine in ``mu`` (Lemma 2(3)), ``Upsilon mu_hat +
+    known`` is that expression at ``mu_hat`` and ``Upsilon^T e`` its gradient in ``mu`` against
+    ``e``: one evaluation and one reverse-mode pass, without materialising the ``r x v``
+    regressor (``plant.regressor`` gives it explicitly; a test checks the two agree).
+
     **Returns:** ``(u, mu_hat', d_hat', e)``.
     """
     xhat_d = theta - (x - eta)
     xhat_dd = theta_dot - xdot + theta
     e = xdot - xhat_d
-    ups, known = plant.regressor(x, xdot, xhat_dd, xhat_d)
+    model, pullback = jax.vjp(lambda m: plant.expression(x, xdot, xhat_dd, xhat_d, m), mu_hat)
     sg = sign(e)
-    u = ups @ mu_hat + known - gamma * e - sg * d_hat
-    return u, -adaptation_gain * (ups.T @ e), jnp.dot(e, sg), e
+    u = model - gamma * e - sg * d_hat
+    return u, -adaptation_gain * pullback(e)[0], jnp.dot(e, sg), e

@@ -21,7 +21,24 @@ import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float
 
-__all__ = ["ELPlant"]
+__all__ = ["ELPlant", "small_solve"]
+
+
+def small_solve(A: Float[Array, "r r"], b: Float[Array, " r"]) -> Float[Array, " r"]:
+    """``A^{-1} b`` by Cramer's rule for ``r <= 3`` (much cheaper than a LAPACK call per agent
+    on a CPU under vmap), ``jnp.linalg.solve`` otherwise."""
+    r = A.shape[0]
+    if r == 1:
+        return b / A[0, 0]
+    if r == 2:
+        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+        return jnp.array([A[1, 1] * b[0] - A[0, 1] * b[1], A[0, 0] * b[1] - A[1, 0] * b[0]]) / det
+    if r == 3:
+        c0, c1, c2 = A[:, 0], A[:, 1], A[:, 2]
+        det = jnp.dot(c0, jnp.cross(c1, c2))
+        return jnp.array([jnp.dot(b, jnp.cross(c1, c2)), jnp.dot(c0, jnp.cross(b, c2)),
+                          jnp.dot(c0, jnp.cross(c1, b))]) / det
+    return jnp.linalg.solve(A, b)
 
 
 class ELPlant(eqx.Module):
@@ -90,4 +107,4 @@ class ELPlant(eqx.Module):
         """``xdd`` from (EL_Sys) with EL-coordinate input ``u`` and physical disturbance ``d``."""
         mu = self.mu
         rhs = u + self.input_map(x) @ d - self.coriolis(x, xd, mu) @ xd - self.d_term(x, xd, xd, mu)
-        return jnp.linalg.solve(self.inertia(x, mu), rhs)
+        return small_solve(self.inertia(x, mu), rhs)

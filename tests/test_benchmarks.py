@@ -1,0 +1,15 @@
+"""Smoke test: the benchmark entry point runs at tiny sizes and writes its results."""
+
+import json
+
+from benchmarks.__main__ import main
+
+
+def test_benchmarks_quick(tmp_path):
+    out = tmp_path / "results.json"
+    main(["--quick", "--out", str(out)])
+    res = json.loads(out.read_text())
+    assert res["quick"] is True
+    assert res["batch"]["per_sample_ratio_8"] > 0
+    assert res["batch"]["max_abs_difference"] <= 1e-8  # batch vs single: reduction order only
+    assert (tmp_path / "results.md").exists()
