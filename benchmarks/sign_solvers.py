@@ -1,6 +1,7 @@
 """Fixed step against adaptive steps on the exact sgn and on its tanh boundary layer.
 
-Why `jaxne.simulate` defaults to fixed-step Heun for the exact sgn: measured here on
+Why `jaxne.simulate` defaults to fixed-step Heun for the exact sgn: measured here (after
+compilation) on
 `usv-monotone` (12 USVs, the paper's gains and disturbance) over a short horizon, in one run.
 
     python -m benchmarks.sign_solvers [--t1 20]
@@ -11,6 +12,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import equinox as eqx
 import numpy as np
 
 import jaxne
@@ -27,7 +29,8 @@ def main(t1: float = 20.0):
     for sign, solver, dt in cases:
         opts = jaxne.SimulationOptions(solver=solver, dt=dt, rtol=1e-6, atol=1e-8, save_every=t1 / 4,
                                        chunks=1, max_steps=400_000)
-        sc.simulate(t1=min(t1, 0.5), sign=sign, options=opts, progress=False)  # compile
+        warm = eqx.tree_at(lambda o: o.save_every, opts, min(t1, 0.5) / 4)  # same shapes as below
+        sc.simulate(t1=min(t1, 0.5), sign=sign, options=warm, progress=False)  # compile
         t = time.perf_counter()
         tr = sc.simulate(t1=t1, sign=sign, options=opts, x_star=ne.x, progress=False)
         wall = time.perf_counter() - t

@@ -130,14 +130,16 @@ def _solver(name: str):
 
 
 @eqx.filter_jit
-def _solve_chunk(loop, gains, y0, t0, t1, ts, opts: SimulationOptions):
-    fixed = opts.solver in ("heun", "euler")
+def _solve_chunk(loop, gains, y0, t0, t1, ts, solver: str, dt: float, rtol: float, atol: float,
+                 max_steps: int):
+    """One compiled solve; only the options that shape it are static (not save_every, chunks)."""
+    fixed = solver in ("heun", "euler")
     controller = (diffrax.ConstantStepSize() if fixed
-                  else diffrax.PIDController(rtol=opts.rtol, atol=opts.atol))
+                  else diffrax.PIDController(rtol=rtol, atol=atol))
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(loop), _solver(opts.solver), t0, t1, opts.dt, y0, args=gains,
+        diffrax.ODETerm(loop), _solver(solver), t0, t1, dt, y0, args=gains,
         saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
-        max_steps=opts.max_steps, throw=False)
+        max_steps=max_steps, throw=False)
     return sol.ys, sol.result == diffrax.RESULTS.successful, sol.stats["num_steps"]
 
 
@@ -195,7 +197,8 @@ def simulate(
         t0c, t1c = float(edges[k]), float(edges[k + 1])
         ts = np.linspace(t0c, t1c, per + 1)[1:]
         ys, ok, _ = _solve_chunk(loop, gains, y, jnp.asarray(t0c), jnp.asarray(t1c),
-                                 jnp.asarray(ts), opts)
+                                 jnp.asarray(ts), opts.solver, float(opts.dt), float(opts.rtol),
+                                 float(opts.atol), int(opts.max_steps))
         ys = jax.tree.map(np.asarray, ys)
         finite = np.all(np.stack([np.all(np.isfinite(a).reshape(a.shape[0], -1), axis=1)
                                   for a in jax.tree.leaves(ys)]), axis=0)

@@ -13,3 +13,6 @@ def test_benchmarks_quick(tmp_path):
     assert res["batch"]["per_sample_ratio_8"] > 0
     assert res["batch"]["max_abs_difference"] <= 1e-8  # batch vs single: reduction order only
     assert (tmp_path / "results.md").exists()
+    u = res["usv12"]
+    assert u["speedup_vs_scipy"] > 0 and u["speedup_fixed_step"] > 0 and u["compile_s"] >= 0
+    assert u["final_state_max_rel_difference"] < 1e-4  # same equations, same tolerances

@@ -1,0 +1,91 @@
+"""jaxne against the plain numpy + scipy implementation on the 12-USV scenario, in one run.
+
+- adaptive, smooth sign (tanh): diffrax Tsit5 + PID against scipy RK45, the same tolerances,
+  the same horizon; the final states must agree;
+- fixed step, exact sgn: Heun steps per second, jaxne against a plain numpy loop of Heun on
+  the baseline's right-hand side;
+- compile time, measured separately (first call minus a second, compiled, call).
+"""
+
+from __future__ import annotations
+
+import time
+
+import equinox as eqx
+import numpy as np
+
+import jaxne
+from jaxne.plants.usv import USV_PARAM_NAMES
+from jaxne.scenarios import load
+
+from .scipy_baseline import NumpyClosedLoop, NumpyUSV, quadratic_model
+
+
+def _baseline(sc, sign):
+    game = sc.game
+    H, h0 = quadratic_model(game)
+    mu = [float(sc.plants.mu[k]) for k in USV_PARAM_NAMES]
+    Lc = np.zeros((game.n, game.n))
+    for i, g in enumerate(sc.coalition_graphs):
+        s = game.coalition_starts[i]
+        Lc[s:s + g.n, s:s + g.n] = g.laplacian()
+    dist = sc.disturbance
+    base = NumpyClosedLoop(H, h0, game.coalitions, Lc, sc.global_graph.laplacian(), game.local_A,
+                           game.local_b, game.coupling_A, game.coupling_b, NumpyUSV(mu),
+                           tuple(sc.gains.to_dict()[k] for k in ("alpha", "beta", "gamma", "kappa")),
+                           lambda t: np.asarray(dist(t)), epsilon=sc.epsilon,
+                           cost_scale=sc.cost_scale, sign=sign)
+    n, z = game.n, np.zeros
+    x0 = np.asarray(sc.x0)
+    eta0 = x0 if sc.eta0 == "x0" else z((n, 3))
+    s0 = np.broadcast_to(eta0, (n, n, 3)) if sc.estimates0 == "eta0" else z((n, n, 3))
+    y0 = base.pack(dict(x=x0, xd=z((n, 3)), mu=z((n, 10)), dh=z(n), eta=eta0, th=z((n, 3)),
+                        om=z((n, game.q)), lam=z((n, game.p)), rho=z((n, game.p)),
+                        xi=z((n, n, 3)), zeta=z((n, n, 3)), s=s0))
+    return base, y0
+
+
+def adaptive(t1: float = 1.0, rtol: float = 1e-6, atol: float = 1e-8) -> dict:
+    """Tsit5 (jaxne) against RK45 (scipy) with the tanh sign over ``t1`` seconds."""
+    sc = load("usv-monotone")
+    opts = jaxne.SimulationOptions(solver="tsit5", dt=1e-3, rtol=rtol, atol=atol, save_every=t1,
+                                   chunks=1, max_steps=1_000_000)
+    t = time.perf_counter()
+    sc.simulate(t1=t1, sign="tanh", options=opts, progress=False)
+    first = time.perf_counter() - t
+    t = time.perf_counter()
+    tr = sc.simulate(t1=t1, sign="tanh", options=opts, progress=False)
+    t_jax = time.perf_counter() - t
+    base, y0 = _baseline(sc, "tanh")
+    t = time.perf_counter()
+    sol = base.solve(y0, t1, [t1], rtol=rtol, atol=atol)
+    t_scipy = time.perf_counter() - t
+    x_scipy = base.unpack(sol.y[:, -1])["x"]
+    x_jax = np.asarray(tr.x[-1])
+    return {"t1": t1, "rtol": rtol, "atol": atol, "jaxne_s": t_jax, "scipy_s": t_scipy,
+            "compile_s": first - t_jax, "speedup_vs_scipy": t_scipy / t_jax,
+            "scipy_rhs_evaluations": int(sol.nfev),
+            "final_state_max_rel_difference": float(np.abs(x_jax - x_scipy).max() / np.abs(x_scipy).max())}
+
+
+def fixed_step(steps_jax: int = 20_000, steps_numpy: int = 200, dt: float = 1e-3) -> dict:
+    """Heun steps per second with the exact sgn: jaxne against a plain numpy loop."""
+    sc = load("usv-monotone")
+    t1 = steps_jax * dt
+    opts = jaxne.SimulationOptions(solver="heun", dt=dt, save_every=t1, chunks=1)
+    warm = eqx.tree_at(lambda o: o.save_every, opts, 10 * dt)
+    sc.simulate(t1=10 * dt, options=warm, progress=False)
+    t = time.perf_counter()
+    sc.simulate(t1=t1, options=opts, progress=False)
+    t_jax = time.perf_counter() - t
+    base, y = _baseline(sc, "exact")
+    t = time.perf_counter()
+    tt = 0.0
+    for _ in range(steps_numpy):
+        k1 = base.rhs(tt, y)
+        k2 = base.rhs(tt + dt, y + dt * k1)
+        y = y + 0.5 * dt * (k1 + k2)
+        tt += dt
+    t_np = time.perf_counter() - t
+    return {"dt": dt, "jaxne_steps_per_s": steps_jax / t_jax, "numpy_steps_per_s": steps_numpy / t_np,
+            "speedup_fixed_step": (steps_jax / t_jax) / (steps_numpy / t_np)}
