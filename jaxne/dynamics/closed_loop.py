@@ -45,6 +45,7 @@ def stack_plants(plants, n: int) -> ELPlant:
 
 
 _AFFINE_LIMIT = 20_000_000  # entries of the (n, m_max r, n r) Hessian kept for quadratic games
+_AFFINE_CACHE: dict[int, tuple] = {}  # per game (the game is kept alive, so ids are not reused)
 
 
 def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray):
@@ -54,7 +55,11 @@ def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray
     """
     n, r = game.n, game.r
     m = idx.shape[1]
+    hit = _AFFINE_CACHE.get(id(game))
+    if hit is not None and hit[0] is game:
+        return hit[1]
     if n * m * r * n * r > _AFFINE_LIMIT or not game.is_quadratic():
+        _AFFINE_CACHE[id(game)] = (game, (None, None))
         return None, None
     zero = jnp.zeros(n * r)
     flat = lambda v: game.cost(v.reshape(n, r))
@@ -64,7 +69,9 @@ def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray
     hs = np.take_along_axis(h_full, idx[:, :, None], axis=1)  # (n, m, r)
     rows = np.where(mask[:, :, None, None], rows, 0.0).reshape(n, m * r, n * r)
     hs = np.where(mask[:, :, None], hs, 0.0).reshape(n, m * r)
-    return jnp.asarray(rows), jnp.asarray(hs)
+    out = (jnp.asarray(rows), jnp.asarray(hs))
+    _AFFINE_CACHE[id(game)] = (game, out)
+    return out
 
 
 def _sign(kind: str, epsilon: float):
