@@ -23,7 +23,8 @@ def _run(args) -> int:
         out = pathlib.Path(args.out)
         if len(args.scenario) > 1:
             out = out / sc.name
-        run_scenario(sc, t1=args.t1, out=out, progress=not args.quiet)
+        run_scenario(sc, t1=args.t1, out=out, progress=not args.quiet,
+                     gains=_read_gains(args.gains) if args.gains else None)
     return 0
 
 
@@ -69,6 +70,69 @@ def _montecarlo(args) -> int:
     return 0
 
 
+def _tune(args) -> int:
+    import pathlib as pl
+
+    from . import theory
+    from ._io import atomic_write_json
+    from .dynamics import Gains
+    from .plots import tuning_figures
+    from .scenarios import load
+    from .tune import tune
+
+    sc = load(args.scenario)
+    bounds = theory.gain_bounds(sc.game, sc.coalition_graphs, sc.global_graph)
+    theory_gains, theory_note = None, None
+    if bounds["alpha"] is not None:
+        g = sc.gains.to_dict()
+        vals = {k: (1.01 * bounds[k] if bounds.get(k) else g[k]) for k in ("alpha", "beta", "kappa")}
+        vals["gamma"] = max(g["gamma"], 1.01 * bounds["gamma"])
+        theory_gains = Gains(**vals)
+        missing = [k for k in ("alpha", "beta", "kappa") if not bounds.get(k)]
+        theory_note = ("1.01 x Theorem 1's sufficient bounds" + (f"; no bound for {missing}, the "
+                       f"scenario's value is kept ({bounds['reasons']})" if missing else ""))
+    res = tune(sc, steps=args.steps, batch=args.batch, key=args.seed, t1=args.t1,
+               learning_rate=args.lr, progress=not args.quiet, theory_gains=theory_gains)
+    out = pl.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if theory_gains is None:
+        res.evaluation["theory"] = {"heldout_loss": None, "time_to_1e-3": None, "peak_control": None,
+                                    "note": f"no sufficient gains: {bounds['reasons'].get('alpha')}"}
+    else:
+        res.evaluation["theory"]["note"] = theory_note
+    doc = {"scenario": sc.name, "gains": res.gains.to_dict(), "evaluation": res.evaluation,
+           "settings": res.settings, "history": res.history}
+    atomic_write_json(out / "tuned_gains.json", doc)
+    figs = tuning_figures(res.history, out, name=sc.name)
+    print("| gains | held-out loss | time to 1e-3 (s) | peak control |")
+    print("|---|---|---|---|")
+    for k in ("paper", "theory", "tuned"):
+        ev = res.evaluation[k]
+        fmt = lambda v: "n/a" if v is None else f"{v:.4g}"
+        print(f"| {k} | {fmt(ev.get('heldout_loss'))} | {fmt(ev.get('time_to_1e-3'))} | "
+              f"{fmt(ev.get('peak_control'))} |")
+    print(f"tuned gains: {res.gains.to_dict()}")
+    print(f"wrote {out / 'tuned_gains.json'}, " + ", ".join(figs))
+    return 0
+
+
+def _read_gains(path):
+    import json
+
+    from .dynamics import Gains
+    from .errors import fail
+
+    try:
+        doc = json.loads(pathlib.Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        fail("--gains", f"cannot read {path} ({exc})", "pass a tuned_gains.json written by jaxne tune")
+    g = doc.get("gains", doc) if isinstance(doc, dict) else None
+    if not isinstance(g, dict) or set(g) != {"alpha", "beta", "gamma", "kappa"}:
+        fail("--gains", f"{path} has no gains table with alpha, beta, gamma, kappa",
+             "pass a tuned_gains.json written by jaxne tune")
+    return Gains(**g)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``jaxne`` command."""
     ap = argparse.ArgumentParser(prog="jaxne", description="Distributed NE seeking in coalition "
@@ -80,6 +144,7 @@ def main(argv=None) -> int:
     run.add_argument("--t1", type=float, default=None, help="horizon in seconds (default: the scenario's)")
     run.add_argument("--out", default="results", help="output folder (default: results; one "
                      "subfolder per scenario when several are given)")
+    run.add_argument("--gains", default=None, help="a tuned_gains.json (from jaxne tune) to use")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--debug", action="store_true", help="show tracebacks")
     mc = sub.add_parser("montecarlo", help="batched rollouts over random disturbances and plants")
@@ -98,6 +163,16 @@ def main(argv=None) -> int:
                     help="CPU devices to shard over (default: one per core)")
     mc.add_argument("--quiet", action="store_true", help="no progress bar")
     mc.add_argument("--debug", action="store_true", help="show tracebacks")
+    tu = sub.add_parser("tune", help="tune the four gains by gradient through rollouts")
+    tu.add_argument("scenario", help="scenario name or .toml path")
+    tu.add_argument("--steps", type=int, default=25, help="optimiser steps (default 25)")
+    tu.add_argument("--batch", type=int, default=4, help="random samples per step (default 4)")
+    tu.add_argument("--t1", type=float, default=30.0, help="training and evaluation horizon (s)")
+    tu.add_argument("--lr", type=float, default=0.1, help="adam learning rate on log-gains")
+    tu.add_argument("--seed", type=int, default=0)
+    tu.add_argument("--out", default="results/tune", help="output folder")
+    tu.add_argument("--quiet", action="store_true", help="no progress bar")
+    tu.add_argument("--debug", action="store_true", help="show tracebacks")
     args = ap.parse_args(argv)
     from .errors import JaxneError
 
@@ -109,6 +184,8 @@ def main(argv=None) -> int:
             return _run(args)
         if args.verb == "montecarlo":
             return _montecarlo(args)
+        if args.verb == "tune":
+            return _tune(args)
     except JaxneError as exc:
         return _error(str(exc), args, exc)
     return 0

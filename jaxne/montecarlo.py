@@ -188,11 +188,21 @@ def _build(scenario, t1, cfg, x_star):
     return loop, y0, jnp.asarray(x_star)
 
 
-def _one_rollout(loop, y0, x_star, gains, dist, mu, ts, t1, dt):
-    """One sample: fixed-step Heun with the integrated effort as an extra state."""
+def _norm(v, axis=None):
+    """Euclidean norm with a finite derivative at 0 (no NaN tangents in forward-mode tuning)."""
+    sq = jnp.sum(v**2, axis=axis)
+    return jnp.sqrt(jnp.maximum(sq, 1e-300)) * (sq > 0)
+
+
+def _one_rollout(loop, y0, x_star, gains, dist, mu, ts, t1, dt, *, solver=None, adjoint=None):
+    """One sample: fixed-step Heun (or ``solver``) with the integrated effort as an extra state.
+
+    ``adjoint`` defaults to diffrax's checkpointed reverse mode; tuning passes ``ForwardMode``.
+    """
     plant = eqx.tree_at(lambda p: p.mu, loop.plant, mu)
     lp = eqx.tree_at(lambda lo: (lo.plant, lo.disturbance), loop, (plant, dist))
-    solver = diffrax.Heun() if loop.sign == "exact" else diffrax.Tsit5()
+    solver = solver or (diffrax.Heun() if loop.sign == "exact" else diffrax.Tsit5())
+    adjoint = adjoint or diffrax.RecursiveCheckpointAdjoint()
 
     def field(t, z, args):
         dy, u, _ = lp._parts(t, z[0], args)
@@ -201,22 +211,22 @@ def _one_rollout(loop, y0, x_star, gains, dist, mu, ts, t1, dt):
     def save(t, z, args):
         y, eff = z
         _, u, _ = lp._parts(t, y, args)
-        return (jnp.sqrt(jnp.sum((y.x - x_star) ** 2)), eff,
-                jnp.max(jnp.sqrt(jnp.sum(u**2, axis=-1))))
+        return _norm(y.x - x_star), eff, jnp.max(_norm(u, axis=-1))
 
     steps = int(round(t1 / dt))
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field), solver, 0.0, t1, dt, (y0, jnp.zeros(())), args=gains,
         saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=save), diffrax.SubSaveAt(t1=True)]),
-        stepsize_controller=diffrax.ConstantStepSize(), max_steps=steps + 16, throw=False)
+        stepsize_controller=diffrax.ConstantStepSize(), max_steps=steps + 16, throw=False,
+        adjoint=adjoint)
     (err, eff, peak), (yT, _) = sol.ys
     yT = jax.tree.map(lambda a: a[-1], yT)
     mu_true = jax.vmap(lambda p: p.mu_vector())(plant)
-    e0 = jnp.sqrt(jnp.sum((y0.x - x_star) ** 2))
+    e0 = _norm(y0.x - x_star)
     err = err / jnp.maximum(e0, 1e-300)
     finite = jnp.all(jnp.isfinite(err)) & (sol.result == diffrax.RESULTS.successful)
     return dict(error=err, effort=eff, peak_u=jnp.max(peak), d_hat=yT.d_hat,
-                mu_error=jnp.sqrt(jnp.sum((yT.mu_hat - mu_true) ** 2, axis=-1)), finite=finite)
+                mu_error=_norm(yT.mu_hat - mu_true, axis=-1), finite=finite)
 
 
 @eqx.filter_jit

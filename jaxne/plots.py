@@ -211,3 +211,39 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
     atomic_savefig(fig, out / "mc_histograms.png", dpi=110)
     plt.close(fig)
     return ["mc_fan_chart.png", "mc_histograms.png"]
+
+
+def tuning_figures(history, out, *, name="") -> list[str]:
+    """The training loss over the steps, and each gain over the steps (log axis)."""
+    out = pathlib.Path(out)
+    steps = [h["step"] for h in history]
+    loss = [h["loss"] if np.isfinite(h["loss"]) else np.nan for h in history]
+    skipped = [h["step"] for h in history if h.get("skipped")]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(steps, loss, "o-", color="#003366", ms=3, label="minibatch loss (smooth sign)")
+    for s in skipped:
+        ax.axvline(s, color="#be1e2d", ls=":", lw=1)
+    if skipped:
+        ax.plot([], [], color="#be1e2d", ls=":", label="skipped (non-finite)")
+    ax.set_yscale("log")
+    ax.set_xlabel("optimiser step")
+    ax.set_ylabel("loss (unitless)")
+    ax.set_title(f"{name}: tuning loss")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_savefig(fig, out / "tune_loss.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k, c in zip(("alpha", "beta", "gamma", "kappa"), _COALITION_COLOURS):
+        ax.plot(steps, [h["gains"][k] for h in history], "o-", ms=3, color=c, label=k)
+    ax.set_yscale("log")
+    ax.set_xlabel("optimiser step")
+    ax.set_ylabel("gain value")
+    ax.set_title(f"{name}: gains during tuning (before each step)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_savefig(fig, out / "tune_gains.png", dpi=110)
+    plt.close(fig)
+    return ["tune_loss.png", "tune_gains.png"]

@@ -1,0 +1,207 @@
+"""Gain tuning by gradient through differentiable rollouts (optax), validated on held-out seeds.
+
+The four gains are optimised as log-gains (so they stay positive) with optax (adam after
+global-norm clipping by default). Each step draws a fresh minibatch of random disturbances and
+plants (:func:`jaxne.montecarlo.sample_inputs`, sample indices never reused), runs the closed
+loop with the smooth sign ``tanh(e/epsilon)`` (``jnp.sign`` has zero derivative and a jump's
+effect on a trajectory is missing from autodiff, diffrax issue 363), and differentiates the
+minibatch loss in **forward mode** (``jax.jacfwd`` with ``diffrax.ForwardMode``): with four
+parameters it was the cheapest in DESIGN.md's measurement (about 5x a forward pass, against
+6-7x for checkpointed reverse mode). Evaluation always uses the exact sgn, on held-out seeds.
+
+Default loss, per sample, on the save grid ``ts`` of ``[0, t1]``:
+
+``L = (1/t1) int (t/t1) ||x - x*||^2 / ||x(0) - x*||^2 dt + w_e E(t1)/E_ref
+      + w_p relu(peak/peak_ref - 1)^2``
+
+with ``E = int sum_a ||u_a||^2 dt`` the integrated control effort and ``E_ref``, ``peak_ref``
+those of the scenario's gains on the first held-out sample (so the weights are unitless).
+A user loss ``loss(out) -> scalar`` receives the rollout's dict (``error``, ``effort``,
+``peak_u``, ``d_hat``, ``mu_error``, ``finite``) and ``ts``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ._progress import progress_bar
+from .dynamics import Gains
+from .errors import fail
+from .montecarlo import MCConfig, _build, _one_rollout, sample_inputs
+from .oracle import solve_ne
+
+__all__ = ["TuneResult", "tune", "evaluate_gains", "default_loss"]
+
+_HELDOUT_OFFSET = 1_000_000  # held-out sample indices start here; training never reaches them
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneResult:
+    """``gains`` (tuned), ``history`` (per step: loss, gains, skipped), ``evaluation`` (per gain
+    set: held-out loss, time to 1e-3, peak control), and the settings used."""
+
+    gains: Gains
+    history: list
+    evaluation: dict
+    settings: dict
+
+
+def default_loss(out, ts, t1, refs, effort_weight, peak_weight):
+    """The default per-sample loss (see the module docstring)."""
+    w = ts / t1
+    track = jnp.trapezoid(w * out["error"] ** 2, ts) / t1
+    eff = out["effort"][-1] / refs["effort"]
+    peak = jax.nn.relu(out["peak_u"] / refs["peak"] - 1.0) ** 2
+    return track + effort_weight * eff + peak_weight * peak
+
+
+def _inputs(scenario, key, indices, t1, cfg):
+    pairs = [sample_inputs(key, int(i), scenario.game.n, scenario.game.r, scenario.plants.mu, t1, cfg)
+             for i in indices]
+    return (jax.tree.map(lambda *a: jnp.stack(a), *[p[0] for p in pairs]),
+            jax.tree.map(lambda *a: jnp.stack(a), *[p[1] for p in pairs]))
+
+
+def _rollouts(loop, y0, xs, gains, dists, mus, ts, t1, dt, adjoint=None):
+    f = lambda d, m: _one_rollout(loop, y0, xs, gains, d, m, ts, t1, dt, solver=diffrax.Heun(),
+                                  adjoint=adjoint)
+    return jax.vmap(f)(dists, mus)
+
+
+def evaluate_gains(scenario, gains: Gains, *, t1: float, samples: int = 4, key=0,
+                   config: MCConfig | None = None, refs=None, effort_weight=1e-2, peak_weight=10.0,
+                   loss=None):
+    """Held-out evaluation with the **exact** sgn: mean loss, median time to 1e-3, peak control."""
+    sc = dataclasses.replace(scenario, sign="exact")
+    cfg = config or MCConfig()
+    x_star = solve_ne(sc.game).x
+    loop, y0, xs = _build(sc, t1, cfg, x_star)
+    ts = jnp.linspace(0.0, t1, max(2, int(round(t1 / sc.options.save_every)) + 1))
+    k = jax.random.PRNGKey(int(key))
+    dists, mus = _inputs(sc, k, range(_HELDOUT_OFFSET, _HELDOUT_OFFSET + samples), t1, cfg)
+    out = eqx.filter_jit(_rollouts)(loop, y0, xs, gains, dists, mus, ts, t1, float(sc.options.dt))
+    out = jax.tree.map(np.asarray, out)
+    if refs is None:
+        refs = {"effort": float(out["effort"][0, -1]), "peak": float(out["peak_u"][0])}
+    lf = loss or (lambda o, t: default_loss(o, t, t1, refs, effort_weight, peak_weight))
+    losses = np.array([float(lf(jax.tree.map(lambda a, i=i: a[i], out), ts)) for i in range(samples)])
+    tsn = np.asarray(ts)
+    below = out["error"] < 1e-3
+    t3 = []
+    for i in range(samples):
+        bad = np.flatnonzero(~below[i])
+        t3.append(None if (len(bad) and bad[-1] == len(tsn) - 1) else
+                  float(tsn[0] if not len(bad) else tsn[bad[-1] + 1]))
+    finite = bool(np.all(out["finite"]))
+    reached = [v for v in t3 if v is not None]
+    return {"heldout_loss": float(np.mean(losses)) if finite else None,
+            "time_to_1e-3": float(np.median(reached)) if len(reached) == samples else None,
+            "time_to_1e-3_per_sample": t3, "peak_control": float(np.max(out["peak_u"])),
+            "final_relative_error": float(np.median(out["error"][:, -1])), "finite": finite,
+            "gains": gains.to_dict()}, refs
+
+
+def training_loss(scenario, *, t1: float, config: MCConfig, refs: dict, loss=None,
+                  effort_weight: float = 1e-2, peak_weight: float = 10.0):
+    """``batch_loss(log_gains, dists, mus) -> (mean loss, mean loss)`` on the scenario's own sign.
+
+    Differentiable in ``log_gains`` by forward mode (the rollout uses ``diffrax.ForwardMode``).
+    """
+    x_star = solve_ne(scenario.game).x
+    loop, y0, xs = _build(scenario, t1, config, x_star)
+    ts = jnp.linspace(0.0, t1, max(2, int(round(t1 / scenario.options.save_every)) + 1))
+    dt = float(scenario.options.dt)
+    lf = loss or (lambda o, t: default_loss(o, t, t1, refs, effort_weight, peak_weight))
+
+    def batch_loss(theta, dists, mus):
+        g = Gains(*jnp.exp(theta), check=False)
+        out = _rollouts(loop, y0, xs, g, dists, mus, ts, t1, dt, adjoint=diffrax.ForwardMode())
+        val = jnp.mean(jax.vmap(lambda o: lf(o, ts))(out))
+        return val, val
+
+    return batch_loss
+
+
+def tune(scenario, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: float = 20.0,
+         learning_rate: float = 0.1, clip: float = 1.0, epsilon: float = 0.05,
+         effort_weight: float = 1e-2, peak_weight: float = 10.0, heldout: int = 4,
+         optimizer=None, config: MCConfig | None = None, progress: bool = True,
+         theory_gains: Gains | None = None) -> TuneResult:
+    """Tune ``alpha, beta, gamma, kappa`` on ``scenario`` by gradient through its rollouts.
+
+    **Arguments:** ``scenario``; ``loss`` (``loss(out, ts) -> scalar`` per sample, default
+    :func:`default_loss`); ``steps``; ``batch`` (fresh random samples per step); ``key`` (seed);
+    ``t1`` (training and evaluation horizon); ``learning_rate``/``clip`` of the default
+    ``optax.chain(clip_by_global_norm, adam)`` (or pass ``optimizer``); ``epsilon`` of the
+    smooth sign used in training; ``effort_weight``, ``peak_weight``; ``heldout`` evaluation
+    samples; ``config`` (:class:`jaxne.montecarlo.MCConfig`); ``theory_gains`` (Theorem 1's,
+    evaluated alongside when given).
+
+    **Returns:** a :class:`TuneResult`. A step whose loss or gradient is not finite is skipped
+    (reported in ``history``), never fed to the optimiser.
+    """
+    for name, v, ok in (("steps", steps, isinstance(steps, int) and steps >= 0),
+                        ("batch", batch, isinstance(batch, int) and batch >= 1),
+                        ("t1", t1, isinstance(t1, (int, float)) and math.isfinite(t1) and t1 > 0),
+                        ("learning_rate", learning_rate, learning_rate > 0)):
+        if not ok:
+            fail(name, f"invalid value {v!r}", f"pass a positive {name}")
+    cfg = config or MCConfig()
+    seed = int(key)
+    base_eval, refs = evaluate_gains(scenario, scenario.gains, t1=t1, samples=heldout, key=seed,
+                                     config=cfg, effort_weight=effort_weight, peak_weight=peak_weight,
+                                     loss=loss)
+    sc = dataclasses.replace(scenario, sign="tanh", epsilon=epsilon)
+    batch_loss = training_loss(sc, t1=t1, config=cfg, refs=refs, loss=loss,
+                               effort_weight=effort_weight, peak_weight=peak_weight)
+    grad_fn = jax.jit(jax.jacfwd(batch_loss, has_aux=True))
+    opt = optimizer or optax.chain(optax.clip_by_global_norm(clip), optax.adam(learning_rate))
+    g0 = scenario.gains
+    theta = jnp.log(jnp.array([g0.alpha, g0.beta, g0.gamma, g0.kappa]))
+    state = opt.init(theta)
+    history = []
+    k = jax.random.PRNGKey(seed)
+    bar = progress_bar(steps, "tuning", "step", progress)
+    for step in range(steps):
+        dists, mus = _inputs(sc, k, range(step * batch, (step + 1) * batch), t1, cfg)
+        grad, val = grad_fn(theta, dists, mus)
+        val = float(val)
+        rec = {"step": step, "loss": val, "gains": dict(zip(("alpha", "beta", "gamma", "kappa"),
+                                                            np.exp(np.asarray(theta)).tolist()))}
+        if not (np.isfinite(val) and np.all(np.isfinite(np.asarray(grad)))):
+            rec["skipped"] = (f"non-finite loss or gradient at gains {rec['gains']}: the candidate "
+                              "diverged; step skipped, optimiser state unchanged")
+            history.append(rec)
+            bar.update(1)
+            continue
+        updates, state = opt.update(grad, state, theta)
+        theta = optax.apply_updates(theta, updates)
+        rec["skipped"] = None
+        history.append(rec)
+        bar.update(1)
+        bar.set_postfix(loss=f"{val:.4g}")
+    bar.close()
+    tuned = Gains(*np.exp(np.asarray(theta)).tolist())
+    evaluation = {"paper": base_eval}
+    if theory_gains is not None:
+        evaluation["theory"] = evaluate_gains(scenario, theory_gains, t1=t1, samples=heldout,
+                                              key=seed, config=cfg, refs=refs, loss=loss,
+                                              effort_weight=effort_weight, peak_weight=peak_weight)[0]
+    evaluation["tuned"] = evaluate_gains(scenario, tuned, t1=t1, samples=heldout, key=seed,
+                                         config=cfg, refs=refs, loss=loss,
+                                         effort_weight=effort_weight, peak_weight=peak_weight)[0]
+    settings = {"steps": steps, "batch": batch, "seed": seed, "t1": t1, "epsilon": epsilon,
+                "learning_rate": learning_rate, "clip": clip, "effort_weight": effort_weight,
+                "peak_weight": peak_weight, "heldout_samples": heldout,
+                "heldout_sample_indices": [_HELDOUT_OFFSET, _HELDOUT_OFFSET + heldout],
+                "adjoint": "ForwardMode + jax.jacfwd", "training_sign": f"tanh(e/{epsilon})",
+                "evaluation_sign": "exact"}
+    return TuneResult(gains=tuned, history=history, evaluation=evaluation, settings=settings)
