@@ -108,7 +108,8 @@ def _tune(args) -> int:
     print("|---|---|---|---|")
     for k in ("paper", "theory", "tuned"):
         ev = res.evaluation[k]
-        fmt = lambda v: "n/a" if v is None else f"{v:.4g}"
+        none = "diverged" if ev.get("finite") is False else "n/a"
+        fmt = lambda v, none=none: none if v is None else f"{v:.4g}"
         print(f"| {k} | {fmt(ev.get('heldout_loss'))} | {fmt(ev.get('time_to_1e-3'))} | "
               f"{fmt(ev.get('peak_control'))} |")
     print(f"tuned gains: {res.gains.to_dict()}")

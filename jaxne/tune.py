@@ -94,18 +94,23 @@ def evaluate_gains(scenario, gains: Gains, *, t1: float, samples: int = 4, key=0
     lf = loss or (lambda o, t: default_loss(o, t, t1, refs, effort_weight, peak_weight))
     losses = np.array([float(lf(jax.tree.map(lambda a, i=i: a[i], out), ts)) for i in range(samples)])
     tsn = np.asarray(ts)
+    ok = np.asarray(out["finite"], dtype=bool) & np.all(np.isfinite(out["error"]), axis=1)
     below = out["error"] < 1e-3
     t3 = []
     for i in range(samples):
         bad = np.flatnonzero(~below[i])
-        t3.append(None if (len(bad) and bad[-1] == len(tsn) - 1) else
-                  float(tsn[0] if not len(bad) else tsn[bad[-1] + 1]))
-    finite = bool(np.all(out["finite"]))
+        if not ok[i] or (len(bad) and bad[-1] == len(tsn) - 1):
+            t3.append(None)
+        else:
+            t3.append(float(tsn[0] if not len(bad) else tsn[bad[-1] + 1]))
+    finite = bool(np.all(ok))
     reached = [v for v in t3 if v is not None]
     return {"heldout_loss": float(np.mean(losses)) if finite else None,
             "time_to_1e-3": float(np.median(reached)) if len(reached) == samples else None,
-            "time_to_1e-3_per_sample": t3, "peak_control": float(np.max(out["peak_u"])),
-            "final_relative_error": float(np.median(out["error"][:, -1])), "finite": finite,
+            "time_to_1e-3_per_sample": t3,
+            "peak_control": float(np.max(out["peak_u"][ok])) if finite else None,
+            "final_relative_error": float(np.median(out["error"][:, -1])) if finite else None,
+            "finite": finite, "non_finite_samples": int((~ok).sum()),
             "gains": gains.to_dict()}, refs
 
 
@@ -146,7 +151,8 @@ def tune(scenario, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: flo
     evaluated alongside when given).
 
     **Returns:** a :class:`TuneResult`. A step whose loss or gradient is not finite is skipped
-    (reported in ``history``), never fed to the optimiser.
+    (reported in ``history``), never fed to the optimiser: the gains go back to the previous
+    candidate and later steps are halved in length.
     """
     for name, v, ok in (("steps", steps, isinstance(steps, int) and steps >= 0),
                         ("batch", batch, isinstance(batch, int) and batch >= 1),
@@ -170,6 +176,7 @@ def tune(scenario, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: flo
     history = []
     k = jax.random.PRNGKey(seed)
     bar = progress_bar(steps, "tuning", "step", progress)
+    previous, scale = (theta, state), 1.0
     for step in range(steps):
         dists, mus = _inputs(sc, k, range(step * batch, (step + 1) * batch), t1, cfg)
         grad, val = grad_fn(theta, dists, mus)
@@ -177,13 +184,19 @@ def tune(scenario, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: flo
         rec = {"step": step, "loss": val, "gains": dict(zip(("alpha", "beta", "gamma", "kappa"),
                                                             np.exp(np.asarray(theta)).tolist()))}
         if not (np.isfinite(val) and np.all(np.isfinite(np.asarray(grad)))):
+            # back to the gains before the step that led here, with half the step length
+            theta, state = previous
+            scale *= 0.5
             rec["skipped"] = (f"non-finite loss or gradient at gains {rec['gains']}: the candidate "
-                              "diverged; step skipped, optimiser state unchanged")
+                              "diverged; step skipped, gains reverted to the previous candidate, "
+                              f"step length now x{scale:g}")
             history.append(rec)
             bar.update(1)
             continue
-        updates, state = opt.update(grad, state, theta)
-        theta = optax.apply_updates(theta, updates)
+        updates, new_state = opt.update(grad, state, theta)
+        previous = (theta, state)
+        theta = optax.apply_updates(theta, scale * updates)  # theta is one array
+        state = new_state
         rec["skipped"] = None
         history.append(rec)
         bar.update(1)

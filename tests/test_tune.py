@@ -36,3 +36,28 @@ def test_divergent_candidate_is_skipped_not_propagated():
     assert all(h["skipped"] and "non-finite" in h["skipped"] for h in res.history)
     got, start = res.gains.to_dict(), sc.gains.to_dict()
     assert all(np.isclose(got[k], start[k], rtol=1e-12) for k in start)  # exp(log(g)) rounding only
+
+
+def test_cli_tune_writes_tuned_gains_and_run_uses_them(tmp_path):
+    import json
+
+    from jaxne.cli import main
+
+    rc = main(["tune", "usv-monotone", "--steps", "1", "--batch", "1", "--t1", "0.2",
+               "--out", str(tmp_path), "--quiet"])
+    assert rc == 0
+    doc = json.loads((tmp_path / "tuned_gains.json").read_text())
+    assert set(doc["gains"]) == {"alpha", "beta", "gamma", "kappa"}
+    for k in ("paper", "theory", "tuned"):
+        for field in ("heldout_loss", "time_to_1e-3", "peak_control"):
+            assert field in doc["evaluation"][k]
+    assert (tmp_path / "tune_loss.png").exists() and (tmp_path / "tune_gains.png").exists()
+    run_out = tmp_path / "run"
+    assert main(["run", "usv-monotone", "--t1", "0.5", "--out", str(run_out), "--quiet",
+                 "--gains", str(tmp_path / "tuned_gains.json")]) == 0
+    summary = json.loads((run_out / "summary.json").read_text())
+    assert np.allclose([summary["gains"][k] for k in "alpha beta gamma kappa".split()],
+                       [doc["gains"][k] for k in "alpha beta gamma kappa".split()])
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"gains": {"alpha": 1}}')
+    assert main(["run", "usv-monotone", "--t1", "0.5", "--gains", str(bad), "--quiet"]) == 2
