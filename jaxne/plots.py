@@ -39,6 +39,19 @@ def _team_legend(ax, game, extra=()):
     ax.legend(handles=handles + list(extra), loc="best", fontsize=8)
 
 
+def _finish(fig, ax, path, *, xlabel, ylabel, title, legend=True):
+    """Label, grid, legend, save atomically, close: the common end of every figure here."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    if legend:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    atomic_savefig(fig, path, dpi=110)
+    plt.close(fig)
+
+
 def _name(game, a):
     return game.names[a] if game.names else f"agent {a}"
 
@@ -114,13 +127,7 @@ def error_plot(ts, err, path, *, title, ylabel, levels=(1e-2, 1e-3)):
         ax.axhline(y, color="0.5", ls=":", lw=1)
         ax.annotate(f"{y:g}", (ts[-1], y), fontsize=8, ha="right", xytext=(0, 2),
                     textcoords="offset points")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    atomic_savefig(fig, path, dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, path, xlabel="time (s)", ylabel=ylabel, title=title, legend=False)
 
 
 def plot_all(traj, game, out, *, x_star=None, box=None, centres=None, supply=None,
@@ -174,14 +181,9 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
     ax.set_yscale("log")
     for y in (1e-2, 1e-3):
         ax.axhline(y, color="0.5", ls=":", lw=1)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("||x(t) - x*|| / ||x(0) - x*||")
-    ax.set_title(f"{name}: relative error over {len(err)} samples ({int((~ok).sum())} non-finite)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    atomic_savefig(fig, out / "mc_fan_chart.png", dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, out / "mc_fan_chart.png", xlabel="time (s)",
+            ylabel="||x(t) - x*|| / ||x(0) - x*||",
+            title=f"{name}: relative error over {len(err)} samples ({int((~ok).sum())} non-finite)")
 
     from .montecarlo import _time_to
 
@@ -226,24 +228,12 @@ def tuning_figures(history, out, *, name="") -> list[str]:
     if skipped:
         ax.plot([], [], color="#be1e2d", ls=":", label="skipped (non-finite)")
     ax.set_yscale("log")
-    ax.set_xlabel("optimiser step")
-    ax.set_ylabel("loss (unitless)")
-    ax.set_title(f"{name}: tuning loss")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    atomic_savefig(fig, out / "tune_loss.png", dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, out / "tune_loss.png", xlabel="optimiser step", ylabel="loss (unitless)",
+            title=f"{name}: tuning loss")
     fig, ax = plt.subplots(figsize=(7, 4))
     for k, c in zip(("alpha", "beta", "gamma", "kappa"), _COALITION_COLOURS):
         ax.plot(steps, [h["gains"][k] for h in history], "o-", ms=3, color=c, label=k)
     ax.set_yscale("log")
-    ax.set_xlabel("optimiser step")
-    ax.set_ylabel("gain value")
-    ax.set_title(f"{name}: gains during tuning (before each step)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    atomic_savefig(fig, out / "tune_gains.png", dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, out / "tune_gains.png", xlabel="optimiser step", ylabel="gain value",
+            title=f"{name}: gains during tuning (before each step)")
     return ["tune_loss.png", "tune_gains.png"]
