@@ -189,9 +189,11 @@ def _build(scenario, t1, cfg, x_star):
 
 
 def _norm(v, axis=None):
-    """Euclidean norm with a finite derivative at 0 (no NaN tangents in forward-mode tuning)."""
+    """Euclidean norm with a finite derivative at 0 (no NaN tangents in forward-mode tuning)
+    that keeps NaN and inf (a diverged sample must never look converged)."""
     sq = jnp.sum(v**2, axis=axis)
-    return jnp.sqrt(jnp.maximum(sq, 1e-300)) * (sq > 0)
+    zero = sq == 0
+    return jnp.where(zero, 0.0, jnp.sqrt(jnp.where(zero, 1.0, sq)))
 
 
 def _one_rollout(loop, y0, x_star, gains, dist, mu, ts, t1, dt, *, solver=None, adjoint=None):
@@ -224,7 +226,9 @@ def _one_rollout(loop, y0, x_star, gains, dist, mu, ts, t1, dt, *, solver=None, 
     mu_true = jax.vmap(lambda p: p.mu_vector())(plant)
     e0 = _norm(y0.x - x_star)
     err = err / jnp.maximum(e0, 1e-300)
-    finite = jnp.all(jnp.isfinite(err)) & (sol.result == diffrax.RESULTS.successful)
+    finite = (jnp.all(jnp.isfinite(err)) & jnp.all(jnp.isfinite(eff)) & jnp.all(jnp.isfinite(peak))
+              & jnp.all(jnp.isfinite(yT.d_hat)) & jnp.all(jnp.isfinite(yT.mu_hat))
+              & (sol.result == diffrax.RESULTS.successful))
     return dict(error=err, effort=eff, peak_u=jnp.max(peak), d_hat=yT.d_hat,
                 mu_error=_norm(yT.mu_hat - mu_true, axis=-1), finite=finite)
 

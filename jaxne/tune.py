@@ -150,7 +150,8 @@ def tune(scenario, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: flo
     samples; ``config`` (:class:`jaxne.montecarlo.MCConfig`); ``theory_gains`` (Theorem 1's,
     evaluated alongside when given).
 
-    **Returns:** a :class:`TuneResult`. A step whose loss or gradient is not finite is skipped
+    **Returns:** a :class:`TuneResult` whose gains are the candidate with the lowest minibatch
+    loss over the accepted steps. A step whose loss or gradient is not finite is skipped
     (reported in ``history``), never fed to the optimiser: the gains go back to the previous
     candidate and later steps are halved in length.
     """
@@ -202,7 +203,10 @@ def tune(scenario, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: flo
         bar.update(1)
         bar.set_postfix(loss=f"{val:.4g}")
     bar.close()
-    tuned = Gains(*np.exp(np.asarray(theta)).tolist())
+    accepted = [h for h in history if not h["skipped"]]
+    best = min(accepted, key=lambda h: h["loss"]) if accepted else None
+    # the candidate with the lowest minibatch loss (the last one may have been pushed astray)
+    tuned = Gains(**best["gains"]) if best else scenario.gains
     evaluation = {"paper": base_eval}
     if theory_gains is not None:
         evaluation["theory"] = evaluate_gains(scenario, theory_gains, t1=t1, samples=heldout,
@@ -216,5 +220,7 @@ def tune(scenario, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: flo
                 "peak_weight": peak_weight, "heldout_samples": heldout,
                 "heldout_sample_indices": [_HELDOUT_OFFSET, _HELDOUT_OFFSET + heldout],
                 "adjoint": "ForwardMode + jax.jacfwd", "training_sign": f"tanh(e/{epsilon})",
-                "evaluation_sign": "exact"}
+                "evaluation_sign": "exact",
+                "selection": "lowest minibatch loss among accepted steps",
+                "selected_step": None if best is None else best["step"]}
     return TuneResult(gains=tuned, history=history, evaluation=evaluation, settings=settings)

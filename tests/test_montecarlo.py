@@ -139,3 +139,16 @@ def test_acceptance_256_samples_on_4_devices(tmp_path):
     assert st["samples"] == 256
     with np.load(tmp_path / "montecarlo.npz") as z:
         assert z["error"].shape[0] == 256
+
+
+def test_norm_keeps_nan_and_has_a_finite_gradient_at_zero():
+    import jax
+    import jax.numpy as jnp
+
+    from jaxne.montecarlo import _norm
+
+    assert np.isnan(float(_norm(jnp.array([np.nan, 1.0]))))
+    assert np.isinf(float(_norm(jnp.array([np.inf, 1.0]))))
+    assert float(_norm(jnp.zeros(3))) == 0.0
+    assert np.all(np.isfinite(np.asarray(jax.jacfwd(_norm)(jnp.zeros(3)))))
+    assert np.isclose(float(_norm(jnp.array([3.0, 4.0]))), 5.0)
