@@ -14,15 +14,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
-from jaxne.montecarlo import MCConfig, _batch, _build, _mesh, sample_inputs
+from jaxne.montecarlo import MCConfig, _batch, _build, _mesh
+from jaxne.montecarlo import sample_batch as _inputs
 from jaxne.oracle import solve_ne
 from jaxne.scenarios import load
-
-
-def _inputs(sc, key, idx, t1, cfg):
-    pairs = [sample_inputs(key, i, sc.game.n, sc.game.r, sc.plants.mu, t1, cfg) for i in idx]
-    return (jax.tree.map(lambda *a: jnp.stack(a), *[p[0] for p in pairs]),
-            jax.tree.map(lambda *a: jnp.stack(a), *[p[1] for p in pairs]))
 
 
 def batch_vs_sequential(samples: int = 256, t1: float = 2.0, scenario: str = "usv-monotone") -> dict:

@@ -41,7 +41,7 @@ from .disturbances import Sinusoids, SquareWaves
 from .dynamics import ClosedLoop
 from .errors import fail
 
-__all__ = ["MCConfig", "MCDisturbance", "MCResult", "montecarlo", "sample_inputs"]
+__all__ = ["MCConfig", "MCDisturbance", "MCResult", "montecarlo", "sample_batch", "sample_inputs"]
 
 _FIELDS = ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")
 
@@ -112,6 +112,14 @@ def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, 
     deltas = jax.random.uniform(km, (len(names), n), minval=-cfg.mu_spread, maxval=cfg.mu_spread)
     mu = {name: jnp.broadcast_to(nominal_mu[name], (n,)) * (1 + deltas[i]) for i, name in enumerate(names)}
     return MCDisturbance(sin, sq, noise), mu
+
+
+def sample_batch(scenario, key, indices, t1: float, cfg: MCConfig):
+    """:func:`sample_inputs` for every index, stacked on a leading sample axis."""
+    pairs = [sample_inputs(key, int(i), scenario.game.n, scenario.game.r, scenario.plants.mu, t1, cfg)
+             for i in indices]
+    return (jax.tree.map(lambda *a: jnp.stack(a), *[p[0] for p in pairs]),
+            jax.tree.map(lambda *a: jnp.stack(a), *[p[1] for p in pairs]))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -328,7 +336,6 @@ def montecarlo(scenario, n_samples: int, key, *, chunk: int = 64, t1: float | No
     mine = [k for k in range(n_chunks) if k % pc == pi]
     bar = progress_bar(len(mine), "Monte Carlo", "chunk", progress)
     start, done_samples = time.perf_counter(), 0
-    nominal = scenario.plants.mu
     for k in mine:
         path = None if cdir is None else cdir / f"chunk_{k:05d}.npz"
         lo, hi = k * chunk, min((k + 1) * chunk, n_samples)
@@ -337,10 +344,7 @@ def montecarlo(scenario, n_samples: int, key, *, chunk: int = 64, t1: float | No
             bar.update(1)
             continue
         idx = list(range(lo, hi)) + [hi - 1] * (width - (hi - lo))  # pad by repeating the last
-        pairs = [sample_inputs(key, i, scenario.game.n, scenario.game.r, nominal, t1, cfg) for i in idx]
-        dists = jax.tree.map(lambda *a: jnp.stack(a), *[p[0] for p in pairs])
-        mus = jax.tree.map(lambda *a: jnp.stack(a), *[p[1] for p in pairs])
-        dists, mus = jax.device_put((dists, mus), sharding)
+        dists, mus = jax.device_put(sample_batch(scenario, key, idx, t1, cfg), sharding)
         res = _batch(loop, y0, xs, gains, dists, mus, ts, t1, dt)
         arrays = {f: np.asarray(res[f])[: hi - lo] for f in _FIELDS}
         results[k] = arrays

@@ -35,7 +35,8 @@ import optax
 from ._progress import progress_bar
 from .dynamics import Gains
 from .errors import fail
-from .montecarlo import MCConfig, _build, _one_rollout, sample_inputs
+from .montecarlo import MCConfig, _build, _one_rollout
+from .montecarlo import sample_batch as _inputs
 from .oracle import solve_ne
 
 __all__ = ["TuneResult", "tune", "evaluate_gains", "default_loss"]
@@ -61,13 +62,6 @@ def default_loss(out, ts, t1, refs, effort_weight, peak_weight):
     eff = out["effort"][-1] / refs["effort"]
     peak = jax.nn.relu(out["peak_u"] / refs["peak"] - 1.0) ** 2
     return track + effort_weight * eff + peak_weight * peak
-
-
-def _inputs(scenario, key, indices, t1, cfg):
-    pairs = [sample_inputs(key, int(i), scenario.game.n, scenario.game.r, scenario.plants.mu, t1, cfg)
-             for i in indices]
-    return (jax.tree.map(lambda *a: jnp.stack(a), *[p[0] for p in pairs]),
-            jax.tree.map(lambda *a: jnp.stack(a), *[p[1] for p in pairs]))
 
 
 def _rollouts(loop, y0, xs, gains, dists, mus, ts, t1, dt, adjoint=None):
