@@ -1,11 +1,12 @@
 """``python -m benchmarks [--quick]``: run the measured comparisons, write benchmarks/results.json.
 
 Every number is measured side by side in this one run on this machine (no timed assertions in
-the tests). Sections so far: ``usv12`` (jaxne against the numpy + scipy baseline on the
-12-USV scenario: adaptive with the smooth sign, fixed-step with the exact sgn, compile time) and
-``batch`` (a Monte Carlo chunk against sequential rollouts). ``python -m benchmarks.sign_solvers``
-measures fixed against adaptive steps on the exact sgn. Scaling in agents follows with the
-benchmark issue.
+the tests). Sections: ``usv12`` (jaxne against the numpy + scipy baseline on the 12-USV
+scenario: adaptive with the smooth sign, fixed-step with the exact sgn, compile time),
+``batch`` (a 256-sample Monte Carlo chunk against 256 single rollouts, and samples per second
+at batch widths 1 to 1024), ``scaling`` (12 to 768 agents: time per evaluation and per
+simulated second, memory, FLOPs against a matmul peak; ``scaling.png``).
+``python -m benchmarks.sign_solvers`` measures fixed against adaptive steps on the exact sgn.
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ import jax
 
 import jaxne  # noqa: F401  (float64)
 
-from .batch import batch_vs_sequential
+from .batch import batch_sweep, batch_vs_sequential
+from .scaling import plot, scaling
 from .usv12 import adaptive, fixed_step
 
 HERE = pathlib.Path(__file__).resolve().parent
@@ -34,15 +36,24 @@ def main(argv=None):
 
     _use_all_cpu_cores(None)  # the batch is sharded over one CPU device per core
     samples, t1 = (8, 0.2) if args.quick else (256, 2.0)
-    results = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
+    results = {"machine": {"platform": platform.platform(), "processor": _cpu_model(),
                            "cpus": __import__("os").cpu_count(), "jax": jax.__version__,
-                           "backend": jax.default_backend()},
+                           "backend": jax.default_backend(), "devices": len(jax.local_devices())},
                "quick": args.quick, "date": time.strftime("%Y-%m-%d")}
     ad = adaptive(0.05 if args.quick else 1.0)
     fx = fixed_step(200, 10) if args.quick else fixed_step()
     results["usv12"] = {**ad, **fx}
     b = batch_vs_sequential(samples, t1)
     results["batch"] = {**b, f"per_sample_ratio_{samples}": b["per_sample_ratio"]}
+    widths = (1, 4, 8) if args.quick else (1, 4, 16, 64, 256, 1024)
+    sweep = batch_sweep(widths, t1, single_calls=2 if args.quick else 16)
+    results["batch"]["sweep"] = sweep
+    for w, ratio in sweep["per_sample_ratio"].items():  # the 256 entry stays the side-by-side one
+        results["batch"].setdefault(f"per_sample_ratio_{w}", ratio)
+    sizes = (12, 24) if args.quick else (12, 48, 192, 768)
+    sc = scaling(sizes, sim_seconds=0.01 if args.quick else None, evals=3 if args.quick else None)
+    results["scaling"] = sc
+    plot(sc, pathlib.Path(args.out).with_name("scaling.png"))
     from jaxne._io import atomic_write_json
 
     atomic_write_json(args.out, results)
@@ -59,11 +70,34 @@ def main(argv=None):
              f"{b['per_sample_ratio']:.2f}x |",
              f"| per-sample time, batch / sequential | {b['per_sample_batch_s'] * 1e3:.1f} ms / "
              f"{b['per_sample_sequential_s'] * 1e3:.1f} ms |"]
+    for r in sweep["rows"]:
+        lines.append(f"| batch width {r['width']} (t1 = {t1} s): samples per second, per-sample ratio to "
+                     f"width 1 | {r['samples_per_s']:.1f}/s, {r['per_sample_ratio']:.2f}x |")
+    for r in sc["rows"]:
+        lines.append(f"| {r['n']} agents: per evaluation, per simulated second, memory, FLOPs, share "
+                     f"of matmul peak | {r['per_eval_s'] * 1e3:.3g} ms, {r['per_sim_second_s']:.3g} s, "
+                     f"{r['memory_bytes'] / 2**20:.3g} MiB, {r['flops_per_eval']:.3g}, "
+                     f"{100 * r['fraction_of_peak']:.2g} % |")
+    lines.append(f"| scaling exponents: per evaluation, per simulated second, memory, FLOPs | "
+                 f"{sc['exponent']:.2f}, {sc['exponent_per_sim_second']:.2f}, "
+                 f"{sc['exponent_memory']:.2f}, {sc['exponent_flops']:.2f} |")
+    lines.append(f"| float64 matmul peak (XLA, this machine) | "
+                 f"{sc['matmul_peak_flops_per_s'] / 1e9:.1f} GFLOP/s |")
     table = "\n".join(lines)
     (pathlib.Path(args.out).with_suffix(".md")).write_text(table + "\n")
     print(table)
     print(f"wrote {args.out}")
     return results
+
+
+def _cpu_model() -> str:
+    try:
+        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
 
 
 if __name__ == "__main__":

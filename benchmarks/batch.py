@@ -52,6 +52,45 @@ def batch_vs_sequential(samples: int = 256, t1: float = 2.0, scenario: str = "us
             "devices": len(jax.local_devices()), "backend": jax.default_backend()}
 
 
+def batch_sweep(widths=(1, 4, 16, 64, 256, 1024), t1: float = 2.0, single_calls: int = 16,
+                scenario: str = "usv-monotone") -> dict:
+    """Samples per second at each batch width; ratios against width 1 (one rollout per call).
+
+    Width 1 is timed over ``single_calls`` different samples; each wider batch once, after its
+    compilation. ``per_sample_ratio[W]`` is the width-1 time per sample over width ``W``'s.
+    """
+    sc = load(scenario)
+    cfg = MCConfig()
+    x_star = solve_ne(sc.game).x
+    loop, y0, xs = _build(sc, t1, cfg, x_star)
+    ts = jnp.linspace(0.0, t1, max(2, int(round(t1 / sc.options.save_every)) + 1))
+    key = jax.random.PRNGKey(1)
+    dt = float(sc.options.dt)
+    run = lambda d, m: jax.block_until_ready(_batch(loop, y0, xs, sc.gains, d, m, ts, t1, dt))
+    devices = jax.local_devices()
+    rows = []
+    for w in widths:
+        calls = single_calls if w == 1 else 1
+        inputs = [_inputs(sc, key, range(c * w, (c + 1) * w), t1, cfg) for c in range(calls)]
+        if len(devices) > 1 and w % len(devices) == 0:
+            inputs = [jax.device_put(i, NamedSharding(_mesh(devices), PartitionSpec("samples")))
+                      for i in inputs]
+        t = time.perf_counter()
+        run(*inputs[0])
+        compile_s = time.perf_counter() - t
+        t = time.perf_counter()
+        for i in inputs:
+            run(*i)
+        per_sample = (time.perf_counter() - t) / (calls * w)
+        rows.append({"width": w, "per_sample_s": per_sample, "samples_per_s": 1.0 / per_sample,
+                     "first_call_s": compile_s})
+    base = rows[0]["per_sample_s"]
+    for r in rows:
+        r["per_sample_ratio"] = base / r["per_sample_s"]
+    return {"t1": t1, "widths": list(widths), "rows": rows,
+            "per_sample_ratio": {str(r["width"]): r["per_sample_ratio"] for r in rows}}
+
+
 if __name__ == "__main__":
     import argparse
     import json

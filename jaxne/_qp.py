@@ -6,6 +6,8 @@ constraints ``A z <= c`` of :meth:`jaxne.CoalitionGame.stacked_constraints`.
 
 from __future__ import annotations
 
+import warnings
+
 import cvxpy as cp
 import numpy as np
 
@@ -16,19 +18,35 @@ from .errors import SolverError
 CLARABEL_SETTINGS = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, max_iter=400)
 
 
+_STATUS_FIX = {
+    cp.INFEASIBLE: "check that the constraints are feasible (game.check_slater())",
+    cp.INFEASIBLE_INACCURATE: "check that the constraints are feasible (game.check_slater())",
+    cp.UNBOUNDED: "check that the game is monotone (jaxne.certify) and the constraints bounded",
+    cp.UNBOUNDED_INACCURATE: "check that the game is monotone (jaxne.certify)",
+    cp.USER_LIMIT: "clarabel hit its iteration limit: raise jaxne._qp.CLARABEL_SETTINGS['max_iter'] "
+                   "or rescale the costs and lengths towards 1",
+}
+
+
 def solve(problem: cp.Problem, what: str, *, allow_inaccurate: bool = True) -> str:
-    """Solve ``problem`` with clarabel; raise :class:`SolverError` on failure, return status."""
+    """Solve ``problem`` with clarabel; raise :class:`SolverError` on failure, return the status.
+
+    ``"optimal_inaccurate"`` is returned (not raised) when ``allow_inaccurate``: the callers
+    certify their answers and report that status with the certificate's numbers.
+    """
     try:
-        problem.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
+        with warnings.catch_warnings():  # cvxpy's generic "may be inaccurate": we report our own
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            problem.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
     except cp.error.SolverError as exc:
         raise SolverError(f"{what}: clarabel failed ({exc}). Fix: check the problem data for "
                           "huge or tiny numbers; rescale lengths or costs") from exc
     status = problem.status
     ok = {cp.OPTIMAL} | ({cp.OPTIMAL_INACCURATE} if allow_inaccurate else set())
     if status not in ok:
-        raise SolverError(f"{what}: clarabel reported '{status}'. Fix: check that the "
-                          "constraints are feasible (game.check_slater()) and the game is "
-                          "monotone (jaxne.certify)")
+        fix = _STATUS_FIX.get(status, "check that the constraints are feasible (game.check_slater()) "
+                              "and the game is monotone (jaxne.certify)")
+        raise SolverError(f"{what}: clarabel reported '{status}'. Fix: {fix}")
     return status
 
 

@@ -33,6 +33,10 @@ class SolverError(JaxneError, RuntimeError):
     """A numerical solver failed, stalled or reported an inaccurate solution."""
 
 
+class AccuracyWarning(UserWarning):
+    """A solver reported an inaccurate solution; the message carries the certificate's numbers."""
+
+
 def fail(argument: str, problem: str, fix: str, cls: type[JaxneError] = ValidationError):
     """Raise ``cls`` with the project's message layout: ``argument: problem. Fix: fix.``"""
     raise cls(f"{argument}: {problem}. Fix: {fix}.")

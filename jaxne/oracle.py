@@ -6,12 +6,15 @@ are one convex QP when ``M + M^T >= 0`` (:func:`jaxne._qp.affine_vi_kkt`). For s
 non-quadratic costs the oracle runs a Josephy-Newton sequence of such QPs on the game
 linearised at the current point, safeguarded by a backtracking line search on the natural
 residual ``||x - P_K(x - F(x)/l)||`` and, should Newton stall, projected pseudo-gradient
-steps.
+steps. It stops when the natural residual or the Newton step is below ``tol (1 + ||x||)``; the
+step test matters because the residual is measured through a clarabel projection, whose
+accuracy (about 1e-11) can sit above ``tol`` while Newton has converged.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import jax.numpy as jnp
 import numpy as np
@@ -19,7 +22,7 @@ from jaxtyping import Array, Float
 
 from ._qp import Projector, affine_vi_kkt
 from .certificate import Certificate, _split_multipliers, certify
-from .errors import NotMonotoneError, SolverError
+from .errors import AccuracyWarning, NotMonotoneError, SolverError
 from .game import CoalitionGame
 
 __all__ = ["NEResult", "solve_ne"]
@@ -35,6 +38,8 @@ class NEResult:
     - ``certificate``: :class:`jaxne.Certificate` of ``x`` with these multipliers.
     - ``method``: ``"qp"`` (quadratic game) or ``"josephy-newton"``.
     - ``iterations``: QPs solved.
+    - ``solver_status``: ``"optimal"``, or ``"optimal_inaccurate"`` when clarabel said so for
+      any of those QPs (an :class:`jaxne.errors.AccuracyWarning` then carries the certificate).
     """
 
     x: np.ndarray
@@ -43,12 +48,14 @@ class NEResult:
     certificate: Certificate
     method: str
     iterations: int
+    solver_status: str = "optimal"
 
     def to_dict(self) -> dict:
         """JSON-ready summary (actions, multipliers, certificate)."""
         return {"x": self.x.tolist(), "local_multipliers": self.local_multipliers.tolist(),
                 "coupling_multipliers": self.coupling_multipliers.tolist(),
                 "method": self.method, "iterations": self.iterations,
+                "solver_status": self.solver_status,
                 "certificate": self.certificate.to_dict()}
 
 
@@ -73,6 +80,8 @@ def solve_ne(
     tol: float = 1e-11,
     max_iter: int = 50,
     check_slater: bool = True,
+    kkt_tol: float = 1e-6,
+    exploit_tol: float = 1e-6,
 ) -> NEResult:
     """Compute and certify the NE of ``game``.
 
@@ -83,10 +92,14 @@ def solve_ne(
     - ``tol``: relative natural-residual tolerance of the Josephy-Newton iteration.
     - ``max_iter``: most QPs in that iteration.
     - ``check_slater``: check Assumption 3 first (raises on infeasible constraints).
+    - ``kkt_tol``, ``exploit_tol``: the answer is refused (``SolverError`` with the numbers)
+      unless its relative KKT residual and relative exploitability are within these.
 
     **Returns:** an :class:`NEResult`. Raises :class:`jaxne.errors.NotMonotoneError` for a
     non-monotone game, :class:`jaxne.errors.InfeasibleError` for infeasible constraints and
-    :class:`jaxne.errors.SolverError` when clarabel fails or the iteration does not converge.
+    :class:`jaxne.errors.SolverError` when clarabel fails, the iteration does not converge, or
+    the certificate fails; warns :class:`jaxne.errors.AccuracyWarning` when clarabel reports an
+    inaccurate solution that the certificate still accepts.
     """
     if check_slater:
         game.check_slater()
@@ -95,19 +108,36 @@ def solve_ne(
     if game.is_quadratic():
         M, q = game.affine_model(jnp.zeros((game.n, game.r)))
         _require_monotone(M, "")
-        z, y, _ = affine_vi_kkt(M, q, A, c)
-        method, its = "qp", 1
+        z, y, status = affine_vi_kkt(M, q, A, c)
+        method, its, statuses = "qp", 1, [status]
     else:
-        z, y, its = _josephy_newton(game, A, c, x0, tol, max_iter)
+        statuses = []
+        z, y, its = _josephy_newton(game, A, c, x0, tol, max_iter, statuses)
         method = "josephy-newton"
     x = z.reshape(game.n, game.r)
     loc, cpl = _split_multipliers(game, y)
     cert = certify(game, x, local_multipliers=loc, coupling_multipliers=cpl)
+    rel = cert.relative_exploitability
+    numbers = (f"relative KKT residual {cert.kkt_residual:.2e}, relative exploitability "
+               f"{'n/a' if rel is None else format(rel, '.2e')}")
+    bad_exploit = rel is not None and rel > exploit_tol
+    if cert.kkt_residual > kkt_tol or bad_exploit:
+        raise SolverError(f"solve_ne: the computed point fails its certificate ({numbers}; "
+                          f"tolerances {kkt_tol:g}, {exploit_tol:g}; clarabel status "
+                          f"{sorted(set(statuses))}). Fix: rescale the costs and constraints "
+                          "towards 1, or check strong monotonicity (jaxne.certify)")
+    inaccurate = [s for s in statuses if s != "optimal"]
+    if inaccurate:
+        warnings.warn(AccuracyWarning(
+            f"solve_ne: clarabel reported '{inaccurate[0]}' for {len(inaccurate)} of "
+            f"{len(statuses)} KKT programmes; the certificate accepts the point ({numbers})"),
+            stacklevel=2)
     return NEResult(x=x, local_multipliers=loc, coupling_multipliers=cpl, certificate=cert,
-                    method=method, iterations=its)
+                    method=method, iterations=its,
+                    solver_status="optimal_inaccurate" if inaccurate else "optimal")
 
 
-def _josephy_newton(game, A, c, x0, tol, max_iter):
+def _josephy_newton(game, A, c, x0, tol, max_iter, statuses):
     proj = Projector(A, c)
     x = np.zeros(game.n * game.r) if x0 is None else np.asarray(game.check_point(x0, "x0")).reshape(-1)
     x = proj(x)[0]
@@ -127,7 +157,10 @@ def _josephy_newton(game, A, c, x0, tol, max_iter):
     for it in range(1, max_iter + 1):
         M, q = game.affine_model(jnp.asarray(x.reshape(game.n, game.r)))
         margin = _require_monotone(M, f"at iterate {it}")
-        z, y, _ = affine_vi_kkt(M, q, A, c)
+        z, y, status = affine_vi_kkt(M, q, A, c)
+        statuses.append(status)
+        if np.linalg.norm(z - x) <= tol * scale:  # x solves its own linearisation: a KKT point
+            return z, y, it
         t = 1.0
         while t >= 1.0 / 1024:
             cand = x + t * (z - x)
@@ -143,7 +176,8 @@ def _josephy_newton(game, A, c, x0, tol, max_iter):
         scale = 1.0 + np.linalg.norm(x)
         if res <= tol * scale:
             M, q = game.affine_model(jnp.asarray(x.reshape(game.n, game.r)))
-            z, y, _ = affine_vi_kkt(M, q, A, c)
+            z, y, status = affine_vi_kkt(M, q, A, c)
+            statuses.append(status)
             return z, y, it + 1
     raise SolverError(
         f"solve_ne: Josephy-Newton did not converge in {max_iter} QPs (natural residual "

@@ -17,8 +17,10 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .game import CoalitionGame
+from .graphs import Graph
 
-__all__ = ["QuadraticCost", "random_quadratic_game", "split_coalitions"]
+__all__ = ["NeighbourCost", "QuadraticCost", "random_connected_graph", "random_quadratic_game",
+           "random_sparse_game", "random_strong_digraph", "split_coalitions"]
 
 
 def split_coalitions(n: int, num_coalitions: int) -> list[list[int]]:
@@ -104,3 +106,73 @@ def random_quadratic_game(
         kw["coupling_A"], kw["coupling_b"] = G, g
     cost = QuadraticCost(jnp.asarray(P), jnp.asarray(lin), jnp.asarray(own), float(nonquadratic))
     return CoalitionGame(coal, cost, action_dim=r, **kw)
+
+
+class NeighbourCost(eqx.Module):
+    """``J_a(x) = w/2 ||x_a - t_a||^2 + x_a^T sum_k C_ak x_{nbr[a, k]} + c sum log cosh(x_a)``.
+
+    Each cost reads ``k`` other agents, so evaluating all ``n`` costs is ``O(n k r^2)``: the
+    game for scaling studies, where :class:`QuadraticCost`'s ``(n, nr, nr)`` array is too big.
+    """
+
+    weight: Float[Array, " n"]
+    target: Float[Array, "n r"]
+    neighbours: Array
+    C: Float[Array, "n k r r"]
+    curvature: float
+
+    def __call__(self, x: Float[Array, "n r"]) -> Float[Array, " n"]:
+        own = 0.5 * self.weight * jnp.sum((x - self.target) ** 2, axis=1)
+        cross = jnp.einsum("ar,akrs,aks->a", x, self.C, x[self.neighbours])
+        lc = jnp.sum(jnp.logaddexp(x, -x) - jnp.log(2.0), axis=1)
+        return own + cross + self.curvature * lc
+
+
+def random_sparse_game(seed: int, n: int, r: int, num_coalitions: int, *, degree: int = 3,
+                       coupling_strength: float = 0.2, box: float = 50.0) -> CoalitionGame:
+    """A random game whose costs each couple an agent to ``degree`` random others.
+
+    Each agent's own curvature is 1 and its cross terms total about ``coupling_strength``, so
+    the pseudo-gradient is strongly monotone by diagonal dominance for the default (margin
+    0.31 at 12 agents, 0.07 at 48, checked by ``jaxne.certify`` in the tests). Boxes
+    ``|x| <= box`` per coordinate and one coupling row per coalition (the members' first
+    coordinates sum to at most ``m box / 2``) keep Assumption 3. Not quadratic (a ``log cosh``
+    term), so the closed loop uses autodiff gradients at every size.
+    """
+    rng = np.random.default_rng(seed)
+    coal = split_coalitions(n, num_coalitions)
+    nbr = np.stack([rng.choice(np.delete(np.arange(n), a), size=degree, replace=False)
+                    for a in range(n)])
+    C = rng.uniform(-1, 1, size=(n, degree, r, r)) * coupling_strength / degree
+    cost = NeighbourCost(jnp.ones(n), jnp.asarray(rng.uniform(-box, box, (n, r)) * 0.5),
+                         jnp.asarray(nbr), jnp.asarray(C), 0.1)
+    B = np.concatenate([np.eye(r), -np.eye(r)])
+    G = np.zeros((n, 1, r))
+    G[:, 0, 0] = 1.0
+    g = np.zeros((n, 1))
+    for members in coal:
+        g[members, 0] = box / 2
+    return CoalitionGame(coal, cost, np.broadcast_to(B, (n, 2 * r, r)).copy(), np.full((n, 2 * r), box),
+                         G, g)
+
+
+def random_connected_graph(n: int, extra_edges: int, seed: int) -> Graph:
+    """An undirected connected graph: a random spanning tree plus ``extra_edges`` random edges."""
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(n)
+    edges = {tuple(sorted((int(order[k]), int(order[rng.integers(k)])))) for k in range(1, n)}
+    while len(edges) < min(n - 1 + extra_edges, n * (n - 1) // 2):
+        p, q = rng.choice(n, 2, replace=False)
+        edges.add((int(min(p, q)), int(max(p, q))))
+    return Graph.from_edges(n, sorted(edges), directed=False)
+
+
+def random_strong_digraph(n: int, extra_arcs: int, seed: int) -> Graph:
+    """A sparse strongly connected digraph: a directed cycle in random order plus random arcs."""
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(n)
+    arcs = {(int(order[k]), int(order[(k + 1) % n])) for k in range(n)}
+    while len(arcs) < min(n + extra_arcs, n * (n - 1)):
+        p, q = rng.choice(n, 2, replace=False)
+        arcs.add((int(p), int(q)))
+    return Graph.from_edges(n, sorted(arcs), directed=True)

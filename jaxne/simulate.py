@@ -56,6 +56,28 @@ class SimulationOptions(eqx.Module):
     max_steps: int = 1_000_000
     divergence_factor: float = 1e3
 
+    def __check_init__(self):
+        check_options(self, "options")
+
+
+_POSITIVE = ("dt", "rtol", "atol", "save_every")
+_COUNTS = ("chunks", "max_steps")
+
+
+def check_options(o, prefix: str) -> None:
+    """Raise a :class:`ValidationError` naming ``prefix.field`` for a bad option value."""
+    if o.solver not in ("heun", "euler", "tsit5"):
+        fail(f"{prefix}.solver", f"unknown solver {o.solver!r}", "use 'heun', 'euler' or 'tsit5'")
+    for key in _POSITIVE + ("divergence_factor",):
+        v = getattr(o, key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            fail(f"{prefix}.{key}", f"must be a finite positive number, got {v!r}", f"set {key} > 0")
+    for key in _COUNTS:
+        v = getattr(o, key)
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= 2**31 - 1:
+            fail(f"{prefix}.{key}", f"must be an integer between 1 and 2**31 - 1, got {v!r}",
+                 f"set {key} to a positive integer")
+
 
 class Trajectory(eqx.Module):
     """A saved rollout: ``ts`` ``(T,)`` and ``states`` (a :class:`LoopState` with a time axis).
@@ -173,9 +195,11 @@ def simulate(
     disturbance = NoDisturbance(game.n, game.r) if disturbance is None else disturbance
     opts = options or SimulationOptions(solver="heun" if sign == "exact" else "tsit5")
     if saveat is not None:
+        if isinstance(saveat, bool) or not isinstance(saveat, (int, float)) or not (
+                math.isfinite(saveat) and saveat > 0):
+            fail("saveat", f"must be a finite positive number of seconds, got {saveat!r}",
+                 "pass saveat > 0")
         opts = eqx.tree_at(lambda o: o.save_every, opts, float(saveat))
-    if not (opts.dt > 0 and opts.save_every > 0 and opts.chunks >= 1):
-        fail("options", f"dt, save_every must be > 0 and chunks >= 1, got {opts}", "fix the options")
     loop = ClosedLoop(game, plants, coalition_graphs, global_graph, disturbance, sign=sign,
                       epsilon=epsilon, adaptation_gain=adaptation_gain, cost_scale=cost_scale)
     y = loop.initial_state(x0, xdot0, eta0=eta0, estimates0=estimates0, mu_hat0=mu_hat0,

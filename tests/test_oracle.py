@@ -82,3 +82,13 @@ def test_non_monotone_game_refused_with_margin():
     game = jaxne.CoalitionGame([[0, 1], [2]], J, B, np.ones((3, 2)))
     with pytest.raises(NotMonotoneError, match=r"-1"):
         jaxne.solve_ne(game)
+
+
+def test_sparse_scaling_game_is_certified():
+    from jaxne.random_games import random_connected_graph, random_sparse_game, random_strong_digraph
+
+    for n in (12, 48):
+        res = jaxne.solve_ne(random_sparse_game(0, n, 3, 4))
+        assert res.certificate.monotonicity_margin > 0 and res.certificate.kkt_residual <= 1e-8
+        assert random_connected_graph(n // 4, n // 8, 1).is_connected()
+        assert random_strong_digraph(n, n // 2, 2).is_strongly_connected()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
@@ -28,10 +29,12 @@ class Gains(eqx.Module):
         if check:
             from ..errors import fail
             for k, v in vals.items():
-                try:
-                    fv = float(v)
-                except (TypeError, ValueError):
+                if isinstance(v, jax.core.Tracer):
                     continue  # traced values (inside jit or grad) are not checked
+                try:
+                    fv = float(v) if not isinstance(v, (str, bytes, bool)) else float("nan")
+                except (TypeError, ValueError):
+                    fv = float("nan")
                 if not (fv > 0 and fv < float("inf")):
                     fail(f"gains.{k}", f"must be a finite positive number, got {v!r}",
                          f"pass {k} > 0 (the paper uses alpha=3, beta=13, gamma=3, kappa=19)")

@@ -12,6 +12,7 @@ import dataclasses
 import math
 import pathlib
 import tomllib
+import types
 
 import numpy as np
 
@@ -19,11 +20,11 @@ from ..dynamics import Gains
 from ..errors import ValidationError, fail
 from ..game import CoalitionGame
 from ..graphs import Graph
-from ..simulate import SimulationOptions
+from ..simulate import SimulationOptions, check_options
 from .usv_game import SwarmSpec as SwarmSpec
 from .usv_game import usv_confrontation_game as usv_confrontation_game
 
-__all__ = ["Scenario", "load", "scenario_dirs"]
+__all__ = ["Scenario", "from_dict", "load", "loads", "scenario_dirs"]
 
 
 def scenario_dirs() -> list[pathlib.Path]:
@@ -156,38 +157,68 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
+def _parse(text: str, where) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValidationError(f"scenario file {where}: malformed TOML ({exc}). Fix: correct the "
+                              "syntax at that line") from exc
+
+
+def _extend(data: dict, folder: pathlib.Path, seen) -> dict:
+    """Merge ``data`` over the scenario its ``[scenario] extends`` names, if any."""
+    meta = data.get("scenario")
+    parent = meta.get("extends") if isinstance(meta, dict) else None
+    if parent is None:
+        return data
+    if not isinstance(parent, str) or not parent or parent in seen:
+        fail("scenario.extends", f"bad or circular parent {parent!r}", "name another scenario")
+    sibling = folder / f"{parent}.toml"
+    base, _ = _read(sibling if sibling.exists() else parent, seen + (parent,))
+    data = dict(data, scenario={k: v for k, v in meta.items() if k != "extends"})
+    return _merge(base, data)
+
+
 def _read(name_or_path, seen=()) -> tuple[dict, pathlib.Path]:
     p = pathlib.Path(str(name_or_path))
     if p.suffix != ".toml" or not p.exists():
         cands = [d / f"{name_or_path}.toml" for d in scenario_dirs()] + [p]
-        found = [c for c in cands if c.exists()]
+        found = [c for c in cands if c.is_file()]
         if not found:
             names = sorted({f.stem for d in scenario_dirs() if d.is_dir() for f in d.glob("*.toml")})
             fail("scenario", f"no scenario named or at {str(name_or_path)!r}",
                  f"pass a path to a .toml file or one of {names}")
         p = found[0]
     try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ValidationError(f"scenario file {p}: malformed TOML ({exc}). Fix: correct the "
-                              "syntax at that line") from exc
-    parent = data.get("scenario", {}).get("extends") if isinstance(data.get("scenario"), dict) else None
-    if parent is not None:
-        if not isinstance(parent, str) or parent in seen:
-            fail("scenario.extends", f"bad or circular parent {parent!r}", "name another scenario")
-        base, _ = _read(parent if not (p.parent / f"{parent}.toml").exists()
-                        else p.parent / f"{parent}.toml", seen + (parent,))
-        data["scenario"] = {k: v for k, v in data["scenario"].items() if k != "extends"}
-        data = _merge(base, data)
-    return data, p
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        fail("scenario", f"cannot read {p} ({exc})", "pass a readable UTF-8 TOML file")
+    return _extend(_parse(text, p), p.parent, seen), p
 
 
 def load(name_or_path) -> Scenario:
     """Load and validate a scenario by name (``"usv-paper"``, ``"usv-monotone"``) or path."""
     data, path = _read(name_or_path)
+    return from_dict(data, default_name=path.stem)
+
+
+def loads(text: str, *, default_name: str = "scenario") -> Scenario:
+    """Load a scenario from TOML text (``extends`` names are looked up as in :func:`load`)."""
+    if not isinstance(text, str):
+        fail("text", f"expected TOML text (str), got {type(text).__name__}", "pass the file's text")
+    data = _parse(text, "<text>")
+    return from_dict(_extend(data, pathlib.Path.cwd(), ()), default_name=default_name)
+
+
+def from_dict(data: dict, *, default_name: str = "scenario") -> Scenario:
+    """Validate already-parsed TOML tables (no ``extends``) and build the :class:`Scenario`.
+
+    Every problem raises :class:`jaxne.errors.ValidationError` (or another
+    :class:`jaxne.JaxneError`) naming the field, e.g. ``red.delta``.
+    """
     top = _Table(data, "")
     meta = top.table("scenario")
-    name = meta.get("name", str, path.stem)
+    name = meta.get("name", str, default_name)
     description = meta.get("description", str, "")
     kind = meta.get("kind", str)
     meta.done()
@@ -202,18 +233,16 @@ def load(name_or_path) -> Scenario:
     sim = top.table("simulation")
     sign = sim.get("sign", str, "exact")
     solver = sim.get("solver", str, "heun" if sign == "exact" else "tsit5")
-    opts = SimulationOptions(solver=solver, dt=sim.get("dt", float, 1e-3),
-                             rtol=sim.get("rtol", float, 1e-6), atol=sim.get("atol", float, 1e-8),
-                             save_every=sim.get("save_every", float, 0.5),
-                             chunks=sim.get("chunks", int, 20),
-                             max_steps=sim.get("max_steps", int, 1_000_000),
-                             divergence_factor=sim.get("divergence_factor", float, 1e3))
+    values = dict(solver=solver, dt=sim.get("dt", float, 1e-3),
+                  rtol=sim.get("rtol", float, 1e-6), atol=sim.get("atol", float, 1e-8),
+                  save_every=sim.get("save_every", float, 0.5), chunks=sim.get("chunks", int, 20),
+                  max_steps=sim.get("max_steps", int, 1_000_000),
+                  divergence_factor=sim.get("divergence_factor", float, 1e3))
+    check_options(types.SimpleNamespace(**values), "simulation")
+    opts = SimulationOptions(**values)
     t1 = sim.get("t1", float)
     if t1 <= 0:
         fail("simulation.t1", f"must be positive, got {t1}", "set t1 > 0 seconds")
-    for key, val in (("dt", opts.dt), ("save_every", opts.save_every)):
-        if val <= 0:
-            fail(f"simulation.{key}", f"must be positive, got {val}", f"set {key} > 0")
     choice = dict(sign=sign, epsilon=sim.get("epsilon", float, 0.05),
                   eta0=sim.get("eta0", str, "zero"), estimates0=sim.get("estimates0", str, "zero"),
                   cost_scale=sim.get("cost_scale", float, 1.0),
@@ -224,8 +253,6 @@ def load(name_or_path) -> Scenario:
                          ("estimates0", ("zero", "eta0")), ("mu_hat0", ("zero", "plant"))):
         if choice[key] not in allowed:
             fail(f"simulation.{key}", f"unknown choice {choice[key]!r}", f"use one of {allowed}")
-    if solver not in ("heun", "euler", "tsit5"):
-        fail("simulation.solver", f"unknown solver {solver!r}", "use 'heun', 'euler' or 'tsit5'")
     if choice["d_hat0"] < 0:
         fail("simulation.d_hat0", f"must be >= 0, got {choice['d_hat0']}", "set d_hat0 >= 0")
     for key in ("epsilon", "cost_scale", "adaptation_gain"):

@@ -56,7 +56,7 @@ def _edges(t, key, labels, directed):
     for e in raw:
         pair = []
         for v in e:
-            if v not in labels:
+            if isinstance(v, bool) or not isinstance(v, (int, str)) or v not in labels:
                 fail(name, f"unknown node {v!r}", f"use one of {list(labels)}")
             pair.append(labels[v])
         out.append(tuple(pair))
