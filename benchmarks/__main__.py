@@ -21,6 +21,7 @@ import jax
 import jaxne  # noqa: F401  (float64)
 
 from .batch import batch_sweep, batch_vs_sequential
+from .profile_field import profile
 from .scaling import plot, scaling
 from .usv12 import adaptive, fixed_step
 
@@ -53,6 +54,7 @@ def main(argv=None):
     sizes = (12, 24) if args.quick else (12, 48, 192, 768)
     sc = scaling(sizes, sim_seconds=0.01 if args.quick else None, evals=3 if args.quick else None)
     results["scaling"] = sc
+    results["profile"] = profile()
     plot(sc, pathlib.Path(args.out).with_name("scaling.png"))
     from jaxne._io import atomic_write_json
 
@@ -71,8 +73,10 @@ def main(argv=None):
              f"| per-sample time, batch / sequential | {b['per_sample_batch_s'] * 1e3:.1f} ms / "
              f"{b['per_sample_sequential_s'] * 1e3:.1f} ms |"]
     for r in sweep["rows"]:
+        share = r["flops_per_s"] / sc["matmul_peak_flops_per_s"]
         lines.append(f"| batch width {r['width']} (t1 = {t1} s): samples per second, per-sample ratio to "
-                     f"width 1 | {r['samples_per_s']:.1f}/s, {r['per_sample_ratio']:.2f}x |")
+                     f"width 1, share of matmul peak | {r['samples_per_s']:.1f}/s, "
+                     f"{r['per_sample_ratio']:.2f}x, {100 * share:.2g} % |")
     for r in sc["rows"]:
         lines.append(f"| {r['n']} agents: per evaluation, per simulated second, memory, FLOPs, share "
                      f"of matmul peak | {r['per_eval_s'] * 1e3:.3g} ms, {r['per_sim_second_s']:.3g} s, "
@@ -83,6 +87,11 @@ def main(argv=None):
                  f"{sc['exponent_memory']:.2f}, {sc['exponent_flops']:.2f} |")
     lines.append(f"| float64 matmul peak (XLA, this machine) | "
                  f"{sc['matmul_peak_flops_per_s'] / 1e9:.1f} GFLOP/s |")
+    pr = results["profile"]
+    lines += [f"| 12 USVs, one evaluation in a compiled loop: {k} | {v:.1f} us |"
+              for k, v in pr["microseconds"].items()]
+    lines.append(f"| 12 USVs, numpy right-hand side of the baseline, per evaluation | "
+                 f"{pr['numpy_rhs_ms']:.2f} ms ({pr['numpy_over_jaxne_per_eval']:.0f}x) |")
     table = "\n".join(lines)
     (pathlib.Path(args.out).with_suffix(".md")).write_text(table + "\n")
     print(table)

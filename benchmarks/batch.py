@@ -85,9 +85,13 @@ def batch_sweep(widths=(1, 4, 16, 64, 256, 1024), t1: float = 2.0, single_calls:
         rows.append({"width": w, "per_sample_s": per_sample, "samples_per_s": 1.0 / per_sample,
                      "first_call_s": compile_s})
     base = rows[0]["per_sample_s"]
+    cost = jax.jit(loop.__call__).lower(jnp.asarray(0.1), y0, sc.gains).compile().cost_analysis()
+    flops = float((cost[0] if isinstance(cost, (list, tuple)) else cost).get("flops", float("nan")))
+    evals = 2 * int(round(t1 / dt))  # Heun: two evaluations per step
     for r in rows:
         r["per_sample_ratio"] = base / r["per_sample_s"]
-    return {"t1": t1, "widths": list(widths), "rows": rows,
+        r["flops_per_s"] = flops * evals / r["per_sample_s"]
+    return {"t1": t1, "widths": list(widths), "rows": rows, "flops_per_eval": flops,
             "per_sample_ratio": {str(r["width"]): r["per_sample_ratio"] for r in rows}}
 
 

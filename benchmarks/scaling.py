@@ -5,7 +5,8 @@ For each ``n`` in 12, 48, 192, 768: a random game whose costs each read 3 other 
 graphs (spanning tree plus n/8 edges each), a sparse strongly connected digraph (a cycle plus
 n/2 arcs), USV plants, the paper's gains and disturbance. Measured, after compilation:
 
-- time per vector-field evaluation (median of repeats of a jitted call);
+- time per vector-field evaluation, inside one compiled loop (no Python dispatch), and per
+  jitted call from Python;
 - time per simulated second (fixed-step Heun, dt = 1e-3, exact sgn, through ``jaxne.simulate``);
 - memory of the compiled vector field (XLA's memory analysis: arguments + outputs + temporaries)
   and the state's size (the estimator alone holds ``n^2 r`` numbers);
@@ -28,6 +29,8 @@ from jaxne.disturbances import paper_disturbance
 from jaxne.dynamics import ClosedLoop, Gains
 from jaxne.plants import USV3DOF
 from jaxne.random_games import random_connected_graph, random_sparse_game, random_strong_digraph
+
+from .profile_field import _in_loop
 
 
 def matmul_peak(size: int = 2048, repeats: int = 5) -> float:
@@ -69,9 +72,9 @@ def measure(n: int, sim_seconds: float, evals: int) -> dict:
     mem = compiled.memory_analysis()
     t0 = jnp.asarray(0.1)
     jax.block_until_ready(compiled(t0, y, gains))
-    reps = [_timed(lambda: jax.block_until_ready([compiled(t0, y, gains) for _ in range(evals)])) / evals
-            for _ in range(3)]
-    per_eval = float(np.median(reps))
+    per_call = min(_timed(lambda: jax.block_until_ready([compiled(t0, y, gains) for _ in range(evals)]))
+                   for _ in range(3)) / evals
+    per_eval = _in_loop(lambda t, y, g: loop(t, y, g), t0, y, gains, iterations=evals, repeats=3)
     opts = jaxne.SimulationOptions(solver="heun", dt=1e-3, save_every=sim_seconds, chunks=1)
     args = (game, USV3DOF(), cg, gg, x0)
     kw = dict(gains=gains, disturbance=paper_disturbance(n), eta0="x0", estimates0="eta0",
@@ -79,7 +82,8 @@ def measure(n: int, sim_seconds: float, evals: int) -> dict:
     jaxne.simulate(*args, sim_seconds, **kw)  # compile
     tr = jaxne.simulate(*args, sim_seconds, **kw)
     state_numbers = sum(int(np.prod(a.shape)) for a in jax.tree.leaves(y))
-    return {"n": n, "per_eval_s": per_eval, "per_sim_second_s": tr.wall_time / sim_seconds,
+    return {"n": n, "per_eval_s": per_eval, "per_python_call_s": per_call,
+            "per_sim_second_s": tr.wall_time / sim_seconds,
             "simulated_s": sim_seconds, "status": tr.status, "compile_s": compile_s,
             "flops_per_eval": float(cost.get("flops", float("nan"))),
             "memory_bytes": int(mem.argument_size_in_bytes + mem.output_size_in_bytes
@@ -98,7 +102,7 @@ def scaling(sizes=(12, 48, 192, 768), sim_seconds=None, evals=None) -> dict:
     peak = matmul_peak(512 if max(sizes) < 100 else 2048)
     rows = []
     for n in sizes:
-        rows.append(measure(n, sim_seconds or (0.2 if n <= 192 else 0.05), evals or max(5, 2000 // n)))
+        rows.append(measure(n, sim_seconds or (0.2 if n <= 192 else 0.05), evals or max(10, 20000 // n)))
     ns = [r["n"] for r in rows]
     for r in rows:
         r["flops_per_s"] = r["flops_per_eval"] / r["per_eval_s"]

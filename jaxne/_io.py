@@ -10,7 +10,14 @@ import os
 import pathlib
 import tempfile
 
-__all__ = ["atomic_write_text", "atomic_write_json", "atomic_savefig"]
+__all__ = ["atomic_write_text", "atomic_write_json", "atomic_savefig", "readable"]
+
+
+def readable(tmp) -> None:
+    """Give a ``mkstemp`` file (created 0600) the usual permissions ``0666 & ~umask``."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)
 
 
 def atomic_write_text(path, text: str) -> None:
@@ -23,6 +30,7 @@ def atomic_write_text(path, text: str) -> None:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
+        readable(tmp)
         os.replace(tmp, path)
     except BaseException:
         pathlib.Path(tmp).unlink(missing_ok=True)
@@ -56,6 +64,7 @@ def atomic_savefig(fig, path, **kw) -> None:
     os.close(fd)
     try:
         fig.savefig(tmp, **kw)
+        readable(tmp)
         os.replace(tmp, path)
     except BaseException:
         pathlib.Path(tmp).unlink(missing_ok=True)

@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from ._io import atomic_write_json
+from ._io import atomic_write_json, readable
 from ._progress import progress_bar
 from .disturbances import Sinusoids, SquareWaves
 from .dynamics import ClosedLoop
@@ -260,6 +260,7 @@ def _save_chunk(path: pathlib.Path, arrays: dict, meta: dict) -> None:
     os.close(fd)
     try:
         np.savez(tmp, **arrays, meta=json.dumps(meta, sort_keys=True))
+        readable(tmp)
         os.replace(tmp, path)
     except BaseException:
         pathlib.Path(tmp).unlink(missing_ok=True)

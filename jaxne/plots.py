@@ -17,6 +17,9 @@ from matplotlib.lines import Line2D  # noqa: E402
 
 from ._io import atomic_savefig  # noqa: E402
 
+#: Resolution of every saved figure (dots per inch); docs/make_gallery.py lowers it.
+DPI = 110
+
 __all__ = ["plot_all"]
 
 _COALITION_COLOURS = ["#be1e2d", "#003366", "#316745", "#d08c00", "#6a3d9a"]
@@ -48,7 +51,7 @@ def _finish(fig, ax, path, *, xlabel, ylabel, title, legend=True):
     if legend:
         ax.legend(fontsize=8)
     fig.tight_layout()
-    atomic_savefig(fig, path, dpi=110)
+    atomic_savefig(fig, path, dpi=DPI)
     plt.close(fig)
 
 
@@ -94,7 +97,7 @@ def battlefield(traj, game, path, *, x_star=None, box=None, centres=None, supply
     ax.set_aspect("equal", adjustable="datalim")
     _team_legend(ax, game, extra)
     fig.tight_layout()
-    atomic_savefig(fig, path, dpi=110)
+    atomic_savefig(fig, path, dpi=DPI)
     plt.close(fig)
 
 
@@ -115,7 +118,7 @@ def _time_series(ts, values, game, path, *, ylabel, title, per_agent_cols=1, log
     ax.grid(alpha=0.3)
     _team_legend(ax, game)
     fig.tight_layout()
-    atomic_savefig(fig, path, dpi=110)
+    atomic_savefig(fig, path, dpi=DPI)
     plt.close(fig)
 
 
@@ -210,7 +213,7 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
         ax.set_ylabel("samples", fontsize=8)
     fig.suptitle(f"{name}: Monte Carlo over {len(err)} disturbance and plant samples")
     fig.tight_layout()
-    atomic_savefig(fig, out / "mc_histograms.png", dpi=110)
+    atomic_savefig(fig, out / "mc_histograms.png", dpi=DPI)
     plt.close(fig)
     return ["mc_fan_chart.png", "mc_histograms.png"]
 

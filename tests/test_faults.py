@@ -5,6 +5,7 @@ rest, and :func:`test_every_readme_row_names_an_existing_test` keeps the table h
 """
 
 import json
+import os
 import pathlib
 import re
 import subprocess
@@ -141,6 +142,9 @@ def test_interrupted_write_leaves_the_old_file(tmp_path, monkeypatch):
         _io.atomic_write_json(path, {"complete": False, "big": list(range(10_000))})
     assert json.loads(path.read_text()) == {"complete": True}
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]  # no temporary left behind
+    mask = os.umask(0)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask  # not mkstemp's private 0600
 
 
 def _table_rows():

@@ -98,3 +98,17 @@ def test_controller_vjp_form_equals_explicit_regressor():
     ups, known = plant.regressor(x, xd, dth - xd + th, th - (x - eta))
     assert np.allclose(u, ups @ mu_hat + known - 3.0 * e - 0.7 * jnp.sign(e), atol=1e-10)
     assert np.allclose(dmu, -ups.T @ e, atol=1e-10)
+
+
+@pytest.mark.parametrize("plant", PLANTS[:2], ids=["usv", "usv-printed"])
+@settings(max_examples=60, deadline=None)
+@given(x=vec, xd=vec, yh=vec, yt=vec, d=vec)
+def test_usv_matrix_free_forms_equal_the_generic_el_formulas(plant, x, xd, yh, yt, d):
+    from jaxne.plants import ELPlant
+
+    x, xd, yh, yt, d = map(jnp.asarray, (x, xd, yh, yt, d))
+    for mu_vec in (plant.mu_vector(), plant.mu_vector() * 0.6 - 0.2):
+        fast = plant.expression(x, xd, yh, yt, mu_vec)
+        assert np.allclose(fast, ELPlant.expression(plant, x, xd, yh, yt, mu_vec), atol=1e-10)
+    assert np.allclose(plant.acceleration(x, xd, yh, d), ELPlant.acceleration(plant, x, xd, yh, d),
+                       atol=1e-10)

@@ -97,9 +97,12 @@ def test_infeasible_and_slater_violations_reported(lo, hi, total):
     elif not degenerate or (hi - lo > 1e-6 and (total is None or abs(2 * lo - total) > 1e-6)):
         with pytest.raises(InfeasibleError, match="constraints of coalition 0"):
             game.check_slater()
-    else:  # on the boundary between the two cases: either message is right
-        with pytest.raises(InfeasibleError):
-            game.check_slater()
+    else:  # a sliver (interior thinner than 1e-6) or a boundary case: refused, or a tiny margin
+        try:
+            margins = game.check_slater()
+        except InfeasibleError:
+            return
+        assert 0 < min(margins) <= 1e-6, margins  # found by hypothesis: lo = -1.2e-7, hi = 0
 
 
 def test_slater_messages_distinguish_infeasible_from_no_interior():

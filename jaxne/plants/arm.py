@@ -31,17 +31,21 @@ class TwoLinkArm(ELPlant):
 
     @property
     def dof(self) -> int:
+        """``r = 2`` joint angles."""
         return 2
 
     def inertia(self, x, mu):
+        """``E(q)`` of the module docstring, ``(2, 2)``."""
         c2 = jnp.cos(x[1])
         off = mu["p2"] + mu["p3"] * c2
         return jnp.array([[mu["p1"] + 2 * mu["p3"] * c2, off], [off, mu["p2"]]])
 
     def coriolis(self, x, xd, mu):
+        """``C(q, q')`` (Christoffel form, so ``E' - 2C`` is skew)."""
         h = mu["p3"] * jnp.sin(x[1])
         return h * jnp.array([[-xd[1], -(xd[0] + xd[1])], [xd[0], 0.0 * xd[0]]])
 
     def d_term(self, x, xd, y, mu):
+        """Gravity ``D(q)`` (independent of ``y``)."""
         c12 = jnp.cos(x[0] + x[1])
         return jnp.array([mu["p4"] * jnp.cos(x[0]) + mu["p5"] * c12, mu["p5"] * c12])

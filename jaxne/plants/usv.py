@@ -16,12 +16,21 @@ Errata (NOTES.md), both named here and in ``examples/usv-paper.toml``:
 Known constants: mass ``m``, ``x_g``, ``I_z``. Unknown ``mu`` (the paper's order):
 ``X_rho, Y_delta, Y_theta, N_delta, N_theta, X_rhodot, Y_deltadot, Y_thetadot, N_deltadot,
 N_thetadot``.
+
+The closed loop calls :meth:`USV3DOF.expression` and :meth:`USV3DOF.acceleration` for every
+agent at every evaluation. They are written matrix-free in the body frame, using
+``Psi^T Psi' = phi' S`` (``S`` the planar rotation generator): ``E yhat + C ytilde + D ytilde
+= Psi [M (a - phi' S b) + Pi(nu) b + Phi b]`` with ``a = Psi^T yhat``, ``b = Psi^T ytilde``,
+and ``x'' = Psi [M^{-1}(Psi^T u + d - Pi(nu) nu - Phi nu) + phi' S nu]``. They equal the
+generic EL formulas built from :meth:`inertia`, :meth:`coriolis`, :meth:`d_term` (a test
+checks it to rounding) at a fraction of the cost (no 3 x 3 matrix products).
 """
 
 from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+from jax.flatten_util import ravel_pytree
 
 from .base import ELPlant
 
@@ -42,6 +51,21 @@ def rotation(phi):
     c, s = jnp.cos(phi), jnp.sin(phi)
     z, o = jnp.zeros_like(phi), jnp.ones_like(phi)
     return jnp.array([[c, -s, z], [s, c, z], [z, z, o]])
+
+
+def _rot(c, s, v):
+    """``Psi v`` from ``c = cos phi``, ``s = sin phi``."""
+    return jnp.stack([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+
+
+def _rot_T(c, s, v):
+    """``Psi^T v``."""
+    return jnp.stack([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+
+
+def _gen(v):
+    """``S v`` with ``S = [[0, -1, 0], [1, 0, 0], [0, 0, 0]]`` (``Psi^T dPsi/dphi = S``)."""
+    return jnp.stack([-v[1], v[0], jnp.zeros_like(v[2])])
 
 
 def _rotation_dot(phi, phid):
@@ -75,6 +99,7 @@ class USV3DOF(ELPlant):
 
     @property
     def dof(self) -> int:
+        """``r = 3``: planar position and heading ``(x, y, phi)``."""
         return 3
 
     def mass_matrix(self, mu):
@@ -103,21 +128,63 @@ class USV3DOF(ELPlant):
         return jnp.array([[z, z, cpi], [z, z, a], [-cpi, -a, z]])
 
     def inertia(self, x, mu):
+        """``E(x) = Psi M Psi^T`` (USV_EL_Sys), ``(3, 3)``."""
         P = rotation(x[2])
         return P @ self.mass_matrix(mu) @ P.T
 
     def coriolis(self, x, xd, mu):
+        """``C(x, x') = Psi (Pi(nu) - M Psi^T Psi') Psi^T`` with ``nu = Psi^T x'`` (USV_EL_Sys)."""
         P = rotation(x[2])
         nu = P.T @ xd
         H = self.mass_matrix(mu) @ P.T @ _rotation_dot(x[2], xd[2])
         return P @ (self.coriolis_body(nu, mu) - H) @ P.T
 
     def d_term(self, x, xd, y, mu):
+        """``D y = Psi Phi Psi^T y``, the linear damping in the EL frame (USV_EL_Sys)."""
         P = rotation(x[2])
         return P @ self.damping_matrix(mu) @ P.T @ y
 
     def input_map(self, x):
+        """``S(x) = Psi(phi)``: body-frame thrust and disturbance into the EL frame (TransMartixUSV)."""
         return rotation(x[2])
+
+    # ------------------------------------------------ matrix-free forms used by the closed loop
+    def _M_apply(self, mu, v):
+        m, xg = self.mass, self.x_g
+        return jnp.stack([(m - mu["X_rhodot"]) * v[0],
+                          (m - mu["Y_deltadot"]) * v[1] + (m * xg - mu["Y_thetadot"]) * v[2],
+                          (m * xg - mu["N_deltadot"]) * v[1] + (self.I_z - mu["N_thetadot"]) * v[2]])
+
+    def _Pi_Phi_apply(self, mu, nu, b):
+        """``(Pi(nu) + Phi) b``."""
+        m, xg = self.mass, self.x_g
+        cpi = -(m - mu["Y_deltadot"]) * nu[1] - (m * xg - mu["Y_thetadot"]) * nu[2]
+        a = (m - mu["X_rhodot"]) * nu[0]
+        return jnp.stack([cpi * b[2] - mu["X_rho"] * b[0],
+                          a * b[2] - mu["Y_delta"] * b[1] - mu["Y_theta"] * b[2],
+                          -cpi * b[0] - a * b[1] - mu["N_delta"] * b[1] - mu["N_theta"] * b[2]])
+
+    def expression(self, x, xd, yhat, ytilde, mu_vec):
+        """``E yhat + C ytilde + D ytilde`` in body-frame, matrix-free form (module docstring)."""
+        mu = ravel_pytree(self.mu)[1](mu_vec)
+        c, s = jnp.cos(x[2]), jnp.sin(x[2])
+        nu, a, b = (_rot_T(c, s, v) for v in (xd, yhat, ytilde))
+        body = self._M_apply(mu, a - xd[2] * _gen(b)) + self._Pi_Phi_apply(mu, nu, b)
+        return _rot(c, s, body)
+
+    def acceleration(self, x, xd, u, d):
+        """``x''`` of (EL_Sys) through the body frame (module docstring)."""
+        mu = self.mu
+        c, s = jnp.cos(x[2]), jnp.sin(x[2])
+        nu = _rot_T(c, s, xd)
+        rhs = _rot_T(c, s, u) + d - self._Pi_Phi_apply(mu, nu, nu)
+        m, xg = self.mass, self.x_g
+        m11, m22 = m - mu["X_rhodot"], m - mu["Y_deltadot"]
+        m23, m32, m33 = m * xg - mu["Y_thetadot"], m * xg - mu["N_deltadot"], self.I_z - mu["N_thetadot"]
+        det = m22 * m33 - m23 * m32
+        nud = jnp.stack([rhs[0] / m11, (m33 * rhs[1] - m23 * rhs[2]) / det,
+                         (m22 * rhs[2] - m32 * rhs[1]) / det])
+        return _rot(c, s, nud + xd[2] * _gen(nu))
 
     def body_acceleration(self, nu, tau, d, mu=None):
         """``nu' = M^{-1} (-Pi(nu) nu - Phi nu + tau + d)`` (the body-frame model, for checks)."""

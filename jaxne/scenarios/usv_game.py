@@ -55,6 +55,7 @@ class SwarmSpec:
 
     @property
     def size(self) -> int:
+        """Number of USVs in the swarm (intruders first, then defenders)."""
         return len(self.delta)
 
 

@@ -1,0 +1,109 @@
+"""Where one evaluation of the 12-USV vector field spends its time, block by block.
+
+Each equation block is timed inside one compiled loop on the state of ``usv-monotone`` (no
+Python dispatch; the loop's own cost subtracted), next to the whole field, the same field
+called once per Python call, the baseline's numpy right-hand side, and XLA's
+FLOP count: the field is tiny (tens of kFLOP), so its time is the fixed cost of many small
+kernels, not arithmetic. ``python -m benchmarks.profile_field`` prints the table.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+
+from jaxne.dynamics.action_estimation import estimate_actions
+from jaxne.dynamics.controller import adaptive_el_controller
+from jaxne.dynamics.gradient_tracking import track_coalition_gradient
+from jaxne.dynamics.multipliers import coupling_multiplier_consensus, local_multiplier_flow
+from jaxne.scenarios import load
+
+
+def _in_loop(fn, *args, iterations=4000, repeats=5) -> float:
+    """Seconds per call of ``fn`` inside one compiled ``fori_loop`` (no Python dispatch).
+
+    Each iteration perturbs the inputs by ``0 * carry`` so XLA cannot hoist the call out of the
+    loop; the empty loop's time (the same perturbation, no call) is subtracted.
+    """
+    def looped(with_call):
+        def body(i, acc):
+            a = jax.tree.map(lambda v: v + 0.0 * acc, args)
+            if not with_call:
+                return acc + 1e-30 * sum(jnp.sum(v) for v in jax.tree.leaves(a))
+            return acc + 1e-30 * sum(jnp.sum(v) for v in jax.tree.leaves(fn(*a)))
+        return jax.jit(lambda: jax.lax.fori_loop(0, iterations, body, jnp.zeros(())))
+
+    def best(f):
+        f().block_until_ready()
+        return min(_timed(lambda: f().block_until_ready()) for _ in range(repeats))
+
+    return max(best(looped(True)) - best(looped(False)), 0.0) / iterations
+
+
+def _timed(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
+def _per_call(fn, *args, calls=200, repeats=3) -> float:
+    fn(*args)
+    return min(_timed(lambda: [fn(*args) for _ in range(calls)]) for _ in range(repeats)) / calls
+
+
+def profile(scenario: str = "usv-monotone") -> dict:
+    """Microseconds per call of each block and of the whole field; the numpy RHS in ms."""
+    from .usv12 import _baseline
+
+    sc = load(scenario)
+    from jaxne.dynamics import ClosedLoop
+
+    loop = ClosedLoop(sc.game, sc.plants, sc.coalition_graphs, sc.global_graph, sc.disturbance,
+                      sign=sc.sign, cost_scale=sc.cost_scale)
+    y = loop.initial_state(sc.x0, eta0=sc.eta0, estimates0=sc.estimates0)
+    g = sc.gains
+    t = jnp.asarray(0.5)
+    S = y.estimates()
+
+    def controllers(y):
+        d = loop.disturbance(t)
+
+        def agent(plant, x, xd, eta, theta, mu_hat, d_hat, dd):
+            u, dmu, ddh, e = adaptive_el_controller(plant, x, xd, eta, theta, theta, mu_hat, d_hat,
+                                                    g.gamma, jnp.sign, 1.0)
+            return plant.acceleration(x, xd, u, dd), dmu, ddh
+        return jax.vmap(agent)(loop.plant, y.x, y.xdot, y.eta, y.theta, y.mu_hat, y.d_hat, d)
+
+    blocks = {
+        "whole vector field": (lambda t, y, g: loop(t, y, g), (t, y, g)),
+        "EL controllers + plants (EL_controller, EL_Sys)": (controllers, (y,)),
+        "cost gradients at the estimates (TrackGrad input)": (lambda S: loop.tracker_inputs(S), (S,)),
+        "gradient tracking (TrackGrad)": (lambda y, gi: track_coalition_gradient(
+            y.xi, y.zeta, gi, loop.coalition_graph, g.beta), (y, loop.tracker_inputs(S))),
+        "action estimation (EstAct)": (lambda S: estimate_actions(S, loop.global_graph, g.kappa), (S,)),
+        "multipliers (LagMulti)": ((lambda y: (
+            local_multiplier_flow(y.eta, y.theta, y.omega, loop.B, loop.b),
+            coupling_multiplier_consensus(y.eta, y.lam, y.rho, loop.G, loop.g, loop.coalition_graph))),
+            (y,)),
+    }
+    us = {k: 1e6 * _in_loop(f, *a) for k, (f, a) in blocks.items()}
+    us["whole vector field, one jitted call from Python"] = 1e6 * _per_call(
+        jax.jit(lambda t, y, g: loop(t, y, g)), t, y, g)
+    compiled = jax.jit(lambda t, y, g: loop(t, y, g)).lower(t, y, g).compile()
+    cost = compiled.cost_analysis()
+    cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+    base, y0 = _baseline(sc, "tanh")
+    numpy_ms = 1e3 * _per_call(lambda: base.rhs(0.5, y0))
+    return {"microseconds": us, "flops_per_eval": float(cost.get("flops", float("nan"))),
+            "numpy_rhs_ms": numpy_ms, "numpy_over_jaxne_per_eval": numpy_ms * 1e3 / us["whole vector field"]}
+
+
+if __name__ == "__main__":
+    res = profile()
+    print("| block | us per call |\n|---|---|")
+    for k, v in res["microseconds"].items():
+        print(f"| {k} | {v:.1f} |")
+    print(f"\nXLA FLOPs per evaluation: {res['flops_per_eval']:.3g}; numpy RHS {res['numpy_rhs_ms']:.2f} ms "
+          f"({res['numpy_over_jaxne_per_eval']:.0f}x the field in a compiled loop)")

@@ -1,0 +1,66 @@
+"""Every script in examples/ runs at tiny sizes (and the two small games reach their NE)."""
+
+import importlib.util
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in EXAMPLES.glob("*.py")))
+def test_examples_are_short_and_documented(name):
+    text = (EXAMPLES / f"{name}.py").read_text()
+    assert len(text.splitlines()) <= 80 and text.startswith('"""') and "Run:" in text
+
+
+def test_custom_game_reaches_the_certified_ne(tmp_path):
+    err = _load("custom_game").main(tmp_path, 60.0)  # measured: 2.1e-3 at 60 s
+    assert err[-1] < 1e-2 and (tmp_path / "error.png").exists()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["ne"]["certificate"]["kkt_residual"] <= 1e-8
+
+
+def test_custom_plant_reaches_the_ne(tmp_path):
+    err = _load("custom_plant").main(30.0, tmp_path)
+    assert err[-1] < 1e-3 and (tmp_path / "error.png").exists()
+
+
+def test_usv_confrontation(tmp_path):
+    traj, err = _load("usv_confrontation").main("usv-monotone", 1.0, tmp_path)
+    assert traj.status == "ok" and np.all(np.isfinite(err)) and err[-1] < 1.0
+    assert (tmp_path / "battlefield.png").exists() and (tmp_path / "error.png").exists()
+
+
+def test_monte_carlo(tmp_path):
+    res = _load("monte_carlo").main(4, 2, 0.5, tmp_path)
+    assert res.stats["samples"] == 4 and (tmp_path / "mc_fan_chart.png").exists()
+
+
+def test_tune_gains(tmp_path):
+    res = _load("tune_gains").main(1, 1, 0.3, tmp_path, custom_loss=True)
+    assert set(res.evaluation) >= {"paper", "tuned"}
+    saved = json.loads((tmp_path / "tuned_gains.json").read_text())
+    assert set(saved["gains"]) == {"alpha", "beta", "gamma", "kappa"}
+
+
+def test_gallery_script(tmp_path):
+    spec = importlib.util.spec_from_file_location("make_gallery", EXAMPLES.parent / "docs" / "make_gallery.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    from jaxne import plots
+
+    try:
+        summary = mod.main(tmp_path, t1=1.0)
+    finally:
+        plots.DPI = 110
+    assert summary["status"] == "ok" and all((tmp_path / f).exists() for f in summary["figures"])
