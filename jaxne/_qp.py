@@ -104,10 +104,16 @@ def kkt_error(Fz, A, c, z, y) -> float:
 
 
 class Projector:
-    """Euclidean projection onto ``{A z <= c}``, a parametrised QP built once (cvxpy DPP)."""
+    """Euclidean projection onto ``{A z <= c}``, a parametrised QP built once (cvxpy DPP).
+
+    The QP's answer is polished on its active set (:func:`polish` with ``M = I``): clarabel's
+    gap tolerance of 1e-11 alone leaves ``z`` accurate to only about ``sqrt(gap)``, which
+    showed as natural residuals of 4e-8 at points whose KKT residuals were 1e-15.
+    """
 
     def __init__(self, A: np.ndarray, c: np.ndarray):
         nv = A.shape[1]
+        self.A, self.c = A, c
         self.point = cp.Parameter(nv)
         self.z = cp.Variable(nv)
         self.cons = [A @ self.z <= c] if A.shape[0] else []
@@ -119,7 +125,13 @@ class Projector:
             return v.copy(), np.zeros(0)
         self.point.value = v
         solve(self.prob, "projection onto the feasible set")
-        return np.asarray(self.z.value), np.clip(np.asarray(self.cons[0].dual_value), 0, None)
+        z = np.asarray(self.z.value)
+        y = np.clip(np.asarray(self.cons[0].dual_value), 0, None)
+        eye = np.eye(len(v))
+        zp, yp = polish(eye, -v, self.A, self.c, z, y)
+        if kkt_error(zp - v, self.A, self.c, zp, yp) <= kkt_error(z - v, self.A, self.c, z, y):
+            z, y = zp, yp
+        return z, y
 
 
 def box_qp_min(g: np.ndarray, H: np.ndarray, A: np.ndarray, c: np.ndarray, z0: np.ndarray,

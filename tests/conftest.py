@@ -1,7 +1,19 @@
-"""Shared test set-up: float64 (via import jaxne) and an independent NE solver."""
+"""Shared test set-up: float64 (via import jaxne), hypothesis profiles, an independent NE solver.
+
+Hypothesis runs derandomised by default, so the suite (and CI) sees the same cases every run;
+``HYPOTHESIS_PROFILE=explore python -m pytest`` draws fresh random cases to hunt for new
+counterexamples; add any it finds as an ``@example`` of the test.
+"""
+
+import os
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+settings.register_profile("default", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 import jaxne  # noqa: F401  (enables float64)
 

@@ -11,7 +11,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import jaxne
@@ -30,6 +30,8 @@ def _game(seed, n, r, N, p, nonquadratic=0.0):
 
 @settings(max_examples=25, deadline=None)
 @given(games, st.sampled_from([0.0, 0.0, 0.3]))
+@example((0, 3, 2, 1, 1), 0.3)  # found: Josephy-Newton stalled on the projection's accuracy
+@example((8, 10, 3, 1, 1), 0.0)  # found: natural residual 4e-8 from an unpolished projection
 def test_certificate_holds_on_random_monotone_games(spec, nonquadratic):
     res = jaxne.solve_ne(_game(*spec, nonquadratic=nonquadratic))
     cert = res.certificate
