@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
+import jaxne  # noqa: F401  (enables float64)
+
 settings.register_profile("default", derandomize=True, print_blob=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
-
-import jaxne  # noqa: F401  (enables float64)
 
 
 def extragradient_ne(game, *, tol=1e-12, max_iter=200_000):
