@@ -46,7 +46,7 @@ def main(argv=None):
     results["usv12"] = {**ad, **fx}
     b = batch_vs_sequential(samples, t1)
     results["batch"] = {**b, f"per_sample_ratio_{samples}": b["per_sample_ratio"]}
-    widths = (1, 4, 8) if args.quick else (1, 4, 16, 64, 256, 1024)
+    widths = (1, 8) if args.quick else (1, 4, 16, 64, 256, 1024)
     sweep = batch_sweep(widths, t1, single_calls=2 if args.quick else 16)
     results["batch"]["sweep"] = sweep
     for w, ratio in sweep["per_sample_ratio"].items():  # the 256 entry stays the side-by-side one
@@ -54,7 +54,7 @@ def main(argv=None):
     sizes = (12, 24) if args.quick else (12, 48, 192, 768)
     sc = scaling(sizes, sim_seconds=0.01 if args.quick else None, evals=3 if args.quick else None)
     results["scaling"] = sc
-    results["profile"] = profile()
+    results["profile"] = profile(iterations=100, repeats=1) if args.quick else profile()
     plot(sc, pathlib.Path(args.out).with_name("scaling.png"))
     from jaxne._io import atomic_write_json
 

@@ -39,7 +39,8 @@ def _in_loop(fn, *args, iterations=4000, repeats=5) -> float:
         f().block_until_ready()
         return min(_timed(lambda: f().block_until_ready()) for _ in range(repeats))
 
-    return max(best(looped(True)) - best(looped(False)), 0.0) / iterations
+    full, empty = best(looped(True)), best(looped(False))
+    return (full - empty if full > empty else full) / iterations  # noise: fall back to an upper bound
 
 
 def _timed(fn) -> float:
@@ -53,7 +54,7 @@ def _per_call(fn, *args, calls=200, repeats=3) -> float:
     return min(_timed(lambda: [fn(*args) for _ in range(calls)]) for _ in range(repeats)) / calls
 
 
-def profile(scenario: str = "usv-monotone") -> dict:
+def profile(scenario: str = "usv-monotone", iterations: int = 4000, repeats: int = 5) -> dict:
     """Microseconds per call of each block and of the whole field; the numpy RHS in ms."""
     from .usv12 import _baseline
 
@@ -88,7 +89,7 @@ def profile(scenario: str = "usv-monotone") -> dict:
             coupling_multiplier_consensus(y.eta, y.lam, y.rho, loop.G, loop.g, loop.coalition_graph))),
             (y,)),
     }
-    us = {k: 1e6 * _in_loop(f, *a) for k, (f, a) in blocks.items()}
+    us = {k: 1e6 * _in_loop(f, *a, iterations=iterations, repeats=repeats) for k, (f, a) in blocks.items()}
     us["whole vector field, one jitted call from Python"] = 1e6 * _per_call(
         jax.jit(lambda t, y, g: loop(t, y, g)), t, y, g)
     compiled = jax.jit(lambda t, y, g: loop(t, y, g)).lower(t, y, g).compile()

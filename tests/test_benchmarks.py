@@ -20,4 +20,5 @@ def test_benchmarks_quick(tmp_path):
     assert sc["sizes"] == [12, 24] and all(r["status"] == "ok" for r in sc["rows"])
     assert sc["rows"][1]["estimator_numbers"] == 24 * 24 * 3 and sc["rows"][0]["flops_per_eval"] > 0
     assert 0 < sc["rows"][0]["fraction_of_peak"] < 1  # FLOP/s below the matmul peak
-    assert {r["width"] for r in res["batch"]["sweep"]["rows"]} == {1, 4, 8}
+    assert {r["width"] for r in res["batch"]["sweep"]["rows"]} == {1, 8}
+    assert res["profile"]["microseconds"]["whole vector field"] > 0  # never 0: see _in_loop
