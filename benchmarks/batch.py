@@ -20,21 +20,30 @@ from jaxne.oracle import solve_ne
 from jaxne.scenarios import load
 
 
-def batch_vs_sequential(samples: int = 256, t1: float = 2.0, scenario: str = "usv-monotone") -> dict:
-    """Time ``samples`` rollouts as one batch and as ``samples`` single calls; return the ratio."""
+def _setup(scenario: str, t1: float):
+    """The scenario, sampling bounds, Monte Carlo loop, initial state and a timed batch runner."""
     sc = load(scenario)
     cfg = MCConfig()
-    x_star = solve_ne(sc.game).x
-    loop, y0, xs = _build(sc, t1, cfg, x_star)
+    loop, y0, xs = _build(sc, t1, cfg, solve_ne(sc.game).x)
     ts = jnp.linspace(0.0, t1, max(2, int(round(t1 / sc.options.save_every)) + 1))
-    key = jax.random.PRNGKey(0)
     dt = float(sc.options.dt)
     run = lambda d, m: jax.block_until_ready(_batch(loop, y0, xs, sc.gains, d, m, ts, t1, dt))
-    d_all, m_all = _inputs(sc, key, range(samples), t1, cfg)
+    return sc, cfg, loop, y0, run
+
+
+def _sharded(inputs, width: int):
+    """Shard a batch's inputs over the local devices, as montecarlo does, when they divide it."""
     devices = jax.local_devices()
-    if len(devices) > 1 and samples % len(devices) == 0:  # the batch is sharded as in montecarlo
-        d_all, m_all = jax.device_put((d_all, m_all),
-                                      NamedSharding(_mesh(devices), PartitionSpec("samples")))
+    if len(devices) > 1 and width % len(devices) == 0:
+        return jax.device_put(inputs, NamedSharding(_mesh(devices), PartitionSpec("samples")))
+    return inputs
+
+
+def batch_vs_sequential(samples: int = 256, t1: float = 2.0, scenario: str = "usv-monotone") -> dict:
+    """Time ``samples`` rollouts as one batch and as ``samples`` single calls; return the ratio."""
+    sc, cfg, loop, y0, run = _setup(scenario, t1)
+    key = jax.random.PRNGKey(0)
+    d_all, m_all = _sharded(_inputs(sc, key, range(samples), t1, cfg), samples)
     singles = [_inputs(sc, key, [i], t1, cfg) for i in range(samples)]
     run(*singles[0])  # compile width 1
     run(d_all, m_all)  # compile width B
@@ -59,22 +68,14 @@ def batch_sweep(widths=(1, 4, 16, 64, 256, 1024), t1: float = 2.0, single_calls:
     Width 1 is timed over ``single_calls`` different samples; each wider batch once, after its
     compilation. ``per_sample_ratio[W]`` is the width-1 time per sample over width ``W``'s.
     """
-    sc = load(scenario)
-    cfg = MCConfig()
-    x_star = solve_ne(sc.game).x
-    loop, y0, xs = _build(sc, t1, cfg, x_star)
-    ts = jnp.linspace(0.0, t1, max(2, int(round(t1 / sc.options.save_every)) + 1))
+    sc, cfg, loop, y0, run = _setup(scenario, t1)
     key = jax.random.PRNGKey(1)
     dt = float(sc.options.dt)
-    run = lambda d, m: jax.block_until_ready(_batch(loop, y0, xs, sc.gains, d, m, ts, t1, dt))
-    devices = jax.local_devices()
     rows = []
     for w in widths:
         calls = single_calls if w == 1 else 1
-        inputs = [_inputs(sc, key, range(c * w, (c + 1) * w), t1, cfg) for c in range(calls)]
-        if len(devices) > 1 and w % len(devices) == 0:
-            inputs = [jax.device_put(i, NamedSharding(_mesh(devices), PartitionSpec("samples")))
-                      for i in inputs]
+        inputs = [_sharded(_inputs(sc, key, range(c * w, (c + 1) * w), t1, cfg), w)
+                  for c in range(calls)]
         t = time.perf_counter()
         run(*inputs[0])
         compile_s = time.perf_counter() - t
