@@ -102,15 +102,17 @@ class USV3DOF(ELPlant):
         """``r = 3``: planar position and heading ``(x, y, phi)``."""
         return 3
 
+    def mass_entries(self, mu):
+        """The nonzero entries ``(m11, m22, m23, m32, m33)`` of ``M``, erratum 1 in ``m32``."""
+        m, xg = self.mass, self.x_g
+        return (m - mu["X_rhodot"], m - mu["Y_deltadot"], m * xg - mu["Y_thetadot"],
+                m * xg - mu["N_deltadot"], self.I_z - mu["N_thetadot"])
+
     def mass_matrix(self, mu):
         """``M`` of (ch5_USV_dyn) with erratum 1 (``M[2,1] = m x_g - N_deltadot``)."""
-        m, xg = self.mass, self.x_g
-        z = jnp.zeros_like(mu["X_rhodot"])
-        return jnp.array([
-            [m - mu["X_rhodot"], z, z],
-            [z, m - mu["Y_deltadot"], m * xg - mu["Y_thetadot"]],
-            [z, m * xg - mu["N_deltadot"], self.I_z - mu["N_thetadot"]],
-        ])
+        m11, m22, m23, m32, m33 = self.mass_entries(mu)
+        z = jnp.zeros_like(m11)
+        return jnp.array([[m11, z, z], [z, m22, m23], [z, m32, m33]])
 
     def damping_matrix(self, mu):
         """``Phi = -[[X_rho, 0, 0], [0, Y_delta, Y_theta], [0, N_delta, N_theta]]``."""
@@ -120,11 +122,8 @@ class USV3DOF(ELPlant):
 
     def coriolis_body(self, nu, mu):
         """``Pi(nu)`` of (ch5_USV_dyn)."""
-        m, xg = self.mass, self.x_g
-        rho, delta, theta = nu
-        cpi = -(m - mu["Y_deltadot"]) * delta - (m * xg - mu["Y_thetadot"]) * theta
-        a = (m - mu["X_rhodot"]) * rho
-        z = jnp.zeros_like(rho)
+        cpi, a = self._coriolis_terms(mu, nu)
+        z = jnp.zeros_like(a)
         return jnp.array([[z, z, cpi], [z, z, a], [-cpi, -a, z]])
 
     def inertia(self, x, mu):
@@ -149,17 +148,19 @@ class USV3DOF(ELPlant):
         return rotation(x[2])
 
     # ------------------------------------------------ matrix-free forms used by the closed loop
+    def _coriolis_terms(self, mu, nu):
+        """``Pi(nu)``'s two entries ``c_pi = -(m22 delta + m23 theta)`` and ``a = m11 rho``."""
+        m11, m22, m23, _, _ = self.mass_entries(mu)
+        return -m22 * nu[1] - m23 * nu[2], m11 * nu[0]
+
     def _M_apply(self, mu, v):
-        m, xg = self.mass, self.x_g
-        return jnp.stack([(m - mu["X_rhodot"]) * v[0],
-                          (m - mu["Y_deltadot"]) * v[1] + (m * xg - mu["Y_thetadot"]) * v[2],
-                          (m * xg - mu["N_deltadot"]) * v[1] + (self.I_z - mu["N_thetadot"]) * v[2]])
+        """``M v``."""
+        m11, m22, m23, m32, m33 = self.mass_entries(mu)
+        return jnp.stack([m11 * v[0], m22 * v[1] + m23 * v[2], m32 * v[1] + m33 * v[2]])
 
     def _Pi_Phi_apply(self, mu, nu, b):
         """``(Pi(nu) + Phi) b``."""
-        m, xg = self.mass, self.x_g
-        cpi = -(m - mu["Y_deltadot"]) * nu[1] - (m * xg - mu["Y_thetadot"]) * nu[2]
-        a = (m - mu["X_rhodot"]) * nu[0]
+        cpi, a = self._coriolis_terms(mu, nu)
         return jnp.stack([cpi * b[2] - mu["X_rho"] * b[0],
                           a * b[2] - mu["Y_delta"] * b[1] - mu["Y_theta"] * b[2],
                           -cpi * b[0] - a * b[1] - mu["N_delta"] * b[1] - mu["N_theta"] * b[2]])
@@ -178,9 +179,7 @@ class USV3DOF(ELPlant):
         c, s = jnp.cos(x[2]), jnp.sin(x[2])
         nu = _rot_T(c, s, xd)
         rhs = _rot_T(c, s, u) + d - self._Pi_Phi_apply(mu, nu, nu)
-        m, xg = self.mass, self.x_g
-        m11, m22 = m - mu["X_rhodot"], m - mu["Y_deltadot"]
-        m23, m32, m33 = m * xg - mu["Y_thetadot"], m * xg - mu["N_deltadot"], self.I_z - mu["N_thetadot"]
+        m11, m22, m23, m32, m33 = self.mass_entries(mu)
         det = m22 * m33 - m23 * m32
         nud = jnp.stack([rhs[0] / m11, (m33 * rhs[1] - m23 * rhs[2]) / det,
                          (m22 * rhs[2] - m32 * rhs[1]) / det])
