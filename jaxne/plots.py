@@ -14,6 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.ticker import FormatStrFormatter, MaxNLocator  # noqa: E402
 
 from ._io import atomic_savefig  # noqa: E402
 
@@ -205,7 +206,8 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
         v = v[np.isfinite(v)]
         if len(v):
             ax.hist(v, bins=min(30, max(5, len(v) // 4)), color="#003366", alpha=0.8)
-            ax.ticklabel_format(axis="x", useOffset=False)
+            ax.xaxis.set_major_locator(MaxNLocator(3))  # a narrow spread: few labels, no offset
+            ax.xaxis.set_major_formatter(FormatStrFormatter("%.6g"))
         else:
             ax.text(0.5, 0.5, "no sample has a value\n(e.g. none reached 1e-3 by t1)", ha="center",
                     va="center", transform=ax.transAxes, fontsize=8)
@@ -234,8 +236,9 @@ def tuning_figures(history, out, *, name="") -> list[str]:
     _finish(fig, ax, out / "tune_loss.png", xlabel="optimiser step", ylabel="loss (unitless)",
             title=f"{name}: tuning loss")
     fig, ax = plt.subplots(figsize=(7, 4))
-    for k, c in zip(("alpha", "beta", "gamma", "kappa"), _COALITION_COLOURS):
-        ax.plot(steps, [h["gains"][k] for h in history], "o-", ms=3, color=c, label=k)
+    styles = ("o-", "s-", "^--", "d-")  # dashed gamma: it starts on top of alpha (both 3)
+    for k, c, style in zip(("alpha", "beta", "gamma", "kappa"), _COALITION_COLOURS, styles):
+        ax.plot(steps, [h["gains"][k] for h in history], style, ms=3, color=c, label=k)
     ax.set_yscale("log")
     _finish(fig, ax, out / "tune_gains.png", xlabel="optimiser step", ylabel="gain value",
             title=f"{name}: gains during tuning (before each step)")
