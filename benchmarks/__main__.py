@@ -5,7 +5,8 @@ the tests). Sections: ``usv12`` (jaxne against the numpy + scipy baseline on the
 scenario: adaptive with the smooth sign, fixed-step with the exact sgn, compile time),
 ``batch`` (a 256-sample Monte Carlo chunk against 256 single rollouts, and samples per second
 at batch widths 1 to 1024), ``scaling`` (12 to 768 agents: time per evaluation and per
-simulated second, memory, FLOPs against a matmul peak; ``scaling.png``).
+simulated second, memory, FLOPs against a matmul peak; ``scaling.png``), ``profile`` (the
+12-USV field block by block) and ``trig`` (float64 sin/cos, ``jnp`` against ``jaxne.trig``).
 ``python -m benchmarks.sign_solvers`` measures fixed against adaptive steps on the exact sgn.
 """
 
@@ -23,6 +24,8 @@ import jaxne  # noqa: F401  (float64)
 from .batch import batch_sweep, batch_vs_sequential
 from .profile_field import profile
 from .scaling import plot, scaling
+from .trig import batch_effect
+from .trig import compare as compare_trig
 from .usv12 import adaptive, fixed_step
 
 HERE = pathlib.Path(__file__).resolve().parent
@@ -55,6 +58,8 @@ def main(argv=None):
     sc = scaling(sizes, sim_seconds=0.01 if args.quick else None, evals=3 if args.quick else None)
     results["scaling"] = sc
     results["profile"] = profile(iterations=100, repeats=1) if args.quick else profile()
+    results["trig"] = compare_trig(10_000, 2) if args.quick else compare_trig()
+    results["trig"]["batch"] = batch_effect(samples, t1, 2 if args.quick else 8, reference=b)
     plot(sc, pathlib.Path(args.out).with_name("scaling.png"))
     from jaxne._io import atomic_write_json
 
@@ -92,6 +97,18 @@ def main(argv=None):
               for k, v in pr["microseconds"].items()]
     lines.append(f"| 12 USVs, numpy right-hand side of the baseline, per evaluation | "
                  f"{pr['numpy_rhs_ms']:.2f} ms ({pr['numpy_over_jaxne_per_eval']:.0f}x) |")
+    for k in ("sin", "cos"):
+        r = results["trig"][k]
+        lines.append(f"| float64 {k}, jaxne.trig vs jnp, ns per element | {r['speedup']:.1f}x "
+                     f"({r['jaxne_ns']:.2f} vs {r['jnp_ns']:.2f}; largest difference "
+                     f"{r['max_abs_difference']:.1e}) |")
+    tb = results["trig"]["batch"]
+    lines.append(f"| {samples}-sample batch and single rollouts, jnp.sin/cos vs jaxne.trig, ms per sample | "
+                 f"batch {tb['jnp']['per_sample_batch_s'] * 1e3:.1f} vs "
+                 f"{tb['jaxne_trig']['per_sample_batch_s'] * 1e3:.1f}, single "
+                 f"{tb['jnp']['per_sample_single_s'] * 1e3:.1f} vs "
+                 f"{tb['jaxne_trig']['per_sample_single_s'] * 1e3:.1f} (ratio "
+                 f"{tb['jnp']['per_sample_ratio']:.1f}x vs {tb['jaxne_trig']['per_sample_ratio']:.1f}x) |")
     table = "\n".join(lines)
     (pathlib.Path(args.out).with_suffix(".md")).write_text(table + "\n")
     print(table)

@@ -20,6 +20,7 @@ from . import errors as errors  # noqa: E402
 from . import plants as plants  # noqa: E402
 from . import scenarios as scenarios  # noqa: E402
 from . import theory as theory  # noqa: E402
+from . import trig as trig  # noqa: E402
 from .certificate import Certificate as Certificate  # noqa: E402
 from .certificate import certify as certify  # noqa: E402
 from .dynamics import Gains as Gains  # noqa: E402
@@ -53,4 +54,5 @@ __all__ = [
     "simulate",
     "solve_ne",
     "theory",
+    "trig",
 ]

@@ -12,6 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .trig import sin
+
 __all__ = ["NoDisturbance", "Sinusoids", "SquareWaves", "paper_disturbance", "random_sinusoids"]
 
 
@@ -23,7 +25,7 @@ class Sinusoids(eqx.Module):
     phase: Float[Array, "n r M"]
 
     def __call__(self, t) -> Float[Array, "n r"]:
-        return jnp.sum(self.amplitude * jnp.sin(self.frequency * t + self.phase), axis=-1)
+        return jnp.sum(self.amplitude * sin(self.frequency * t + self.phase), axis=-1)
 
     def bound(self) -> Float[Array, "n r"]:
         """A bound on ``|d|`` per channel (the sum of amplitudes)."""
@@ -38,7 +40,7 @@ class SquareWaves(eqx.Module):
     phase: Float[Array, "n r"]
 
     def __call__(self, t) -> Float[Array, "n r"]:
-        return self.amplitude * jnp.sign(jnp.sin(self.frequency * t + self.phase))
+        return self.amplitude * jnp.sign(sin(self.frequency * t + self.phase))
 
 
 class NoDisturbance(eqx.Module):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ..trig import cos, sin
 from .base import ELPlant
 
 __all__ = ["TwoLinkArm", "arm_parameters"]
@@ -36,16 +37,16 @@ class TwoLinkArm(ELPlant):
 
     def inertia(self, x, mu):
         """``E(q)`` of the module docstring, ``(2, 2)``."""
-        c2 = jnp.cos(x[1])
+        c2 = cos(x[1])
         off = mu["p2"] + mu["p3"] * c2
         return jnp.array([[mu["p1"] + 2 * mu["p3"] * c2, off], [off, mu["p2"]]])
 
     def coriolis(self, x, xd, mu):
         """``C(q, q')`` (Christoffel form, so ``E' - 2C`` is skew)."""
-        h = mu["p3"] * jnp.sin(x[1])
+        h = mu["p3"] * sin(x[1])
         return h * jnp.array([[-xd[1], -(xd[0] + xd[1])], [xd[0], 0.0 * xd[0]]])
 
     def d_term(self, x, xd, y, mu):
         """Gravity ``D(q)`` (independent of ``y``)."""
-        c12 = jnp.cos(x[0] + x[1])
-        return jnp.array([mu["p4"] * jnp.cos(x[0]) + mu["p5"] * c12, mu["p5"] * c12])
+        c12 = cos(x[0] + x[1])
+        return jnp.array([mu["p4"] * cos(x[0]) + mu["p5"] * c12, mu["p5"] * c12])

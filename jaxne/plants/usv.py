@@ -23,7 +23,8 @@ agent at every evaluation. They are written matrix-free in the body frame, using
 = Psi [M (a - phi' S b) + Pi(nu) b + Phi b]`` with ``a = Psi^T yhat``, ``b = Psi^T ytilde``,
 and ``x'' = Psi [M^{-1}(Psi^T u + d - Pi(nu) nu - Phi nu) + phi' S nu]``. They equal the
 generic EL formulas built from :meth:`inertia`, :meth:`coriolis`, :meth:`d_term` (a test
-checks it to rounding) at a fraction of the cost (no 3 x 3 matrix products).
+checks it to rounding) at a fraction of the cost (no 3 x 3 matrix products). The heading's
+sine and cosine come from :func:`jaxne.trig.sincos` (vectorised in float64).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
+from ..trig import sincos
 from .base import ELPlant
 
 __all__ = ["USV3DOF", "TABLE_I", "TABLE_I_PRINTED", "USV_PARAM_NAMES", "rotation"]
@@ -48,7 +50,7 @@ TABLE_I_PRINTED = {**TABLE_I, "N_theta": 1.900}
 
 def rotation(phi):
     """``Psi(phi)``, body to inertial frame."""
-    c, s = jnp.cos(phi), jnp.sin(phi)
+    s, c = sincos(phi)
     z, o = jnp.zeros_like(phi), jnp.ones_like(phi)
     return jnp.array([[c, -s, z], [s, c, z], [z, z, o]])
 
@@ -69,7 +71,7 @@ def _gen(v):
 
 
 def _rotation_dot(phi, phid):
-    c, s = jnp.cos(phi), jnp.sin(phi)
+    s, c = sincos(phi)
     z = jnp.zeros_like(phi)
     return phid * jnp.array([[-s, -c, z], [c, -s, z], [z, z, z]])
 
@@ -168,7 +170,7 @@ class USV3DOF(ELPlant):
     def expression(self, x, xd, yhat, ytilde, mu_vec):
         """``E yhat + C ytilde + D ytilde`` in body-frame, matrix-free form (module docstring)."""
         mu = ravel_pytree(self.mu)[1](mu_vec)
-        c, s = jnp.cos(x[2]), jnp.sin(x[2])
+        s, c = sincos(x[2])
         nu, a, b = (_rot_T(c, s, v) for v in (xd, yhat, ytilde))
         body = self._M_apply(mu, a - xd[2] * _gen(b)) + self._Pi_Phi_apply(mu, nu, b)
         return _rot(c, s, body)
@@ -176,7 +178,7 @@ class USV3DOF(ELPlant):
     def acceleration(self, x, xd, u, d):
         """``x''`` of (EL_Sys) through the body frame (module docstring)."""
         mu = self.mu
-        c, s = jnp.cos(x[2]), jnp.sin(x[2])
+        s, c = sincos(x[2])
         nu = _rot_T(c, s, xd)
         rhs = _rot_T(c, s, u) + d - self._Pi_Phi_apply(mu, nu, nu)
         m11, m22, m23, m32, m33 = self.mass_entries(mu)
