@@ -39,8 +39,14 @@ def _sharded(inputs, width: int):
     return inputs
 
 
-def batch_vs_sequential(samples: int = 256, t1: float = 2.0, scenario: str = "usv-monotone") -> dict:
-    """Time ``samples`` rollouts as one batch and as ``samples`` single calls; return the ratio."""
+def batch_vs_sequential(samples: int = 256, t1: float = 2.0, scenario: str = "usv-monotone",
+                        batch_repeats: int = 3) -> dict:
+    """Time ``samples`` rollouts as one batch and as ``samples`` single calls; return the ratio.
+
+    The sequential time is one pass over all ``samples`` calls (an average over many calls);
+    the batch, one call, is timed ``batch_repeats`` times and its median used, so that one
+    burst of load on a shared machine does not decide the ratio (all runs are reported).
+    """
     sc, cfg, loop, y0, run = _setup(scenario, t1)
     key = jax.random.PRNGKey(0)
     d_all, m_all = _sharded(_inputs(sc, key, range(samples), t1, cfg), samples)
@@ -48,14 +54,17 @@ def batch_vs_sequential(samples: int = 256, t1: float = 2.0, scenario: str = "us
     run(*singles[0])  # compile width 1
     run(d_all, m_all)  # compile width B
     t = time.perf_counter()
-    batch = run(d_all, m_all)
-    t_batch = time.perf_counter() - t
-    t = time.perf_counter()
     seq = [run(*s) for s in singles]
     t_seq = time.perf_counter() - t
+    runs = []
+    for _ in range(batch_repeats):  # the sequential side averages over many calls already
+        t = time.perf_counter()
+        batch = run(d_all, m_all)
+        runs.append(time.perf_counter() - t)
+    t_batch = float(np.median(runs))
     diff = max(float(np.abs(np.asarray(batch["error"][i]) - np.asarray(seq[i]["error"][0])).max())
                for i in range(samples))
-    return {"samples": samples, "t1": t1, "batch_s": t_batch, "sequential_s": t_seq,
+    return {"samples": samples, "t1": t1, "batch_s": t_batch, "batch_runs_s": runs, "sequential_s": t_seq,
             "per_sample_batch_s": t_batch / samples, "per_sample_sequential_s": t_seq / samples,
             "per_sample_ratio": t_seq / t_batch, "max_abs_difference": diff,
             "devices": len(jax.local_devices()), "backend": jax.default_backend()}

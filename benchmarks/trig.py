@@ -92,9 +92,12 @@ def batch_effect(samples: int = 256, t1: float = 2.0, singles: int = 8,
             for s in one:
                 run(*s)
             t_one = (time.perf_counter() - t) / singles
-            t = time.perf_counter()
-            run(*big)
-            t_big = (time.perf_counter() - t) / samples
+            runs = []
+            for _ in range(3):  # median of three, as benchmarks.batch does
+                t = time.perf_counter()
+                run(*big)
+                runs.append(time.perf_counter() - t)
+            t_big = float(np.median(runs)) / samples
         out[name] = {"per_sample_batch_s": t_big, "per_sample_single_s": t_one,
                      "per_sample_ratio": t_one / t_big}
     jax.clear_caches()
