@@ -59,7 +59,8 @@ def main(argv=None):
     results["scaling"] = sc
     results["profile"] = profile(iterations=100, repeats=1) if args.quick else profile()
     results["trig"] = compare_trig(10_000, 2) if args.quick else compare_trig()
-    results["trig"]["batch"] = batch_effect(samples, t1, 2 if args.quick else 8, reference=b)
+    # the A/B recompiles the rollouts (about 40 s even at --quick sizes): full runs only
+    results["trig"]["batch"] = None if args.quick else batch_effect(samples, t1, 8, reference=b)
     plot(sc, pathlib.Path(args.out).with_name("scaling.png"))
     from jaxne._io import atomic_write_json
 
@@ -103,12 +104,14 @@ def main(argv=None):
                      f"({r['jaxne_ns']:.2f} vs {r['jnp_ns']:.2f}; largest difference "
                      f"{r['max_abs_difference']:.1e}) |")
     tb = results["trig"]["batch"]
-    lines.append(f"| {samples}-sample batch and single rollouts, jnp.sin/cos vs jaxne.trig, ms per sample | "
-                 f"batch {tb['jnp']['per_sample_batch_s'] * 1e3:.1f} vs "
-                 f"{tb['jaxne_trig']['per_sample_batch_s'] * 1e3:.1f}, single "
-                 f"{tb['jnp']['per_sample_single_s'] * 1e3:.1f} vs "
-                 f"{tb['jaxne_trig']['per_sample_single_s'] * 1e3:.1f} (ratio "
-                 f"{tb['jnp']['per_sample_ratio']:.1f}x vs {tb['jaxne_trig']['per_sample_ratio']:.1f}x) |")
+    if tb:
+        lines.append(f"| {samples}-sample batch and single rollouts, jnp.sin/cos vs jaxne.trig, ms per "
+                     f"sample | batch {tb['jnp']['per_sample_batch_s'] * 1e3:.1f} vs "
+                     f"{tb['jaxne_trig']['per_sample_batch_s'] * 1e3:.1f}, single "
+                     f"{tb['jnp']['per_sample_single_s'] * 1e3:.1f} vs "
+                     f"{tb['jaxne_trig']['per_sample_single_s'] * 1e3:.1f} (ratio "
+                     f"{tb['jnp']['per_sample_ratio']:.1f}x vs "
+                     f"{tb['jaxne_trig']['per_sample_ratio']:.1f}x) |")
     table = "\n".join(lines)
     (pathlib.Path(args.out).with_suffix(".md")).write_text(table + "\n")
     print(table)

@@ -23,4 +23,4 @@ def test_benchmarks_quick(tmp_path):
     assert {r["width"] for r in res["batch"]["sweep"]["rows"]} == {1, 8}
     assert res["profile"]["microseconds"]["whole vector field"] > 0  # never 0: see _in_loop
     assert res["trig"]["sin"]["max_abs_difference"] <= 2.0**-52 and res["trig"]["cos"]["speedup"] > 0
-    assert res["trig"]["batch"]["jnp"]["per_sample_ratio"] > 0 and res["trig"]["batch"]["batch_speedup"] > 0
+    assert res["trig"]["batch"] is None  # the trig A/B on a batch runs in full runs only
