@@ -21,15 +21,12 @@ import numpy as np
 import jaxne  # noqa: F401  (float64)
 from jaxne import trig
 
+from .profile_field import _timed
+
 
 def _best(fn, x, repeats):
-    jax.block_until_ready(fn(x))
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        jax.block_until_ready(fn(x))
-        best = min(best, time.perf_counter() - t)
-    return best
+    jax.block_until_ready(fn(x))  # compile
+    return min(_timed(lambda: jax.block_until_ready(fn(x))) for _ in range(repeats))
 
 
 def compare(size: int = 1_000_000, repeats: int = 10) -> dict:
