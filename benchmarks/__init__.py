@@ -1,1 +1,1 @@
-"""jaxne's benchmarks and its independent numpy/scipy baseline (``benchmarks.scipy_baseline``)."""
+"""jaxne's benchmarks (``python -m benchmarks``); the numpy + scipy baseline lives in ``jaxne.baseline``."""

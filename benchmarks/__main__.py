@@ -3,6 +3,7 @@
 Every number is measured side by side in this one run on this machine (no timed assertions in
 the tests). Sections: ``usv12`` (jaxne against the numpy + scipy baseline on the 12-USV
 scenario: adaptive with the smooth sign, fixed-step with the exact sgn, compile time),
+``rollout`` (``simulate`` per fixed step against a hand-written ``lax.scan`` Heun loop),
 ``batch`` (a 256-sample Monte Carlo chunk against 256 single rollouts, and samples per second
 at batch widths 1 to 1024), ``scaling`` (12 to 768 agents: time per evaluation and per
 simulated second, memory, FLOPs against a matmul peak; ``scaling.png``), ``profile`` (the
@@ -23,6 +24,7 @@ import jaxne  # noqa: F401  (float64)
 
 from .batch import batch_sweep, batch_vs_sequential
 from .profile_field import profile
+from .rollout import per_step
 from .scaling import plot, scaling
 from .trig import batch_effect
 from .trig import compare as compare_trig
@@ -35,10 +37,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
     ap.add_argument("--out", default=str(HERE / "results.json"))
+    ap.add_argument("--readme", action="store_true",
+                    help="also write the table into README.md between its <!-- results.md --> marks")
     args = ap.parse_args(argv)
-    from jaxne.cli import _use_all_cpu_cores
+    from jaxne.cli import use_all_cpu_cores
 
-    _use_all_cpu_cores(None)  # the batch is sharded over one CPU device per core
+    use_all_cpu_cores(None)  # the batch is sharded over one CPU device per core
     samples, t1 = (8, 0.2) if args.quick else (256, 2.0)
     results = {"machine": {"platform": platform.platform(), "processor": _cpu_model(),
                            "cpus": __import__("os").cpu_count(), "jax": jax.__version__,
@@ -47,6 +51,7 @@ def main(argv=None):
     ad = adaptive(0.05 if args.quick else 1.0)
     fx = fixed_step(200, 10) if args.quick else fixed_step()
     results["usv12"] = {**ad, **fx}
+    results["rollout"] = per_step(2.0 if args.quick else 20.0)
     b = batch_vs_sequential(samples, t1)
     results["batch"] = {**b, f"per_sample_ratio_{samples}": b["per_sample_ratio"]}
     widths = (1, 8) if args.quick else (1, 4, 16, 64, 256, 1024)
@@ -62,11 +67,16 @@ def main(argv=None):
     # the A/B recompiles the rollouts (about 40 s even at --quick sizes): full runs only
     results["trig"]["batch"] = None if args.quick else batch_effect(samples, t1, 8, reference=b)
     plot(sc, pathlib.Path(args.out).with_name("scaling.png"))
-    from jaxne._io import atomic_write_json
+    from jaxne.files import atomic_write_json
 
     atomic_write_json(args.out, results)
-    u = results["usv12"]
-    lines = ["| benchmark | value |", "|---|---|",
+    u, ro = results["usv12"], results["rollout"]
+    m = results["machine"]
+    lines = [f"Measured on {results['date']} on {m['processor']}, {m['cpus']} cores, {m['platform']}, "
+             f"jax {m['jax']} on {m['backend'].upper()} ({m['devices']} devices for the batches), "
+             "float64" + (" (--quick sizes: a smoke test, not a measurement)" if args.quick else "")
+             + ":", "",
+             "| benchmark | value |", "|---|---|",
              f"| 12 USVs, adaptive (tanh), jaxne Tsit5 vs scipy RK45 over {u['t1']} s, after "
              f"compilation | {u['speedup_vs_scipy']:.0f}x ({u['jaxne_s']:.3f} s vs {u['scipy_s']:.1f} s; "
              f"final states differ by {u['final_state_max_rel_difference']:.1e} relative) |",
@@ -74,6 +84,10 @@ def main(argv=None):
              f"{u['speedup_fixed_step']:.0f}x ({u['jaxne_steps_per_s']:.0f} vs "
              f"{u['numpy_steps_per_s']:.1f}) |",
              f"| compile time (12 USVs, Tsit5) | {u['compile_s']:.1f} s |",
+             f"| 12 USVs, exact sgn, Heun: `simulate` vs a hand-written lax.scan loop, per step "
+             f"({ro['t1']:g} s) | {ro['per_step_ratio_vs_scan']:.2f}x ({ro['simulate_us_per_step']:.1f} us "
+             f"vs {ro['scan_us_per_step']:.1f} us; fixed cost per call "
+             f"{1e3 * ro['fixed_cost_per_call_s']:.1f} ms) |",
              f"| batch of {samples} vs {samples} single rollouts (t1 = {t1} s), per-sample ratio | "
              f"{b['per_sample_ratio']:.2f}x |",
              f"| per-sample time, batch / sequential | {b['per_sample_batch_s'] * 1e3:.1f} ms / "
@@ -114,9 +128,19 @@ def main(argv=None):
                      f"{tb['jaxne_trig']['per_sample_ratio']:.1f}x) |")
     table = "\n".join(lines)
     (pathlib.Path(args.out).with_suffix(".md")).write_text(table + "\n")
+    if args.readme:
+        update_readme(HERE.parent / "README.md", table)
     print(table)
     print(f"wrote {args.out}")
     return results
+
+
+def update_readme(path, table: str) -> None:
+    """Put ``table`` between the README's ``<!-- results.md -->`` and ``<!-- /results.md -->``."""
+    text = pathlib.Path(path).read_text()
+    start, end = "<!-- results.md -->\n", "<!-- /results.md -->"
+    a, b = text.index(start) + len(start), text.index(end)
+    pathlib.Path(path).write_text(text[:a] + table + "\n" + text[b:])
 
 
 def _cpu_model() -> str:

@@ -1,6 +1,6 @@
 """Per-sample cost of one batched Monte Carlo chunk against the same rollouts one at a time.
 
-Both sides run the same compiled rollout (`jaxne.montecarlo._batch`), on the same samples,
+Both sides run the same compiled rollout (`jaxne.montecarlo.batch_rollout`), on the same samples,
 in one process: the batch as one vmapped call of width B, the sequential side as B calls of
 width 1. Compilation is excluded from both (each is called once before timing).
 """
@@ -14,28 +14,29 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
-from jaxne.montecarlo import MCConfig, _batch, _build, _mesh
-from jaxne.montecarlo import sample_batch as _inputs
+from jaxne.montecarlo import MCConfig, batch_rollout, sample_batch, sample_mesh
+from jaxne.montecarlo import setup as mc_setup
 from jaxne.oracle import solve_ne
 from jaxne.scenarios import load
+from jaxne.simulate import save_grid
 
 
-def _setup(scenario: str, t1: float):
-    """The scenario, sampling bounds, Monte Carlo loop, initial state and a timed batch runner."""
+def setup(scenario: str, t1: float):
+    """The problem, sampling bounds, Monte Carlo loop, initial state and a timed batch runner."""
     sc = load(scenario)
     cfg = MCConfig()
-    loop, y0, xs = _build(sc, t1, cfg, solve_ne(sc.game).x)
-    ts = jnp.linspace(0.0, t1, max(2, int(round(t1 / sc.options.save_every)) + 1))
-    dt = float(sc.options.dt)
-    run = lambda d, m: jax.block_until_ready(_batch(loop, y0, xs, sc.gains, d, m, ts, t1, dt))
+    loop, y0, xs = mc_setup(sc, t1, cfg, solve_ne(sc.game).x)
+    ts = jnp.asarray(save_grid(t1, float(sc.options.save_every)))
+    run = lambda d, m: jax.block_until_ready(batch_rollout(loop, y0, xs, sc.gains, d, m, ts, t1,
+                                                           sc.options))
     return sc, cfg, loop, y0, run
 
 
-def _sharded(inputs, width: int):
+def sharded(inputs, width: int):
     """Shard a batch's inputs over the local devices, as montecarlo does, when they divide it."""
     devices = jax.local_devices()
     if len(devices) > 1 and width % len(devices) == 0:
-        return jax.device_put(inputs, NamedSharding(_mesh(devices), PartitionSpec("samples")))
+        return jax.device_put(inputs, NamedSharding(sample_mesh(devices), PartitionSpec("samples")))
     return inputs
 
 
@@ -47,10 +48,10 @@ def batch_vs_sequential(samples: int = 256, t1: float = 2.0, scenario: str = "us
     the batch, one call, is timed ``batch_repeats`` times and its median used, so that one
     burst of load on a shared machine does not decide the ratio (all runs are reported).
     """
-    sc, cfg, loop, y0, run = _setup(scenario, t1)
+    sc, cfg, loop, y0, run = setup(scenario, t1)
     key = jax.random.PRNGKey(0)
-    d_all, m_all = _sharded(_inputs(sc, key, range(samples), t1, cfg), samples)
-    singles = [_inputs(sc, key, [i], t1, cfg) for i in range(samples)]
+    d_all, m_all = sharded(sample_batch(sc, key, range(samples), t1, cfg), samples)
+    singles = [sample_batch(sc, key, [i], t1, cfg) for i in range(samples)]
     run(*singles[0])  # compile width 1
     run(d_all, m_all)  # compile width B
     t = time.perf_counter()
@@ -77,13 +78,13 @@ def batch_sweep(widths=(1, 4, 16, 64, 256, 1024), t1: float = 2.0, single_calls:
     Width 1 is timed over ``single_calls`` different samples; each wider batch once, after its
     compilation. ``per_sample_ratio[W]`` is the width-1 time per sample over width ``W``'s.
     """
-    sc, cfg, loop, y0, run = _setup(scenario, t1)
+    sc, cfg, loop, y0, run = setup(scenario, t1)
     key = jax.random.PRNGKey(1)
     dt = float(sc.options.dt)
     rows = []
     for w in widths:
         calls = single_calls if w == 1 else 1
-        inputs = [_sharded(_inputs(sc, key, range(c * w, (c + 1) * w), t1, cfg), w)
+        inputs = [sharded(sample_batch(sc, key, range(c * w, (c + 1) * w), t1, cfg), w)
                   for c in range(calls)]
         t = time.perf_counter()
         run(*inputs[0])

@@ -9,8 +9,6 @@ kernels, not arithmetic. ``python -m benchmarks.profile_field`` prints the table
 
 from __future__ import annotations
 
-import time
-
 import jax
 import jax.numpy as jnp
 
@@ -20,50 +18,15 @@ from jaxne.dynamics.gradient_tracking import track_coalition_gradient
 from jaxne.dynamics.multipliers import coupling_multiplier_consensus, local_multiplier_flow
 from jaxne.scenarios import load
 
-
-def _in_loop(fn, *args, iterations=4000, repeats=5) -> float:
-    """Seconds per call of ``fn`` inside one compiled ``fori_loop`` (no Python dispatch).
-
-    Each iteration perturbs the inputs by ``0 * carry`` so XLA cannot hoist the call out of the
-    loop; the empty loop's time (the same perturbation, no call) is subtracted.
-    """
-    def looped(with_call):
-        def body(i, acc):
-            a = jax.tree.map(lambda v: v + 0.0 * acc, args)
-            if not with_call:
-                return acc + 1e-30 * sum(jnp.sum(v) for v in jax.tree.leaves(a))
-            return acc + 1e-30 * sum(jnp.sum(v) for v in jax.tree.leaves(fn(*a)))
-        return jax.jit(lambda: jax.lax.fori_loop(0, iterations, body, jnp.zeros(())))
-
-    def best(f):
-        f().block_until_ready()
-        return min(_timed(lambda: f().block_until_ready()) for _ in range(repeats))
-
-    full, empty = best(looped(True)), best(looped(False))
-    return (full - empty if full > empty else full) / iterations  # noise: fall back to an upper bound
-
-
-def _timed(fn) -> float:
-    t = time.perf_counter()
-    fn()
-    return time.perf_counter() - t
-
-
-def _per_call(fn, *args, calls=200, repeats=3) -> float:
-    fn(*args)
-    return min(_timed(lambda: [fn(*args) for _ in range(calls)]) for _ in range(repeats)) / calls
+from .timing import in_loop, per_call
 
 
 def profile(scenario: str = "usv-monotone", iterations: int = 4000, repeats: int = 5) -> dict:
     """Microseconds per call of each block and of the whole field; the numpy RHS in ms."""
-    from .usv12 import _baseline
+    from .usv12 import baseline
 
     sc = load(scenario)
-    from jaxne.dynamics import ClosedLoop
-
-    loop = ClosedLoop(sc.game, sc.plants, sc.coalition_graphs, sc.global_graph, sc.disturbance,
-                      sign=sc.sign, cost_scale=sc.cost_scale)
-    y = loop.initial_state(sc.x0, eta0=sc.eta0, estimates0=sc.estimates0)
+    loop, y = sc.build()
     g = sc.gains
     t = jnp.asarray(0.5)
     S = y.estimates()
@@ -89,14 +52,14 @@ def profile(scenario: str = "usv-monotone", iterations: int = 4000, repeats: int
             coupling_multiplier_consensus(y.eta, y.lam, y.rho, loop.G, loop.g, loop.coalition_graph))),
             (y,)),
     }
-    us = {k: 1e6 * _in_loop(f, *a, iterations=iterations, repeats=repeats) for k, (f, a) in blocks.items()}
-    us["whole vector field, one jitted call from Python"] = 1e6 * _per_call(
+    us = {k: 1e6 * in_loop(f, *a, iterations=iterations, repeats=repeats) for k, (f, a) in blocks.items()}
+    us["whole vector field, one jitted call from Python"] = 1e6 * per_call(
         jax.jit(lambda t, y, g: loop(t, y, g)), t, y, g)
     compiled = jax.jit(lambda t, y, g: loop(t, y, g)).lower(t, y, g).compile()
     cost = compiled.cost_analysis()
     cost = cost[0] if isinstance(cost, (list, tuple)) else cost
-    base, y0 = _baseline(sc, "tanh")
-    numpy_ms = 1e3 * _per_call(lambda: base.rhs(0.5, y0))
+    base, y0 = baseline(sc, "tanh")
+    numpy_ms = 1e3 * per_call(lambda: base.rhs(0.5, y0))
     return {"microseconds": us, "flops_per_eval": float(cost.get("flops", float("nan"))),
             "numpy_rhs_ms": numpy_ms, "numpy_over_jaxne_per_eval": numpy_ms * 1e3 / us["whole vector field"]}
 

@@ -26,11 +26,11 @@ import numpy as np
 
 import jaxne
 from jaxne.disturbances import paper_disturbance
-from jaxne.dynamics import ClosedLoop, Gains
+from jaxne.dynamics import Gains
 from jaxne.plants import USV3DOF
 from jaxne.random_games import random_connected_graph, random_sparse_game, random_strong_digraph
 
-from .profile_field import _in_loop
+from .timing import in_loop, timed
 
 
 def matmul_peak(size: int = 2048, repeats: int = 5) -> float:
@@ -38,14 +38,8 @@ def matmul_peak(size: int = 2048, repeats: int = 5) -> float:
     a = jax.random.normal(jax.random.PRNGKey(0), (size, size))
     f = jax.jit(lambda x: x @ x)
     f(a).block_until_ready()
-    best = min(_timed(lambda: f(a).block_until_ready()) for _ in range(repeats))
+    best = min(timed(lambda: f(a).block_until_ready()) for _ in range(repeats))
     return 2.0 * size**3 / best
-
-
-def _timed(fn) -> float:
-    t = time.perf_counter()
-    fn()
-    return time.perf_counter() - t
 
 
 def problem(n: int, seed: int = 0):
@@ -61,8 +55,11 @@ def problem(n: int, seed: int = 0):
 def measure(n: int, sim_seconds: float, evals: int) -> dict:
     """Every number of one size (see the module docstring)."""
     game, cg, gg, x0 = problem(n)
-    loop = ClosedLoop(game, USV3DOF(), cg, gg, paper_disturbance(n))
-    y = loop.initial_state(x0, eta0="x0", estimates0="eta0")
+    pr = jaxne.Problem(game, USV3DOF(), cg, gg, x0, disturbance=paper_disturbance(n),
+                       loop=jaxne.LoopOptions(eta0="x0", estimates0="eta0"),
+                       options=jaxne.SimulationOptions(solver="heun", dt=1e-3, save_every=sim_seconds,
+                                                       chunks=1))
+    loop, y = pr.build()
     gains = Gains()
     t = time.perf_counter()
     compiled = jax.jit(loop.__call__).lower(0.1, y, gains).compile()
@@ -72,15 +69,11 @@ def measure(n: int, sim_seconds: float, evals: int) -> dict:
     mem = compiled.memory_analysis()
     t0 = jnp.asarray(0.1)
     jax.block_until_ready(compiled(t0, y, gains))
-    per_call = min(_timed(lambda: jax.block_until_ready([compiled(t0, y, gains) for _ in range(evals)]))
+    per_call = min(timed(lambda: jax.block_until_ready([compiled(t0, y, gains) for _ in range(evals)]))
                    for _ in range(3)) / evals
-    per_eval = _in_loop(lambda t, y, g: loop(t, y, g), t0, y, gains, iterations=evals, repeats=3)
-    opts = jaxne.SimulationOptions(solver="heun", dt=1e-3, save_every=sim_seconds, chunks=1)
-    args = (game, USV3DOF(), cg, gg, x0)
-    kw = dict(gains=gains, disturbance=paper_disturbance(n), eta0="x0", estimates0="eta0",
-              options=opts, progress=False)
-    jaxne.simulate(*args, sim_seconds, **kw)  # compile
-    tr = jaxne.simulate(*args, sim_seconds, **kw)
+    per_eval = in_loop(lambda t, y, g: loop(t, y, g), t0, y, gains, iterations=evals, repeats=3)
+    pr.simulate(t1=sim_seconds, gains=gains, progress=False)  # compile
+    tr = pr.simulate(t1=sim_seconds, gains=gains, progress=False)
     state_numbers = sum(int(np.prod(a.shape)) for a in jax.tree.leaves(y))
     return {"n": n, "per_eval_s": per_eval, "per_python_call_s": per_call,
             "per_sim_second_s": tr.wall_time / sim_seconds,
@@ -116,7 +109,9 @@ def scaling(sizes=(12, 48, 192, 768), sim_seconds=None, evals=None) -> dict:
 
 def plot(result: dict, path) -> None:
     """Log-log plot of time per evaluation and per simulated second, with n and n^2 guides."""
-    from jaxne.plots import _finish, plt
+    import matplotlib.pyplot as plt
+
+    from jaxne.plots import finish
 
     ns = np.array(result["sizes"], float)
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -126,5 +121,5 @@ def plot(result: dict, path) -> None:
     base = result["rows"][0]["per_eval_s"]
     for p, style in ((1, ":"), (2, "--")):
         ax.loglog(ns, base * (ns / ns[0]) ** p, "k" + style, lw=0.8, label=f"n^{p}")
-    _finish(fig, ax, path, xlabel="agents n", ylabel="wall time (s)",
+    finish(fig, ax, path, xlabel="agents n", ylabel="wall time (s)",
             title=f"closed-loop cost: slope {result['exponent']:.2f} per evaluation")

@@ -21,12 +21,12 @@ import numpy as np
 import jaxne  # noqa: F401  (float64)
 from jaxne import trig
 
-from .profile_field import _timed
+from .timing import timed
 
 
 def _best(fn, x, repeats):
     jax.block_until_ready(fn(x))  # compile
-    return min(_timed(lambda: jax.block_until_ready(fn(x))) for _ in range(repeats))
+    return min(timed(lambda: jax.block_until_ready(fn(x))) for _ in range(repeats))
 
 
 def compare(size: int = 1_000_000, repeats: int = 10) -> dict:
@@ -68,7 +68,7 @@ def batch_effect(samples: int = 256, t1: float = 2.0, singles: int = 8,
     so only the ``jnp`` side is run."""
     from jaxne.montecarlo import sample_batch
 
-    from .batch import _setup, _sharded
+    from .batch import setup, sharded
 
     out = {"samples": samples, "t1": t1, "singles": singles}
     sides = [("jnp", _jnp_trig)] + ([] if reference else [("jaxne_trig", contextlib.nullcontext)])
@@ -79,9 +79,9 @@ def batch_effect(samples: int = 256, t1: float = 2.0, singles: int = 8,
     for name, ctx in sides:
         with ctx():
             jax.clear_caches()
-            sc, cfg, _, _, run = _setup("usv-monotone", t1)
+            sc, cfg, _, _, run = setup("usv-monotone", t1)
             key = jax.random.PRNGKey(0)
-            big = _sharded(sample_batch(sc, key, range(samples), t1, cfg), samples)
+            big = sharded(sample_batch(sc, key, range(samples), t1, cfg), samples)
             one = [sample_batch(sc, key, [i], t1, cfg) for i in range(singles)]
             run(*one[0])
             run(*big)
@@ -107,9 +107,9 @@ if __name__ == "__main__":
     import sys
 
     if "--batch" in sys.argv:
-        from jaxne.cli import _use_all_cpu_cores
+        from jaxne.cli import use_all_cpu_cores
 
-        _use_all_cpu_cores(None)
+        use_all_cpu_cores(None)
         import json
 
         print(json.dumps(batch_effect(), indent=2))

@@ -11,17 +11,15 @@ from __future__ import annotations
 
 import time
 
-import equinox as eqx
 import numpy as np
 
 import jaxne
+from jaxne.baseline import NumpyClosedLoop, NumpyUSV, quadratic_model
 from jaxne.plants.usv import USV_PARAM_NAMES
 from jaxne.scenarios import load
 
-from .scipy_baseline import NumpyClosedLoop, NumpyUSV, quadratic_model
 
-
-def _baseline(sc, sign):
+def baseline(sc, sign):
     game = sc.game
     H, h0 = quadratic_model(game)
     mu = [float(sc.plants.mu[k]) for k in USV_PARAM_NAMES]
@@ -56,7 +54,7 @@ def adaptive(t1: float = 1.0, rtol: float = 1e-6, atol: float = 1e-8) -> dict:
     t = time.perf_counter()
     tr = sc.simulate(t1=t1, sign="tanh", options=opts, progress=False)
     t_jax = time.perf_counter() - t
-    base, y0 = _baseline(sc, "tanh")
+    base, y0 = baseline(sc, "tanh")
     t = time.perf_counter()
     sol = base.solve(y0, t1, [t1], rtol=rtol, atol=atol)
     t_scipy = time.perf_counter() - t
@@ -73,12 +71,11 @@ def fixed_step(steps_jax: int = 20_000, steps_numpy: int = 200, dt: float = 1e-3
     sc = load("usv-monotone")
     t1 = steps_jax * dt
     opts = jaxne.SimulationOptions(solver="heun", dt=dt, save_every=t1, chunks=1)
-    warm = eqx.tree_at(lambda o: o.save_every, opts, 10 * dt)
-    sc.simulate(t1=10 * dt, options=warm, progress=False)
+    sc.simulate(t1=10 * dt, options=opts, progress=False)  # compiles the same solve (one save)
     t = time.perf_counter()
     sc.simulate(t1=t1, options=opts, progress=False)
     t_jax = time.perf_counter() - t
-    base, y = _baseline(sc, "exact")
+    base, y = baseline(sc, "exact")
     t = time.perf_counter()
     tt = 0.0
     for _ in range(steps_numpy):

@@ -1,6 +1,7 @@
 """A user-written 2-coalition game on two-link arms: costs, constraints, graphs, NE, simulation.
 
 Run:  python examples/custom_game.py [--t1 60] [--out DIR]
+  or: jaxne run examples/custom_game.toml   (also montecarlo, tune: build_problem is the hook)
 Three "red" arms hold joint targets while two "blue" arms chase the red mean; every joint stays
 in [-1, 1] rad, and red's summed first joint is capped (a coupling constraint, like the paper's
 supply lines). The oracle's NE is certified, then the paper's algorithm drives TwoLinkArm plants
@@ -30,38 +31,41 @@ def cost(x):
 
 
 def build_game():
+    """Box constraints on every joint, a coupling cap on red's summed first joint."""
     box_A = np.broadcast_to(np.vstack([np.eye(2), -np.eye(2)]), (5, 4, 2))   # B_ij x_ij <= b_ij
-    G = np.zeros((5, 1, 2))
-    G[:3, 0, 0] = 1.0                                                         # sum of red q1 ...
-    g = np.zeros((5, 1))
-    g[:3, 0] = -2.7 / 3                                                       # ... <= -2.7
-    g[3:, 0] = 1.0                                                            # blue: inactive
+    G, g = np.zeros((5, 1, 2)), np.zeros((5, 1))
+    G[:3, 0, 0], g[:3, 0], g[3:, 0] = 1.0, -2.7 / 3, 1.0  # red: sum of q1 <= -2.7; blue: inactive
     return jaxne.CoalitionGame([[0, 1, 2], [3, 4]], cost, box_A, np.ones((5, 4)), G, g,
                                names=["red1", "red2", "red3", "blue1", "blue2"])
 
 
-def main(out: pathlib.Path, t1: float):
-    game = build_game()
-    ne = jaxne.solve_ne(game)
-    print("NE joint angles:\n", np.round(ne.x, 4), "\n", ne.certificate)
-    assert ne.certificate.ok(1e-8, 1e-7), "the NE failed its certificate"
+def build_problem() -> jaxne.Problem:
+    """The game on arms as a jaxne.Problem (what custom_game.toml's `build` names)."""
     red = jaxne.Graph.from_edges(3, [(0, 1), (1, 2)], directed=False)
     blue = jaxne.Graph.from_edges(2, [(0, 1)], directed=False)
     ring = jaxne.Graph.from_edges(5, [(0, 1), (1, 2), (2, 3), (3, 4), (4, 0)], directed=True)
-    bounds = jaxne.theory.gain_bounds(game, [red, blue], ring)
+    # the paper's gains, exact sgn, Heun steps; a correct parameter prior (see the README)
+    return jaxne.Problem(build_game(), TwoLinkArm(), [red, blue], ring, np.zeros((5, 2)),
+                         loop=jaxne.LoopOptions(eta0="x0", estimates0="eta0", mu_hat0="plant"),
+                         name="custom-game", t1=60.0, scene=jaxne.Scene(coalition_names=("red", "blue")))
+
+
+def main(out: pathlib.Path, t1: float):
+    problem = build_problem()
+    game, graphs = problem.game, (problem.coalition_graphs, problem.global_graph)
+    ne = jaxne.solve_ne(game)
+    print("NE joint angles:\n", np.round(ne.x, 4), "\n", ne.certificate)
+    assert ne.certificate.ok(1e-8, 1e-7), "the NE failed its certificate"
+    bounds = jaxne.theory.gain_bounds(game, *graphs)
     print("Theorem 1 sufficient gains:", {k: bounds[k] for k in ("alpha", "beta", "gamma", "kappa")})
-    # the paper's algorithm on arms: a correct parameter prior (the light arm does not relearn
-    # gravity at this step size; README, "measured caveats"), exact sgn, fixed-step Heun
-    traj = jaxne.simulate(game, TwoLinkArm(), [red, blue], ring, np.zeros((5, 2)), t1,
-                          eta0="x0", estimates0="eta0", mu_hat0="plant", x_star=ne.x)
+    traj = problem.simulate(t1=t1, x_star=ne.x)
     err = np.asarray(traj.error_to(ne.x))
-    print(f"{traj.status}: relative error {err[-1]:.2e} at t = {traj.ts[-1]:g} s "
-          f"({traj.wall_time:.1f} s wall)")
+    print(f"{traj.status}: relative error {err[-1]:.2e} at t = {traj.ts[-1]:g} s ({traj.wall_time:.1f} s)")
     out.mkdir(parents=True, exist_ok=True)
     error_plot(traj.ts, err, out / "error.png", title="two-link arms: distance to the NE",
                ylabel="||x(t) - x*|| / ||x(0) - x*||")
     summary = {"ne": ne.to_dict(), "gain_bounds": bounds, "final_relative_error": float(err[-1]),
-               "assumptions": jaxne.assumptions.check_assumptions(game, ne.x, [red, blue], ring)}
+               "assumptions": jaxne.assumptions.check_assumptions(game, ne.x, *graphs)}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"wrote {out / 'summary.json'} and {out / 'error.png'}")
     return err

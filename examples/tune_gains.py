@@ -12,7 +12,7 @@ import pathlib
 import jax.numpy as jnp
 
 import jaxne
-from jaxne._io import atomic_write_json
+from jaxne.files import atomic_write_json
 from jaxne.plots import tuning_figures
 from jaxne.tune import tune
 

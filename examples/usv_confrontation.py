@@ -1,9 +1,10 @@
 """The USV swarm confrontation through the Python API: what `jaxne run usv-monotone` does, step by step.
 
 Run:  python examples/usv_confrontation.py [--scenario usv-monotone] [--t1 600] [--out DIR]
-Loads the scenario (a TOML file in examples/), computes and certifies the reference NE, checks
-Assumptions 1-4 and Theorem 1's sufficient gains with numbers, simulates the paper's algorithm,
-and draws the battlefield (Fig. 3) and the distance to the NE.
+Loads the scenario (a jaxne.Problem from a TOML file shipped with the package), computes and
+certifies the reference NE, checks Assumptions 1-4 and Theorem 1's sufficient gains with
+numbers, simulates the paper's algorithm, and draws the battlefield (Fig. 3) and the distance
+to the NE.
 """
 
 import argparse
@@ -12,12 +13,12 @@ import pathlib
 import numpy as np
 
 import jaxne
+from jaxne.metrics import time_to
 from jaxne.plots import battlefield, error_plot
-from jaxne.run import time_to
 
 
 def main(name: str, t1: float, out: pathlib.Path):
-    sc = jaxne.scenarios.load(name)  # game, plants, graphs, gains, x0, disturbance, options
+    sc = jaxne.scenarios.load(name)  # a jaxne.Problem: game, plants, graphs, gains, x0, options
     print(f"{sc.name}: {sc.game.n} USVs in coalitions {sc.game.coalitions}")
     ne = jaxne.solve_ne(sc.game)  # raises NotMonotoneError on usv-paper (Assumption 1 fails)
     print(f"reference NE: relative KKT residual {ne.certificate.kkt_residual:.1e}, relative "
@@ -31,12 +32,9 @@ def main(name: str, t1: float, out: pathlib.Path):
     traj = sc.simulate(t1=t1, x_star=ne.x)  # exact sgn, Heun, the scenario's options
     err = np.asarray(traj.error_to(ne.x))
     print(f"{traj.status}: relative error {err[-1]:.2e} at {traj.ts[-1]:g} s; below 1e-3 from "
-          f"{time_to(traj.ts, err, 1e-3)} s; {traj.wall_time:.1f} s wall")
+          f"{float(time_to(traj.ts, err, 1e-3)):g} s; {traj.wall_time:.1f} s wall")
     out.mkdir(parents=True, exist_ok=True)
-    bf = sc.raw["battlefield"]
-    battlefield(traj, sc.game, out / "battlefield.png", x_star=ne.x,
-                box=(bf["x_min"], bf["x_max"], bf["y_min"], bf["y_max"]),
-                centres=[sc.raw["red"]["command_centre"], sc.raw["blue"]["command_centre"]],
+    battlefield(traj, sc.game, out / "battlefield.png", x_star=ne.x, scene=sc.scene,
                 title=f"{sc.name}: USV trajectories")
     error_plot(traj.ts, err, out / "error.png", title=f"{sc.name}: distance to the NE",
                ylabel="||x(t) - x*|| / ||x(0) - x*||")

@@ -17,18 +17,26 @@ from . import assumptions as assumptions  # noqa: E402
 from . import disturbances as disturbances  # noqa: E402
 from . import dynamics as dynamics  # noqa: E402
 from . import errors as errors  # noqa: E402
+from . import metrics as metrics  # noqa: E402
 from . import plants as plants  # noqa: E402
 from . import scenarios as scenarios  # noqa: E402
 from . import theory as theory  # noqa: E402
 from . import trig as trig  # noqa: E402
 from .certificate import Certificate as Certificate  # noqa: E402
 from .certificate import certify as certify  # noqa: E402
+from .dynamics import ClosedLoop as ClosedLoop  # noqa: E402
 from .dynamics import Gains as Gains  # noqa: E402
+from .dynamics import LoopOptions as LoopOptions  # noqa: E402
+from .dynamics import LoopState as LoopState  # noqa: E402
 from .errors import JaxneError as JaxneError  # noqa: E402
 from .game import CoalitionGame as CoalitionGame  # noqa: E402
 from .graphs import Graph as Graph  # noqa: E402
+from .integrate import Substepped as Substepped  # noqa: E402
+from .integrate import rollout as rollout  # noqa: E402
 from .oracle import NEResult as NEResult  # noqa: E402
 from .oracle import solve_ne as solve_ne  # noqa: E402
+from .problem import Problem as Problem  # noqa: E402
+from .problem import Scene as Scene  # noqa: E402
 from .simulate import SimulationOptions as SimulationOptions  # noqa: E402
 from .simulate import Trajectory as Trajectory  # noqa: E402
 from .simulate import simulate as simulate  # noqa: E402
@@ -37,19 +45,27 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Certificate",
+    "ClosedLoop",
     "CoalitionGame",
     "Gains",
     "Graph",
     "JaxneError",
+    "LoopOptions",
+    "LoopState",
     "NEResult",
+    "Problem",
+    "Scene",
     "SimulationOptions",
+    "Substepped",
     "Trajectory",
     "assumptions",
     "certify",
     "disturbances",
     "dynamics",
     "errors",
+    "metrics",
     "plants",
+    "rollout",
     "scenarios",
     "simulate",
     "solve_ne",

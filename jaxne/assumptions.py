@@ -5,7 +5,7 @@
 - Assumption 2 (Lipschitz gradients): ``||dF/dx||_2``.
 - Assumption 3 (Slater): one LP per coalition, :func:`slater_margins`.
 - Assumption 4 (graphs): coalition graphs undirected and connected, the global graph
-  strongly connected, :func:`validate_graphs`.
+  strongly connected, :func:`jaxne.graphs.validate_graphs`.
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ from collections.abc import Sequence
 import cvxpy as cp
 import numpy as np
 
-from ._qp import solve
-from .errors import GraphError, InfeasibleError, fail
+from .errors import InfeasibleError, fail
 from .game import CoalitionGame
 from .graphs import Graph
+from .qp import solve
 
-__all__ = ["slater_margins", "validate_graphs", "check_assumptions"]
+__all__ = ["slater_margins", "check_assumptions"]
 
 
 def slater_margins(game: CoalitionGame, *, raise_on_failure: bool = True) -> list[float]:
@@ -68,31 +68,6 @@ def _report(game, i, problem, value, raise_on_failure):
         fail(f"constraints of coalition {i} (agents {list(game.coalitions[i])})", problem,
              "loosen local_b / coupling_b so that some point satisfies every row strictly",
              InfeasibleError)
-
-
-def validate_graphs(game: CoalitionGame, coalition_graphs: Sequence[Graph],
-                    global_graph: Graph) -> None:
-    """Check Assumption 4 and the sizes; raise :class:`jaxne.errors.GraphError` naming the graph."""
-    if isinstance(coalition_graphs, Graph) or len(coalition_graphs) != game.num_coalitions:
-        got = 1 if isinstance(coalition_graphs, Graph) else len(coalition_graphs)
-        fail("coalition_graphs", f"expected one graph per coalition ({game.num_coalitions}), got "
-             f"{got}", "pass a list [G_1, ..., G_N] of Graphs on each coalition's local indices",
-             GraphError)
-    for i, (g, m) in enumerate(zip(coalition_graphs, game.coalition_sizes)):
-        if not isinstance(g, Graph):
-            fail(f"coalition_graphs[{i}]", f"expected a jaxne.Graph, got {type(g).__name__}",
-                 "build it with Graph.from_edges", GraphError)
-        if g.n != m:
-            fail(f"coalition_graphs[{i}]", f"has {g.n} nodes but coalition {i} has {m} agents",
-                 "number the coalition's agents 0..m_i-1 in its graph", GraphError)
-        g.require_connected(f"coalition_graphs[{i}]")
-    if not isinstance(global_graph, Graph):
-        fail("global_graph", f"expected a jaxne.Graph, got {type(global_graph).__name__}",
-             "build it with Graph.from_edges(n, arrows, directed=True)", GraphError)
-    if global_graph.n != game.n:
-        fail("global_graph", f"has {global_graph.n} nodes but the game has {game.n} agents",
-             "use one node per agent, in the paper's renumbering", GraphError)
-    global_graph.require_strongly_connected("global_graph")
 
 
 def check_assumptions(game: CoalitionGame, x, coalition_graphs: Sequence[Graph] | None = None,

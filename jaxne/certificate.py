@@ -29,11 +29,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._qp import Projector, box_qp_min
 from .errors import JaxneError, fail
 from .game import CoalitionGame
+from .qp import Projector, box_qp_min
 
-__all__ = ["Certificate", "certify"]
+__all__ = ["Certificate", "certify", "join_multipliers", "split_multipliers"]
 
 _TINY = 1e-300
 
@@ -122,12 +122,15 @@ class Certificate:
         ])
 
 
-def _split_multipliers(game: CoalitionGame, y: np.ndarray):
+def split_multipliers(game: CoalitionGame, y: np.ndarray):
+    """A stacked multiplier vector (local rows, then coupling rows, as in
+    :meth:`CoalitionGame.stacked_constraints`) as ``(local (n, q), coupling (N, p))``."""
     nl = game.n * game.q
     return y[:nl].reshape(game.n, game.q), y[nl:].reshape(game.num_coalitions, game.p)
 
 
-def _join_multipliers(game: CoalitionGame, local, coupling) -> np.ndarray:
+def join_multipliers(game: CoalitionGame, local, coupling) -> np.ndarray:
+    """The inverse of :func:`split_multipliers`, checking the shapes."""
     parts = []
     if game.q:
         loc = np.asarray(local, dtype=float)
@@ -234,7 +237,7 @@ def certify(
     if local_multipliers is None and coupling_multipliers is None:
         y = y_proj / step
     else:
-        y = _join_multipliers(game, local_multipliers if local_multipliers is not None
+        y = join_multipliers(game, local_multipliers if local_multipliers is not None
                               else np.zeros((game.n, game.q)),
                               coupling_multipliers if coupling_multipliers is not None
                               else np.zeros((game.num_coalitions, game.p)))
@@ -285,7 +288,7 @@ def certify(
             scale += max(abs(Jc[i]), np.linalg.norm(Fv[cols]) * np.linalg.norm(xi),
                          max(np.linalg.eigvalsh(Hii).max(), 0.0) * xi @ xi)
         rel = total / max(scale, _TINY)
-    loc, cpl = _split_multipliers(game, y)
+    loc, cpl = split_multipliers(game, y)
     return Certificate(
         stationarity=st, primal_infeasibility=pi, complementarity=comp,
         relative_stationarity=st / st_scale, relative_primal_infeasibility=pi / pi_scale,

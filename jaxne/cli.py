@@ -11,7 +11,7 @@ import argparse
 import pathlib
 import sys
 
-__all__ = ["main"]
+__all__ = ["main", "use_all_cpu_cores"]
 
 
 def _run(args) -> int:
@@ -28,7 +28,7 @@ def _run(args) -> int:
     return 0
 
 
-def _use_all_cpu_cores(count: int | None) -> None:
+def use_all_cpu_cores(count: int | None) -> None:
     """Expose one CPU device per core (the sample axis is sharded over devices); a no-op when
     the user set ``XLA_FLAGS=--xla_force_host_platform_device_count`` or JAX has started."""
     import os
@@ -50,7 +50,7 @@ def _montecarlo(args) -> int:
     from .plots import montecarlo_figures
     from .scenarios import load
 
-    _use_all_cpu_cores(args.cpu_devices)
+    use_all_cpu_cores(args.cpu_devices)
     if args.coordinator:
         jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
     sc = load(args.scenario)
@@ -74,8 +74,8 @@ def _tune(args) -> int:
     import pathlib as pl
 
     from . import theory
-    from ._io import atomic_write_json
     from .dynamics import Gains
+    from .files import atomic_write_json
     from .plots import tuning_figures
     from .scenarios import load
     from .tune import tune
@@ -139,9 +139,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="jaxne", description="Distributed NE seeking in coalition "
                                  "games of uncertain Euler-Lagrange agents.")
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
+    from . import __version__
+
+    ap.add_argument("--version", action="version", version=f"jaxne {__version__}")
     sub = ap.add_subparsers(dest="verb", required=True)
     run = sub.add_parser("run", help="simulate a scenario, certify, write figures and summary.json")
-    run.add_argument("scenario", nargs="+", help="scenario name (usv-paper, usv-monotone) or .toml path")
+    run.add_argument("scenario", nargs="+", help="scenario name (usv-paper, usv-monotone) or .toml "
+                     "path (kind usv-confrontation or python)")
     run.add_argument("--t1", type=float, default=None, help="horizon in seconds (default: the scenario's)")
     run.add_argument("--out", default="results", help="output folder (default: results; one "
                      "subfolder per scenario when several are given)")
@@ -175,6 +179,9 @@ def main(argv=None) -> int:
     tu.add_argument("--quiet", action="store_true", help="no progress bar")
     tu.add_argument("--debug", action="store_true", help="show tracebacks")
     args = ap.parse_args(argv)
+    import matplotlib
+
+    matplotlib.use("Agg")  # figures are files: no display needed, the same on every machine
     from .errors import JaxneError
 
     try:

@@ -111,7 +111,8 @@ class CoalitionGame(eqx.Module):
 
     The constructor checks shapes, the partition, and that ``cost`` returns shape ``(n,)``;
     each failure raises :class:`jaxne.errors.ValidationError` naming the argument and the fix.
-    Feasibility and Slater's condition (Assumption 3) are checked by :meth:`check_slater`.
+    Feasibility and Slater's condition (Assumption 3) are checked by
+    :func:`jaxne.assumptions.slater_margins`.
     """
 
     coalitions: tuple[tuple[int, ...], ...] = eqx.field(static=True)
@@ -330,15 +331,3 @@ class CoalitionGame(eqx.Module):
         if self.p:
             rows.append(self.n * self.q + np.arange(i * self.p, (i + 1) * self.p))
         return np.concatenate(rows).astype(int)
-
-    def check_slater(self, *, raise_on_failure: bool = True):
-        """Check feasibility and Slater's condition (Assumption 3) with one LP per coalition.
-
-        See :func:`jaxne.certificate.slater_margins`. Raises
-        :class:`jaxne.errors.InfeasibleError` when a coalition's constraints are infeasible
-        or have no strictly feasible point (unless ``raise_on_failure=False``), and returns
-        the per-coalition margins.
-        """
-        from .assumptions import slater_margins
-
-        return slater_margins(self, raise_on_failure=raise_on_failure)

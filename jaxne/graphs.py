@@ -25,7 +25,7 @@ from jaxtyping import Array, Float, Int
 
 from .errors import GraphError, fail
 
-__all__ = ["Graph"]
+__all__ = ["Graph", "validate_graphs"]
 
 
 class Graph(eqx.Module):
@@ -209,3 +209,29 @@ class Graph(eqx.Module):
             fail(name, f"the graph is not strongly connected: nodes {missing} are not on a "
                  "directed cycle through node 0",
                  "add arrows so that every agent reaches every other (Assumption 4)", GraphError)
+
+
+def validate_graphs(game, coalition_graphs: Sequence[Graph], global_graph: Graph) -> None:
+    """Check Assumption 4 and the sizes against ``game`` (a :class:`jaxne.CoalitionGame`: its
+    ``num_coalitions``, ``coalition_sizes`` and ``n``); raise :class:`jaxne.errors.GraphError`
+    naming the graph."""
+    if isinstance(coalition_graphs, Graph) or len(coalition_graphs) != game.num_coalitions:
+        got = 1 if isinstance(coalition_graphs, Graph) else len(coalition_graphs)
+        fail("coalition_graphs", f"expected one graph per coalition ({game.num_coalitions}), got "
+             f"{got}", "pass a list [G_1, ..., G_N] of Graphs on each coalition's local indices",
+             GraphError)
+    for i, (g, m) in enumerate(zip(coalition_graphs, game.coalition_sizes)):
+        if not isinstance(g, Graph):
+            fail(f"coalition_graphs[{i}]", f"expected a jaxne.Graph, got {type(g).__name__}",
+                 "build it with Graph.from_edges", GraphError)
+        if g.n != m:
+            fail(f"coalition_graphs[{i}]", f"has {g.n} nodes but coalition {i} has {m} agents",
+                 "number the coalition's agents 0..m_i-1 in its graph", GraphError)
+        g.require_connected(f"coalition_graphs[{i}]")
+    if not isinstance(global_graph, Graph):
+        fail("global_graph", f"expected a jaxne.Graph, got {type(global_graph).__name__}",
+             "build it with Graph.from_edges(n, arrows, directed=True)", GraphError)
+    if global_graph.n != game.n:
+        fail("global_graph", f"has {global_graph.n} nodes but the game has {game.n} agents",
+             "use one node per agent, in the paper's renumbering", GraphError)
+    global_graph.require_strongly_connected("global_graph")

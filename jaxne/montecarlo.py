@@ -7,10 +7,11 @@ depend on chunking, sharding or the number of processes):
   square wave, and bounded piecewise-constant noise, all within ``MCConfig``'s bounds;
 - the true plant parameters ``mu = mu_nominal (1 + delta)``, ``delta ~ U(-mu_spread, mu_spread)``
   per parameter and agent (the controller never sees them: ``mu_hat`` starts at 0, or at the
-  nominal ``mu`` when the scenario says ``mu_hat0 = "plant"``).
+  nominal ``mu`` when the problem says ``mu_hat0 = "plant"``).
 
-A chunk of samples is one ``vmap``-ed, jitted, fixed-step diffrax rollout whose sample axis is
-sharded over every local device (``jax.sharding.NamedSharding`` on a 1-D mesh). Several
+A chunk of samples is one ``vmap``-ed, jitted :func:`jaxne.rollout` on the problem's own
+solver (fixed-step Heun for the exact sgn; its solver and tolerances for tanh), whose sample
+axis is sharded over every local device (``jax.sharding.NamedSharding`` on a 1-D mesh). Several
 processes (``jax.distributed.initialize``) split the chunks between them, chunk ``k`` going to
 process ``k mod process_count``. Every chunk is written to ``out/chunks/chunk_KKKKK.npz`` with
 its seed and index as soon as it is done, so an interrupted run resumes where it stopped
@@ -35,13 +36,17 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from ._io import atomic_write_json, readable
-from ._progress import progress_bar
 from .disturbances import Sinusoids, SquareWaves
-from .dynamics import ClosedLoop
+from .dynamics import stack_plants
 from .errors import fail
+from .files import atomic_write_json, readable
+from .integrate import rollout
+from .metrics import effort_rate, norm, peak_control, relative_error, time_to
+from .progress import progress_bar
+from .simulate import save_grid, stepping
 
-__all__ = ["MCConfig", "MCDisturbance", "MCResult", "montecarlo", "sample_batch", "sample_inputs"]
+__all__ = ["MCConfig", "MCDisturbance", "MCResult", "batch_rollout", "montecarlo", "nominal_mu",
+           "sample_batch", "sample_inputs", "sample_mesh", "sample_rollout", "setup", "statistics"]
 
 _FIELDS = ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")
 
@@ -92,8 +97,14 @@ class MCDisturbance(eqx.Module):
         return self.sinusoids(t) + self.square(t) + self.noise(t)
 
 
+def nominal_mu(problem) -> dict:
+    """The plants' nominal parameters as a dict of ``(n,)`` arrays (one entry per agent)."""
+    return stack_plants(problem.plants, problem.game.n).mu
+
+
 def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, cfg: MCConfig):
-    """The random inputs of sample ``index``: ``(MCDisturbance, mu)`` with ``mu`` like ``nominal_mu``."""
+    """The random inputs of sample ``index``: ``(MCDisturbance, mu)`` with ``mu`` like ``nominal_mu``
+    (each parameter broadcast to ``(n,)`` and perturbed per agent)."""
     k = jax.random.fold_in(key, index)
     ks = jax.random.split(k, 8)
     m = cfg.components
@@ -114,9 +125,10 @@ def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, 
     return MCDisturbance(sin, sq, noise), mu
 
 
-def sample_batch(scenario, key, indices, t1: float, cfg: MCConfig):
+def sample_batch(problem, key, indices, t1: float, cfg: MCConfig):
     """:func:`sample_inputs` for every index, stacked on a leading sample axis."""
-    pairs = [sample_inputs(key, int(i), scenario.game.n, scenario.game.r, scenario.plants.mu, t1, cfg)
+    mu = nominal_mu(problem)
+    pairs = [sample_inputs(key, int(i), problem.game.n, problem.game.r, mu, t1, cfg)
              for i in indices]
     return (jax.tree.map(lambda *a: jnp.stack(a), *[p[0] for p in pairs]),
             jax.tree.map(lambda *a: jnp.stack(a), *[p[1] for p in pairs]))
@@ -143,15 +155,6 @@ class MCResult:
     stats: dict
 
 
-def _time_to(ts, err, thr):
-    below = err < thr
-    ok = below[:, -1]
-    # first index after the last index that was not below
-    last_bad = np.where(~below, np.arange(len(ts))[None, :], -1).max(axis=1)
-    idx = np.clip(last_bad + 1, 0, len(ts) - 1)
-    return np.where(ok, ts[idx], np.nan)
-
-
 def statistics(ts, error, effort, peak_u, d_hat, mu_error, finite) -> dict:
     """Quantiles of the final error, time-to-1e-3 (and the share that never got there),
     peak and integrated control effort, final ``d_hat`` and ``||mu_hat - mu||``."""
@@ -162,7 +165,7 @@ def statistics(ts, error, effort, peak_u, d_hat, mu_error, finite) -> dict:
         v = v[np.isfinite(v)]
         return {f"q{int(100 * p):02d}": (float(np.quantile(v, p)) if v.size else None) for p in q}
 
-    t3 = _time_to(ts, error, 1e-3)
+    t3 = time_to(ts, error, 1e-3)
     return {
         "samples": int(len(error)),
         "non_finite": int((~finite).sum()),
@@ -176,78 +179,63 @@ def statistics(ts, error, effort, peak_u, d_hat, mu_error, finite) -> dict:
     }
 
 
-def _config_hash(scenario, n_samples, seed, t1, chunk, cfg) -> str:
-    blob = json.dumps({"raw": scenario.raw, "n": n_samples, "seed": seed, "t1": t1,
-                       "chunk": chunk, "cfg": dataclasses.asdict(cfg)}, sort_keys=True, default=str)
+def _config_hash(problem, n_samples, seed, t1, chunk, cfg, gains) -> str:
+    blob = json.dumps({"raw": problem.raw, "source": problem.source, "n": n_samples, "seed": seed,
+                       "t1": t1, "chunk": chunk, "cfg": dataclasses.asdict(cfg),
+                       "gains": gains.to_dict(), "loop": problem.loop.to_dict(),
+                       "options": dataclasses.asdict(problem.options)},
+                      sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def _build(scenario, t1, cfg, x_star):
-    game = scenario.game
-    template, mu0 = sample_inputs(jax.random.PRNGKey(0), 0, game.n, game.r, scenario.plants.mu, t1, cfg)
-    loop = ClosedLoop(game, scenario.plants, scenario.coalition_graphs, scenario.global_graph,
-                      template, sign=scenario.sign, epsilon=scenario.epsilon,
-                      adaptation_gain=scenario.adaptation_gain, cost_scale=scenario.cost_scale)
-    nominal = jax.vmap(lambda p: p.mu_vector())(loop.plant)
-    y0 = loop.initial_state(scenario.x0, eta0=scenario.eta0, estimates0=scenario.estimates0,
-                            mu_hat0=nominal if scenario.mu_hat0 == "plant" else "zero",
-                            d_hat0=scenario.d_hat0)
-    y0 = jax.tree.map(lambda a: jnp.asarray(np.asarray(a, dtype=np.float64)), y0)
+def setup(problem, t1: float, cfg: MCConfig, x_star):
+    """``(loop, y0, x_star)`` for sampled rollouts of ``problem``: the loop carries a template
+    disturbance of the sampled kind (each sample swaps in its own, and its own plant ``mu``)."""
+    game = problem.game
+    template, _ = sample_inputs(jax.random.PRNGKey(0), 0, game.n, game.r, nominal_mu(problem), t1, cfg)
+    loop, y0 = problem.build(disturbance=template)
     return loop, y0, jnp.asarray(x_star)
 
 
-def _norm(v, axis=None):
-    """Euclidean norm with a finite derivative at 0 (no NaN tangents in forward-mode tuning)
-    that keeps NaN and inf (a diverged sample must never look converged)."""
-    sq = jnp.sum(v**2, axis=axis)
-    zero = sq == 0
-    return jnp.where(zero, 0.0, jnp.sqrt(jnp.where(zero, 1.0, sq)))
+def sample_rollout(loop, y0, x_star, gains, dist, mu, ts, t1: float, options, *, adjoint=None) -> dict:
+    """One sample on the problem's own solver (:func:`jaxne.simulate.stepping`): the loop with
+    disturbance ``dist`` and true parameters ``mu``, the integrated effort accumulated along it.
 
-
-def _one_rollout(loop, y0, x_star, gains, dist, mu, ts, t1, dt, *, solver=None, adjoint=None):
-    """One sample: fixed-step Heun (or ``solver``) with the integrated effort as an extra state.
-
-    ``adjoint`` defaults to diffrax's checkpointed reverse mode; tuning passes ``ForwardMode``.
+    **Returns:** ``error`` ``(T,)`` relative error at ``ts``, ``effort`` ``(T,)``, ``peak_u``,
+    ``d_hat`` ``(n,)`` and ``mu_error`` ``(n,)`` at ``t1``, and ``finite`` (every output finite
+    and the solve successful). ``adjoint`` defaults to diffrax's checkpointed reverse mode;
+    tuning passes ``ForwardMode``.
     """
-    plant = eqx.tree_at(lambda p: p.mu, loop.plant, mu)
-    lp = eqx.tree_at(lambda lo: (lo.plant, lo.disturbance), loop, (plant, dist))
-    solver = solver or (diffrax.Heun() if loop.sign == "exact" else diffrax.Tsit5())
-    adjoint = adjoint or diffrax.RecursiveCheckpointAdjoint()
-
-    def field(t, z, args):
-        dy, u, _ = lp._parts(t, z[0], args)
-        return dy, jnp.sum(u**2)
+    lp = loop.with_plant_parameters(mu).with_disturbance(dist)
 
     def save(t, z, args):
         y, eff = z
-        _, u, _ = lp._parts(t, y, args)
-        return _norm(y.x - x_star), eff, jnp.max(_norm(u, axis=-1))
+        return relative_error(y.x, x_star, y0.x), eff, peak_control(lp.outputs(t, y, args).u)
 
-    steps = int(round(t1 / dt))
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field), solver, 0.0, t1, dt, (y0, jnp.zeros(())), args=gains,
-        saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=save), diffrax.SubSaveAt(t1=True)]),
-        stepsize_controller=diffrax.ConstantStepSize(), max_steps=steps + 16, throw=False,
-        adjoint=adjoint)
+    solver, controller, dt0, max_steps = stepping(options, t1)
+    sol = rollout(lp, y0, gains, t1=t1, dt=dt0, solver=solver, stepsize_controller=controller,
+                  saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=save),
+                                              diffrax.SubSaveAt(t1=True)]),
+                  adjoint=adjoint, max_steps=max_steps, running_cost=effort_rate)
     (err, eff, peak), (yT, _) = sol.ys
     yT = jax.tree.map(lambda a: a[-1], yT)
-    mu_true = jax.vmap(lambda p: p.mu_vector())(plant)
-    e0 = _norm(y0.x - x_star)
-    err = err / jnp.maximum(e0, 1e-300)
+    mu_true = jax.vmap(lambda p: p.mu_vector())(lp.plant)
     finite = (jnp.all(jnp.isfinite(err)) & jnp.all(jnp.isfinite(eff)) & jnp.all(jnp.isfinite(peak))
               & jnp.all(jnp.isfinite(yT.d_hat)) & jnp.all(jnp.isfinite(yT.mu_hat))
               & (sol.result == diffrax.RESULTS.successful))
     return dict(error=err, effort=eff, peak_u=jnp.max(peak), d_hat=yT.d_hat,
-                mu_error=_norm(yT.mu_hat - mu_true, axis=-1), finite=finite)
+                mu_error=norm(yT.mu_hat - mu_true, axis=-1), finite=finite)
 
 
 @eqx.filter_jit
-def _batch(loop, y0, x_star, gains, dists, mus, ts, t1: float, dt: float):
-    f = lambda d, m: _one_rollout(loop, y0, x_star, gains, d, m, ts, t1, dt)
+def batch_rollout(loop, y0, x_star, gains, dists, mus, ts, t1: float, options, *, adjoint=None):
+    """:func:`sample_rollout` vmapped over a leading sample axis of ``dists`` and ``mus``."""
+    f = lambda d, m: sample_rollout(loop, y0, x_star, gains, d, m, ts, t1, options, adjoint=adjoint)
     return jax.vmap(f)(dists, mus)
 
 
-def _mesh(devices):
+def sample_mesh(devices):
+    """A 1-D mesh named ``samples`` over ``devices`` (auto axis types: diffrax needs them)."""
     try:
         from jax.sharding import AxisType
         return Mesh(np.array(devices), ("samples",), axis_types=(AxisType.Auto,))
@@ -272,19 +260,20 @@ def _load_chunk(path: pathlib.Path, expect: dict):
         meta = json.loads(str(z["meta"]))
         if {k: meta.get(k) for k in expect} != expect:
             fail(str(path), f"was written by a different run ({ {k: meta.get(k) for k in expect} })",
-                 "use another --out folder, or the same scenario, seed, samples, chunk and t1")
+                 "use another --out folder, or the same problem, gains, seed, samples, chunk and t1")
         return {k: z[k] for k in _FIELDS}
 
 
-def montecarlo(scenario, n_samples: int, key, *, chunk: int = 64, t1: float | None = None,
+def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | None = None,
                out=None, resume: bool = False, config: MCConfig | None = None, gains=None,
                devices=None, progress: bool = True, process_index: int | None = None,
                process_count: int | None = None) -> MCResult | None:
-    """Run ``n_samples`` closed-loop rollouts of ``scenario`` over random disturbances and plants.
+    """Run ``n_samples`` closed-loop rollouts of ``problem`` over random disturbances and plants.
 
-    **Arguments:** ``scenario`` (a :class:`jaxne.scenarios.Scenario`); ``n_samples``; ``key``
+    **Arguments:** ``problem`` (a :class:`jaxne.Problem`, e.g. from :func:`jaxne.scenarios.load`;
+    it runs on its own solver and options); ``n_samples``; ``key``
     (a ``jax.random`` key or an integer seed); ``chunk`` samples per vmapped rollout;
-    ``t1`` horizon (default the scenario's); ``out`` folder for per-chunk files and the
+    ``t1`` horizon (default the problem's); ``out`` folder for per-chunk files and the
     aggregate (none: keep in memory); ``resume`` (reuse finished chunk files); ``config``
     (:class:`MCConfig`); ``gains``; ``devices`` (default every local device: the sample axis
     is sharded over them); ``progress`` (a bar over chunks with samples per second);
@@ -302,28 +291,27 @@ def montecarlo(scenario, n_samples: int, key, *, chunk: int = 64, t1: float | No
         fail("chunk", f"must be a positive integer, got {chunk!r}", "pass --chunk C >= 1")
     seed = int(key) if isinstance(key, (int, np.integer)) else int(jax.random.key_data(key).ravel()[-1])
     key = jax.random.PRNGKey(seed)
-    t1 = float(scenario.t1 if t1 is None else t1)
+    t1 = float(problem.t1 if t1 is None else t1)
     if not (math.isfinite(t1) and t1 > 0):
         fail("t1", f"must be a positive number of seconds, got {t1!r}", "pass --t1 T > 0")
-    if scenario.options.solver not in ("heun",) and scenario.sign == "exact":
-        fail("scenario.simulation.solver", f"Monte Carlo uses fixed steps, got {scenario.options.solver!r}",
-             "use solver = 'heun'")
+    if problem.options.solver == "tsit5" and problem.sign == "exact":
+        fail("simulation.solver", "adaptive steps collapse on the exact sgn (see jaxne.rollout)",
+             "use solver = 'heun' with sign = 'exact', or sign = 'tanh'")
     cfg = config or MCConfig()
-    gains = gains or scenario.gains
-    dt = float(scenario.options.dt)
-    save_every = float(scenario.options.save_every)
-    ts = jnp.linspace(0.0, t1, max(2, int(round(t1 / save_every)) + 1))
-    x_star = solve_ne(scenario.game).x
-    loop, y0, xs = _build(scenario, t1, cfg, x_star)
+    gains = gains or problem.gains
+    options = problem.options
+    ts = jnp.asarray(save_grid(t1, float(options.save_every)))
+    x_star = solve_ne(problem.game).x
+    loop, y0, xs = setup(problem, t1, cfg, x_star)
     devices = list(devices or jax.local_devices())
     per_dev = -(-chunk // len(devices))
     width = per_dev * len(devices)  # padded chunk width, divisible by the devices
-    sharding = NamedSharding(_mesh(devices), PartitionSpec("samples"))
+    sharding = NamedSharding(sample_mesh(devices), PartitionSpec("samples"))
     n_chunks = -(-n_samples // chunk)
     pi = jax.process_index() if process_index is None else process_index
     pc = jax.process_count() if process_count is None else process_count
     meta_common = {"seed": seed, "n_samples": int(n_samples), "chunk": int(chunk), "t1": t1,
-                   "config": _config_hash(scenario, n_samples, seed, t1, chunk, cfg)}
+                   "config": _config_hash(problem, n_samples, seed, t1, chunk, cfg, gains)}
     out = None if out is None else pathlib.Path(out)
     cdir = None
     if out is not None:
@@ -345,8 +333,8 @@ def montecarlo(scenario, n_samples: int, key, *, chunk: int = 64, t1: float | No
             bar.update(1)
             continue
         idx = list(range(lo, hi)) + [hi - 1] * (width - (hi - lo))  # pad by repeating the last
-        dists, mus = jax.device_put(sample_batch(scenario, key, idx, t1, cfg), sharding)
-        res = _batch(loop, y0, xs, gains, dists, mus, ts, t1, dt)
+        dists, mus = jax.device_put(sample_batch(problem, key, idx, t1, cfg), sharding)
+        res = batch_rollout(loop, y0, xs, gains, dists, mus, ts, t1, options)
         arrays = {f: np.asarray(res[f])[: hi - lo] for f in _FIELDS}
         results[k] = arrays
         if path is not None:
@@ -372,6 +360,6 @@ def montecarlo(scenario, n_samples: int, key, *, chunk: int = 64, t1: float | No
     if out is not None:
         _save_chunk(out / "montecarlo.npz", {"ts": tsn, **arrays}, meta_common)
         atomic_write_json(out / "montecarlo_summary.json",
-                          {"scenario": scenario.name, **meta_common, "mc_config": dataclasses.asdict(cfg),
+                          {"scenario": problem.name, **meta_common, "mc_config": dataclasses.asdict(cfg),
                            "gains": gains.to_dict(), "stats": stats})
     return result

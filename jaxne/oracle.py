@@ -2,7 +2,7 @@
 
 For a quadratic game (detected by :meth:`CoalitionGame.is_quadratic`) the pseudo-gradient is
 affine, ``F(x) = M x + q``, and the NE conditions (the paper's KKT lemma, constraint_ija-ijf)
-are one convex QP when ``M + M^T >= 0`` (:func:`jaxne._qp.affine_vi_kkt`). For smooth
+are one convex QP when ``M + M^T >= 0`` (:func:`jaxne.qp.affine_vi_kkt`). For smooth
 non-quadratic costs the oracle runs a Josephy-Newton sequence of such QPs on the game
 linearised at the current point, safeguarded by a backtracking line search on the natural
 residual ``||x - P_K(x - F(x)/l)||`` and, should Newton stall, projected pseudo-gradient
@@ -20,10 +20,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._qp import Projector, affine_vi_kkt
-from .certificate import Certificate, _split_multipliers, certify
+from .assumptions import slater_margins
+from .certificate import Certificate, certify, split_multipliers
 from .errors import AccuracyWarning, NotMonotoneError, SolverError
 from .game import CoalitionGame
+from .qp import Projector, affine_vi_kkt
 
 __all__ = ["NEResult", "solve_ne"]
 
@@ -102,7 +103,7 @@ def solve_ne(
     inaccurate solution that the certificate still accepts.
     """
     if check_slater:
-        game.check_slater()
+        slater_margins(game)
     sc = game.stacked_constraints()
     A, c = sc.A, sc.c
     if game.is_quadratic():
@@ -115,7 +116,7 @@ def solve_ne(
         z, y, its = _josephy_newton(game, A, c, x0, tol, max_iter, statuses)
         method = "josephy-newton"
     x = z.reshape(game.n, game.r)
-    loc, cpl = _split_multipliers(game, y)
+    loc, cpl = split_multipliers(game, y)
     cert = certify(game, x, local_multipliers=loc, coupling_multipliers=cpl)
     rel = cert.relative_exploitability
     numbers = (f"relative KKT residual {cert.kkt_residual:.2e}, relative exploitability "

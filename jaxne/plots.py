@@ -1,27 +1,27 @@
 """Figures of a rollout: battlefield, headings, multipliers (the paper's Figs. 3-4), error.
 
 Every figure has a title, axis labels with units, a legend, and one colour per swarm
-(coalition): red and blue for the USV confrontation, a colour cycle otherwise.
+(coalition): red and blue for the USV confrontation, a colour cycle otherwise. What is drawn
+besides the trajectories (a box, centres, lines, coalition names) comes from the problem's
+:class:`jaxne.problem.Scene`. The backend is matplotlib's own choice (the CLI selects Agg).
 """
 
 from __future__ import annotations
 
 import pathlib
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.lines import Line2D
+from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.ticker import FormatStrFormatter, MaxNLocator  # noqa: E402
-
-from ._io import atomic_savefig  # noqa: E402
+from .files import atomic_savefig
+from .metrics import time_to
 
 #: Resolution of every saved figure (dots per inch); docs/make_gallery.py lowers it.
 DPI = 110
 
-__all__ = ["plot_all"]
+__all__ = ["battlefield", "error_plot", "finish", "montecarlo_figures", "plot_all", "tuning_figures"]
 
 _COALITION_COLOURS = ["#be1e2d", "#003366", "#316745", "#d08c00", "#6a3d9a"]
 
@@ -30,20 +30,17 @@ def _colour(game, a):
     return _COALITION_COLOURS[int(game.coalition_index[a]) % len(_COALITION_COLOURS)]
 
 
-def _team(game, i):
-    names = game.names
-    if names and names[game.coalitions[i][0]].startswith(("red", "blue")):
-        return names[game.coalitions[i][0]].rstrip("0123456789")
-    return f"coalition {i + 1}"
+def _team(names, i):
+    return names[i] if names and i < len(names) else f"coalition {i + 1}"
 
 
-def _team_legend(ax, game, extra=()):
-    handles = [Line2D([], [], color=_COALITION_COLOURS[i % 5], label=_team(game, i))
+def _team_legend(ax, game, extra=(), names=None):
+    handles = [Line2D([], [], color=_COALITION_COLOURS[i % 5], label=_team(names, i))
                for i in range(game.num_coalitions)]
     ax.legend(handles=handles + list(extra), loc="best", fontsize=8)
 
 
-def _finish(fig, ax, path, *, xlabel, ylabel, title, legend=True):
+def finish(fig, ax, path, *, xlabel, ylabel, title, legend=True):
     """Label, grid, legend, save atomically, close: the common end of every figure here."""
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
@@ -60,9 +57,13 @@ def _name(game, a):
     return game.names[a] if game.names else f"agent {a}"
 
 
-def battlefield(traj, game, path, *, x_star=None, box=None, centres=None, supply=None,
-                title="Battlefield"):
-    """Trajectories in the plane, start (circle), end (square), NE (cross), box, centres, lines."""
+def battlefield(traj, game, path, *, x_star=None, scene=None, title="Battlefield"):
+    """Trajectories in the plane, start (circle), end (square), NE (cross), and the scene's box,
+    centres and lines (:class:`jaxne.problem.Scene`)."""
+    box = None if scene is None else scene.box
+    centres = None if scene is None else scene.centres
+    supply = None if scene is None else scene.lines
+    names = None if scene is None else scene.coalition_names
     pos = np.asarray(traj.positions)
     fig, ax = plt.subplots(figsize=(7.5, 6.5))
     if box is not None:
@@ -92,17 +93,17 @@ def battlefield(traj, game, path, *, x_star=None, box=None, centres=None, supply
             ax.axvline(front, color=_COALITION_COLOURS[i], ls=":", lw=1)
         extra += [Line2D([], [], color="0.3", ls="--", label="supply line"),
                   Line2D([], [], color="0.3", ls=":", label="mean-x limit (coupling)")]
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    ax.set_xlabel("x (m)" if box is not None else "x[0] (first coordinate)")
+    ax.set_ylabel("y (m)" if box is not None else "x[1] (second coordinate)")
     ax.set_title(title)
     ax.set_aspect("equal", adjustable="datalim")
-    _team_legend(ax, game, extra)
+    _team_legend(ax, game, extra, names)
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=DPI)
     plt.close(fig)
 
 
-def _time_series(ts, values, game, path, *, ylabel, title, per_agent_cols=1, log=False, hlines=()):
+def _time_series(ts, values, game, path, *, ylabel, title, log=False, hlines=(), names=None):
     fig, ax = plt.subplots(figsize=(8, 4.5))
     v = np.asarray(values).reshape(len(ts), game.n, -1)
     for a in range(game.n):
@@ -117,7 +118,7 @@ def _time_series(ts, values, game, path, *, ylabel, title, per_agent_cols=1, log
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    _team_legend(ax, game)
+    _team_legend(ax, game, names=names)
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=DPI)
     plt.close(fig)
@@ -131,31 +132,36 @@ def error_plot(ts, err, path, *, title, ylabel, levels=(1e-2, 1e-3)):
         ax.axhline(y, color="0.5", ls=":", lw=1)
         ax.annotate(f"{y:g}", (ts[-1], y), fontsize=8, ha="right", xytext=(0, 2),
                     textcoords="offset points")
-    _finish(fig, ax, path, xlabel="time (s)", ylabel=ylabel, title=title, legend=False)
+    finish(fig, ax, path, xlabel="time (s)", ylabel=ylabel, title=title, legend=False)
 
 
-def plot_all(traj, game, out, *, x_star=None, box=None, centres=None, supply=None,
-             name="") -> list[str]:
-    """Write every figure of a run to ``out`` and return their file names."""
+def plot_all(traj, game, out, *, x_star=None, scene=None, name="") -> list[str]:
+    """Write every figure of a run to ``out`` and return their file names.
+
+    ``scene`` (:class:`jaxne.problem.Scene`) adds the box, centres, lines and coalition names.
+    """
     out = pathlib.Path(out)
     ts = np.asarray(traj.ts)
+    names = None if scene is None else scene.coalition_names
     files = []
-    battlefield(traj, game, out / "battlefield.png", x_star=x_star, box=box, centres=centres,
-                supply=supply, title=f"{name}: USV trajectories" if name else "Trajectories")
+    battlefield(traj, game, out / "battlefield.png", x_star=x_star, scene=scene,
+                title=f"{name}: trajectories in the plane" if name else "Trajectories")
     files.append("battlefield.png")
-    if game.r >= 3:
-        _time_series(ts, np.rad2deg(np.asarray(traj.headings)), game, out / "headings.png",
-                     ylabel="heading phi (deg)", title=f"{name}: heading angles")
+    if scene is not None and scene.heading is not None:
+        _time_series(ts, np.rad2deg(np.asarray(traj.x[..., scene.heading])), game,
+                     out / "headings.png",
+                     ylabel="heading phi (deg)", title=f"{name}: heading angles", names=names)
         files.append("headings.png")
     if game.q:
         _time_series(ts, traj.local_multipliers, game, out / "local_multipliers.png",
                      ylabel="omega_ij (force units)",
-                     title=f"{name}: multipliers of the local (box) constraints")
+                     title=f"{name}: multipliers of the local (box) constraints", names=names)
         files.append("local_multipliers.png")
     if game.p:
         _time_series(ts, traj.coupling_multipliers, game, out / "coupling_multipliers.png",
                      ylabel="P+(lambda_ij)",
-                     title=f"{name}: multipliers of the coupling (supply-line) constraints")
+                     title=f"{name}: multipliers of the coupling (supply-line) constraints",
+                     names=names)
         files.append("coupling_multipliers.png")
     if x_star is not None:
         error_plot(ts, traj.error_to(x_star), out / "error.png",
@@ -185,13 +191,11 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
     ax.set_yscale("log")
     for y in (1e-2, 1e-3):
         ax.axhline(y, color="0.5", ls=":", lw=1)
-    _finish(fig, ax, out / "mc_fan_chart.png", xlabel="time (s)",
+    finish(fig, ax, out / "mc_fan_chart.png", xlabel="time (s)",
             ylabel="||x(t) - x*|| / ||x(0) - x*||",
             title=f"{name}: relative error over {len(err)} samples ({int((~ok).sum())} non-finite)")
 
-    from .montecarlo import _time_to
-
-    t3 = _time_to(ts, err, 1e-3)
+    t3 = time_to(ts, err, 1e-3)
     panels = [
         ("final relative error (log10)", np.log10(np.maximum(err[:, -1], 1e-16))),
         (f"time to 1e-3 (s); never: {np.mean(~np.isfinite(t3)):.0%}", t3[np.isfinite(t3)]),
@@ -233,13 +237,13 @@ def tuning_figures(history, out, *, name="") -> list[str]:
     if skipped:
         ax.plot([], [], color="#be1e2d", ls=":", label="skipped (non-finite)")
     ax.set_yscale("log")
-    _finish(fig, ax, out / "tune_loss.png", xlabel="optimiser step", ylabel="loss (unitless)",
+    finish(fig, ax, out / "tune_loss.png", xlabel="optimiser step", ylabel="loss (unitless)",
             title=f"{name}: tuning loss")
     fig, ax = plt.subplots(figsize=(7, 4))
     styles = ("o-", "s-", "^--", "d-")  # dashed gamma: it starts on top of alpha (both 3)
     for k, c, style in zip(("alpha", "beta", "gamma", "kappa"), _COALITION_COLOURS, styles):
         ax.plot(steps, [h["gains"][k] for h in history], style, ms=3, color=c, label=k)
     ax.set_yscale("log")
-    _finish(fig, ax, out / "tune_gains.png", xlabel="optimiser step", ylabel="gain value",
+    finish(fig, ax, out / "tune_gains.png", xlabel="optimiser step", ylabel="gain value",
             title=f"{name}: gains during tuning (before each step)")
     return ["tune_loss.png", "tune_gains.png"]

@@ -1,30 +1,34 @@
-"""``jaxne run``: simulate a scenario, certify against the oracle, write figures and summary.json."""
+"""``jaxne run``: analyse a problem, simulate it, summarise, write figures and summary.json.
+
+Three steps, each usable alone: :func:`analyse` (reference NE and its certificate, Assumptions
+1-4, Theorem 1's bounds, before any simulation), :func:`summarise` (a JSON-ready dict of what
+the run did) and :func:`write` (figures and ``summary.json``); :func:`run_scenario` does all
+three on any :class:`jaxne.Problem`.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 import time
 
 import jax
 import numpy as np
 
-from . import theory
-from ._io import atomic_write_json
+from . import metrics, theory
 from .assumptions import check_assumptions
 from .certificate import certify
 from .errors import JaxneError
+from .files import atomic_write_json
 from .oracle import solve_ne
 
-__all__ = ["run_scenario", "time_to", "verdict"]
+__all__ = ["Analysis", "analyse", "run_scenario", "summarise", "time_to", "verdict", "write"]
 
 
 def time_to(ts, err, threshold: float) -> float | None:
-    """First time after which ``err`` stays below ``threshold`` to the end (``None`` if never)."""
-    err = np.asarray(err)
-    if len(err) == 0 or not err[-1] < threshold:
-        return None
-    above = np.flatnonzero(~(err < threshold))
-    return float(ts[0] if len(above) == 0 else ts[min(above[-1] + 1, len(ts) - 1)])
+    """:func:`jaxne.metrics.time_to` of one curve as a float, ``None`` when never reached."""
+    v = float(metrics.time_to(ts, err, threshold))
+    return None if np.isnan(v) else v
 
 
 def verdict(traj, err=None) -> str:
@@ -74,56 +78,61 @@ def _assumption_lines(assump, bounds, gains) -> list[str]:
     return lines
 
 
-def run_scenario(scenario, *, t1: float | None = None, out="results", gains=None,
-                 progress: bool = True, echo=print) -> dict:
-    """Run one scenario end to end and write its figures and ``summary.json`` to ``out``.
+@dataclasses.dataclass(frozen=True)
+class Analysis:
+    """What is known before simulating: the oracle's NE (``x_star``, or ``None`` with
+    ``reference_unavailable`` saying why), its certificate, Assumptions 1-4, Theorem 1's
+    bounds, the report ``lines`` and the ``warnings``."""
 
-    **Returns:** the summary dict (also written to ``out/summary.json``).
-    """
-    from .plots import plot_all
+    x_star: np.ndarray | None
+    reference: dict | None
+    reference_unavailable: str | None
+    assumptions: dict
+    bounds: dict
+    lines: list
+    warnings: list
 
-    out = pathlib.Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    gains = gains or scenario.gains
-    game = scenario.game
+
+def analyse(problem, gains=None) -> Analysis:
+    """Solve and certify the reference NE, check Assumptions 1-4 and Theorem 1's bounds."""
+    gains = gains or problem.gains
+    game = problem.game
     warnings: list[str] = []
     x_star, ref_cert, ref_reason = None, None, None
     try:
         ne = solve_ne(game)
-        x_star, ref_cert = ne.x, ne.certificate.to_dict()
+        x_star, ref_cert = np.asarray(ne.x), ne.certificate.to_dict()
     except JaxneError as exc:
         ref_reason = str(exc)
         warnings.append(f"no reference NE: {exc}")
-    assump = check_assumptions(game, scenario.x0 if x_star is None else x_star,
-                               scenario.coalition_graphs, scenario.global_graph)
-    bounds = theory.gain_bounds(game, scenario.coalition_graphs, scenario.global_graph)
+    assump = check_assumptions(game, problem.x0 if x_star is None else x_star,
+                               problem.coalition_graphs, problem.global_graph)
+    bounds = theory.gain_bounds(game, problem.coalition_graphs, problem.global_graph)
     lines = _assumption_lines(assump, bounds, gains)
-    echo(f"== {scenario.name}: assumption checks ==")
-    for line in lines:
-        echo("  " + line)
     warnings += [line for line in lines if "FAILS" in line or "NOT met" in line or ": none (" in line]
-    choices = scenario.simulation_choices()
-    if t1 is not None:
-        choices["t1"] = float(t1)
-    printed = {"eta0": "zero", "estimates0": "zero", "cost_scale": 1.0, "adaptation_gain": 1.0,
-               "mu_hat0": "zero", "d_hat0": 0.0}
-    changed = {k: choices[k] for k, v in printed.items() if choices[k] != v}
+    changed = problem.loop.changed_from_printed()
+    changed.pop("sign", None)
     if changed:
         warnings.append("numerical options differ from the printed set-up (same equations, same "
                         f"NE): {changed}")
-    start = time.perf_counter()
-    traj = scenario.simulate(t1=t1, gains=gains, x_star=x_star, progress=progress)
-    wall = time.perf_counter() - start
+    return Analysis(x_star=x_star, reference=ref_cert, reference_unavailable=ref_reason,
+                    assumptions=assump, bounds=bounds, lines=lines, warnings=warnings)
+
+
+def summarise(problem, traj, analysis: Analysis, *, gains=None, wall: float | None = None) -> dict:
+    """The JSON-ready summary of a run of ``problem`` (``traj``) after ``analysis``."""
+    gains = gains or problem.gains
+    x_star = analysis.x_star
     ts = np.asarray(traj.ts)
     err = None if x_star is None else np.asarray(traj.error_to(x_star))
-    what = verdict(traj, err)
     x_final = np.asarray(traj.x[-1])
-    final_cert = certify(game, x_final).to_dict()
-    u, e = traj.controls()
+    final_cert = certify(problem.game, x_final).to_dict()
+    u, _ = traj.controls()
     u = np.asarray(u)
     dhat = np.asarray(traj.states.d_hat)
     rho_sum = np.asarray(traj.states.rho).sum(axis=1)
     zeta_sum = np.asarray(traj.states.zeta).sum(axis=1)
+    warnings = list(analysis.warnings)
     if traj.status != "ok":
         warnings.append(traj.message)
     if len(ts) > 2 and dhat[-1].mean() > dhat[len(ts) // 2].mean() * 1.05:
@@ -131,27 +140,30 @@ def run_scenario(scenario, *, t1: float | None = None, out="results", gains=None
         warnings.append(f"d_hat keeps growing ({rate:.3g} per second over the second half, mean "
                         f"{dhat[-1].mean():.3g} at the end): the discrete-time chattering of the "
                         "exact sgn feeds the adaptive law (EL_controller c); it grows with dt")
-    summary = {
-        "scenario": scenario.name,
-        "description": scenario.description,
+    choices = problem.simulation_choices()
+    return {
+        "scenario": problem.name,
+        "description": problem.description,
         "status": traj.status,
         "message": traj.message,
-        "verdict": what,
+        "verdict": verdict(traj, err),
         "final_relative_error": None if err is None else float(err[-1]),
         "time_to_1e-2": None if err is None else time_to(ts, err, 1e-2),
         "time_to_1e-3": None if err is None else time_to(ts, err, 1e-3),
         "simulated_time_s": float(ts[-1]),
-        "wall_time_s": wall,
-        "certificate": {"reference_ne": ref_cert, "reference_ne_unavailable": ref_reason,
+        "wall_time_s": traj.wall_time if wall is None else wall,
+        "certificate": {"reference_ne": analysis.reference,
+                        "reference_ne_unavailable": analysis.reference_unavailable,
                         "final_state": final_cert},
-        "assumptions": {**assump, "theorem_1": bounds, "report": lines},
+        "assumptions": {**analysis.assumptions, "theorem_1": analysis.bounds,
+                        "report": analysis.lines},
         "warnings": warnings,
         "gains": gains.to_dict(),
         "simulation": choices,
         "reference_ne": None if x_star is None else np.asarray(x_star).tolist(),
         "final_state": x_final.tolist(),
         "peak_speed": float(np.abs(np.asarray(traj.states.xdot)).max()),
-        "peak_control": float(np.linalg.norm(u, axis=-1).max()),
+        "peak_control": float(metrics.peak_control(u)),
         "d_hat_final": dhat[-1].tolist(),
         "invariants": {"max_drift_sum_rho": float(np.abs(rho_sum - rho_sum[0]).max()),
                        "max_drift_sum_zeta": float(np.abs(zeta_sum - zeta_sum[0]).max()),
@@ -160,21 +172,42 @@ def run_scenario(scenario, *, t1: float | None = None, out="results", gains=None
                            np.asarray(traj.estimates[-1]) - np.asarray(traj.eta[-1])[None]).max())},
         "jax_backend": jax.default_backend(),
     }
-    raw = scenario.raw
-    bf = raw.get("battlefield", {})
-    box = tuple(bf[k] for k in ("x_min", "x_max", "y_min", "y_max")) if bf else None
-    centres = [raw["red"]["command_centre"], raw["blue"]["command_centre"]] if "red" in raw else None
-    supply = None
-    if "red" in raw:
-        supply = [(bf["x_line_red"], bf["x_line_red"] + float(np.mean(raw["red"]["g_tilde"]))),
-                  (bf["x_line_blue"], bf["x_line_blue"] - float(np.mean(raw["blue"]["g_tilde"])))]
-    summary["figures"] = plot_all(traj, game, out, x_star=x_star, box=box, centres=centres,
-                                  supply=supply, name=scenario.name)
+
+
+def write(out, problem, traj, analysis: Analysis, summary: dict) -> list[str]:
+    """Write the figures and ``summary.json`` (with the figure names) into ``out``."""
+    from .plots import plot_all
+
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary["figures"] = plot_all(traj, problem.game, out, x_star=analysis.x_star,
+                                  scene=problem.scene, name=problem.name)
     atomic_write_json(out / "summary.json", summary)
-    echo(f"== {scenario.name}: the run {what} ({traj.message}); simulated {ts[-1]:.4g} s in "
-         f"{wall:.1f} s wall ==")
-    if err is not None:
-        echo(f"  final relative error to the NE {err[-1]:.3e}; time to 1e-2: "
-             f"{summary['time_to_1e-2']}; time to 1e-3: {summary['time_to_1e-3']}")
-    echo(f"  wrote {out / 'summary.json'} and {len(summary['figures'])} figures")
+    return summary["figures"]
+
+
+def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
+                 progress: bool = True, echo=print) -> dict:
+    """Run one problem end to end (:func:`analyse`, simulate, :func:`summarise`, :func:`write`).
+
+    **Returns:** the summary dict (also written to ``out/summary.json``).
+    """
+    gains = gains or problem.gains
+    analysis = analyse(problem, gains)
+    echo(f"== {problem.name}: assumption checks ==")
+    for line in analysis.lines:
+        echo("  " + line)
+    start = time.perf_counter()
+    traj = problem.simulate(t1=t1, gains=gains, x_star=analysis.x_star, progress=progress)
+    wall = time.perf_counter() - start
+    summary = summarise(problem, traj, analysis, gains=gains, wall=wall)
+    if t1 is not None:
+        summary["simulation"]["t1"] = float(t1)
+    write(out, problem, traj, analysis, summary)
+    echo(f"== {problem.name}: the run {summary['verdict']} ({traj.message}); simulated "
+         f"{summary['simulated_time_s']:.4g} s in {wall:.1f} s wall ==")
+    if analysis.x_star is not None:
+        echo(f"  final relative error to the NE {summary['final_relative_error']:.3e}; time to "
+             f"1e-2: {summary['time_to_1e-2']}; time to 1e-3: {summary['time_to_1e-3']}")
+    echo(f"  wrote {pathlib.Path(out) / 'summary.json'} and {len(summary['figures'])} figures")
     return summary

@@ -1,24 +1,20 @@
-"""Closed-loop rollouts on diffrax, in chunks, with fault detection and a progress bar.
+"""``simulate``: a rollout in chunks, with fault detection, a progress bar and a Trajectory.
 
-**Default solver, and why.** With the exact ``sgn`` of (EL_controller) the vector field is
-discontinuous on ``e = 0``, where the loop slides; adaptive steppers then collapse their step
-(DESIGN.md: Tsit5 + PID needed 15,055 steps where tanh needed 90; diffrax treats a
-discontinuous field as invalid input unless the jump times are known). So:
+A layer on :func:`jaxne.rollout` (see there for the default solvers and why). The horizon is
+integrated in segments of a fixed number of save points, so one compiled solve serves every
+chunk and every horizon of a problem (a new ``t1`` does not recompile). Between chunks the
+saved states are checked: a non-finite state, ``max_steps`` exhausted, or divergence (the
+state, or the error to ``x_star`` when given, growing past a bound) ends the run with a
+flagged :class:`Trajectory` that says when and at which agents, never silent NaNs.
 
-- ``sign="exact"`` (default): fixed-step Heun (``diffrax.Heun`` + ``ConstantStepSize``); the
-  chattering amplitude is proportional to ``dt``;
-- ``sign="tanh"``: the boundary layer ``tanh(e/epsilon)`` makes the field smooth, and adaptive
-  Tsit5 with a PID controller is the default.
-
-The horizon is integrated in ``chunks`` segments (one compiled solve reused for each), which
-gives a progress bar, bounded memory (states saved every ``save_every`` seconds only) and
-early stops: a non-finite state, ``max_steps`` exhausted, or divergence (the state, or the
-error to ``x_star`` when given, growing past a bound) ends the run with a flagged
-:class:`Trajectory` that says when and at which agents it started, never silent NaNs.
+With fixed steps (Heun or Euler) and a save interval that is a whole number ``k`` of steps,
+each diffrax step is :class:`jaxne.Substepped` over ``k`` steps of ``dt``: the same
+fixed-step solution at the cost of a hand-written loop (``python -m benchmarks`` measures it).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -29,11 +25,19 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._progress import progress_bar
-from .dynamics import ClosedLoop, Gains, LoopState
+from .dynamics import ClosedLoop, Gains, LoopOptions, LoopState
 from .errors import fail
+from .integrate import Substepped, rollout
+from .metrics import norm, relative_error
+from .progress import progress_bar
 
-__all__ = ["Trajectory", "simulate", "SimulationOptions"]
+__all__ = ["SAVES_PER_CALL", "SimulationOptions", "Trajectory", "save_grid", "simulate", "simulate_loop",
+           "stepping"]
+
+#: Save points per compiled call: chunks never hold more, so every horizon reuses one compilation.
+SAVES_PER_CALL = 64
+#: ... and never fewer (unless the horizon has fewer): each call's fixed cost stays small.
+MIN_SAVES_PER_CALL = 16
 
 
 class SimulationOptions(eqx.Module):
@@ -42,7 +46,9 @@ class SimulationOptions(eqx.Module):
     ``solver``: ``"heun"`` (fixed step, default for exact sgn), ``"euler"``, or ``"tsit5"``
     (adaptive, default for tanh); ``dt``: the fixed step or the initial adaptive step;
     ``rtol``/``atol`` for adaptive steps; ``save_every``: seconds between saved states;
-    ``chunks``: segments of the horizon; ``max_steps``: per chunk for adaptive solves;
+    ``chunks``: segments of the horizon for the progress bar and the fault checks (at most this
+    many; each holds 16 to 64 save points, fewer only when the horizon has fewer);
+    ``max_steps``: per chunk for adaptive solves;
     ``divergence_factor``: stop when ``||x - x*||`` (or ``||x||``) exceeds this times its
     initial value (plus the box scale).
     """
@@ -133,119 +139,121 @@ class Trajectory(eqx.Module):
         return self.states.eta
 
     def error_to(self, x_star) -> Float[Array, " T"]:
-        """``||x(t) - x*|| / ||x(0) - x*||`` (Frobenius over agents and coordinates)."""
-        x_star = jnp.asarray(x_star)
-        err = jnp.sqrt(jnp.sum((self.states.x - x_star) ** 2, axis=(-2, -1)))
-        return err / jnp.maximum(err[0], 1e-300)
+        """``||x(t) - x*|| / ||x(0) - x*||`` (:func:`jaxne.metrics.relative_error`)."""
+        return relative_error(self.states.x, x_star)
 
     def controls(self) -> tuple[Float[Array, "T n r"], Float[Array, "T n r"]]:
         """``(u(t), e(t))`` re-evaluated at the saved states (EL coordinates)."""
-        f = jax.jit(jax.vmap(self.loop.controls, in_axes=(0, 0, None)))
-        return f(jnp.asarray(self.ts), self.states, self.gains)
-
-
-def _solver(name: str):
-    table = {"heun": diffrax.Heun, "euler": diffrax.Euler, "tsit5": diffrax.Tsit5}
-    if name not in table:
-        fail("solver", f"unknown solver {name!r}", f"use one of {sorted(table)}")
-    return table[name]()
+        out = _outputs(self.loop, jnp.asarray(self.ts), self.states, self.gains)
+        return out.u, out.e
 
 
 @eqx.filter_jit
-def _solve_chunk(loop, gains, y0, t0, t1, ts, solver: str, dt: float, rtol: float, atol: float,
-                 max_steps: int):
-    """One compiled solve; only the options that shape it are static (not save_every, chunks)."""
-    fixed = solver in ("heun", "euler")
-    controller = (diffrax.ConstantStepSize() if fixed
-                  else diffrax.PIDController(rtol=rtol, atol=atol))
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(loop), _solver(solver), t0, t1, dt, y0, args=gains,
-        saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
-        max_steps=max_steps, throw=False)
-    return sol.ys, sol.result == diffrax.RESULTS.successful, sol.stats["num_steps"]
+def _outputs(loop, ts, states, gains):
+    return jax.vmap(loop.outputs, in_axes=(0, 0, None))(ts, states, gains)
 
 
-def simulate(
-    game, plants, coalition_graphs, global_graph, x0, t1: float, *,
-    gains: Gains | None = None, disturbance=None, saveat: float | None = None,
-    xdot0=None, eta0: str = "zero", estimates0: str = "zero", mu_hat0="zero", d_hat0=0.0,
-    sign: str = "exact",
-    epsilon: float = 0.05, adaptation_gain: float = 1.0, cost_scale: float = 1.0,
-    options: SimulationOptions | None = None, x_star=None, progress: bool = True,
-) -> Trajectory:
-    """Simulate the paper's distributed algorithm on ``game`` with EL ``plants``.
+def stepping(o: SimulationOptions, span: float):
+    """``(solver, controller, dt0, max_steps)`` for solves of at most ``span`` seconds whose
+    save times lie on multiples of ``o.save_every``.
 
-    **Arguments:** ``game``; ``plants`` (one ELPlant or one per agent); ``coalition_graphs``;
-    ``global_graph``; ``x0`` ``(n, r)`` initial configurations; ``t1`` horizon (s);
-    ``gains`` (default the paper's); ``disturbance`` (default none); ``saveat`` seconds between
-    saved states (overrides ``options.save_every``); ``xdot0``; ``eta0``/``estimates0``
-    (``"zero"`` as printed, or ``"x0"``/``"eta0"``); ``mu_hat0``/``d_hat0`` (initial parameter
-    and disturbance-bound estimates, see :meth:`ClosedLoop.initial_state`); ``sign``, ``epsilon``,
-    ``adaptation_gain``, ``cost_scale`` (see :class:`jaxne.dynamics.ClosedLoop`); ``options``
-    (:class:`SimulationOptions`); ``x_star`` (enables the divergence test on the error);
-    ``progress`` (a tqdm bar over chunks).
+    Adaptive (``tsit5``): Tsit5 with a PID controller at ``o.rtol``/``o.atol``, ``o.max_steps``.
+    Fixed (``heun``, ``euler``): when ``save_every`` is a whole number ``k`` of steps,
+    :class:`jaxne.Substepped` over ``k`` steps (diffrax steps of ``k dt``), else the
+    plain diffrax solver at ``dt``.
+    """
+    if o.solver == "tsit5":
+        return diffrax.Tsit5(), diffrax.PIDController(rtol=o.rtol, atol=o.atol), o.dt, o.max_steps
+    inner = diffrax.Heun() if o.solver == "heun" else diffrax.Euler()
+    k = int(round(o.save_every / o.dt))
+    if k >= 1 and abs(k * o.dt - o.save_every) <= 1e-9 * o.save_every:
+        return (Substepped(inner, k), diffrax.ConstantStepSize(), k * o.dt,
+                int(math.ceil(span / (k * o.dt))) + 16)
+    return inner, diffrax.ConstantStepSize(), o.dt, int(math.ceil(span / o.dt)) + 16
+
+
+@eqx.filter_jit
+def _solve_chunk(loop, gains, y0, t0, t1, ts, ref, solver, controller, dt0, max_steps: int):
+    """One compiled solve; its shapes depend on the problem and SAVES_PER_CALL only.
+
+    Returns the saved states, the state at ``t1`` (kept on the device for the next chunk),
+    per saved time whether every leaf is finite and ``||x - ref||``, and success.
+    """
+    sol = rollout(loop, y0, gains, t1=t1, t0=t0, dt=dt0, solver=solver,
+                  stepsize_controller=controller, max_steps=max_steps,
+                  saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]))
+    ys, y_end = sol.ys
+    leaves = jax.tree.leaves(ys)
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a.reshape(a.shape[0], -1)), axis=1)
+                                for a in leaves]), axis=0)
+    dist = jnp.where(finite, norm(ys.x - ref, axis=(-2, -1)), jnp.inf)
+    return ys, jax.tree.map(lambda a: a[-1], y_end), finite, dist, sol.result == diffrax.RESULTS.successful
+
+
+def save_grid(t1: float, every: float) -> np.ndarray:
+    """``0, every, 2 every, ..., t1`` (the last interval may be shorter)."""
+    n = max(1, int(math.ceil(t1 / every - 1e-9)))
+    return np.append(np.arange(n) * every, t1)
+
+
+def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
+                  options: SimulationOptions | None = None, x_star=None,
+                  progress: bool = True) -> Trajectory:
+    """Simulate a built loop from ``y0`` (what :func:`simulate` and :meth:`Problem.simulate` call).
+
+    **Arguments:** ``loop`` (:class:`jaxne.dynamics.ClosedLoop`), ``y0``, ``gains``, ``t1``;
+    ``options`` (:class:`SimulationOptions`, default Heun for the exact sgn, Tsit5 for tanh);
+    ``x_star`` (enables the divergence test on the error); ``progress`` (a bar over chunks).
 
     **Returns:** a :class:`Trajectory`.
     """
-    from .disturbances import NoDisturbance
-
-    if not (isinstance(t1, (int, float, np.floating)) and math.isfinite(t1) and t1 > 0):
+    if isinstance(t1, bool) or not (isinstance(t1, (int, float, np.floating)) and math.isfinite(t1)
+                                    and t1 > 0):
         fail("t1", f"must be a finite positive number of seconds, got {t1!r}", "pass t1 > 0")
-    gains = Gains() if gains is None else gains
-    disturbance = NoDisturbance(game.n, game.r) if disturbance is None else disturbance
-    opts = options or SimulationOptions(solver="heun" if sign == "exact" else "tsit5")
-    if saveat is not None:
-        if isinstance(saveat, bool) or not isinstance(saveat, (int, float)) or not (
-                math.isfinite(saveat) and saveat > 0):
-            fail("saveat", f"must be a finite positive number of seconds, got {saveat!r}",
-                 "pass saveat > 0")
-        opts = eqx.tree_at(lambda o: o.save_every, opts, float(saveat))
-    loop = ClosedLoop(game, plants, coalition_graphs, global_graph, disturbance, sign=sign,
-                      epsilon=epsilon, adaptation_gain=adaptation_gain, cost_scale=cost_scale)
-    y = loop.initial_state(x0, xdot0, eta0=eta0, estimates0=estimates0, mu_hat0=mu_hat0,
-                           d_hat0=d_hat0)
-    _check_inertia(loop, y)
-    y = jax.tree.map(lambda a: jnp.asarray(np.asarray(a, dtype=np.float64)), y)  # one compilation
-    n_chunks = max(1, min(opts.chunks, int(math.ceil(t1 / opts.save_every))))
-    per = max(1, int(round(t1 / opts.save_every / n_chunks)))
-    edges = np.linspace(0.0, t1, n_chunks + 1)
-    ref = None if x_star is None else np.asarray(x_star)
+    t1 = float(t1)
+    opts = options or SimulationOptions(solver="heun" if loop.options.sign == "exact" else "tsit5")
+    solver, controller, dt0, max_steps = stepping(opts, SAVES_PER_CALL * opts.save_every)
+    grid = save_grid(t1, opts.save_every)
+    n_save = len(grid) - 1
+    per = min(max(-(-n_save // opts.chunks), min(MIN_SAVES_PER_CALL, n_save)), SAVES_PER_CALL)
+    n_chunks = -(-n_save // per)
+    ref = None if x_star is None else np.asarray(x_star, dtype=float)
+    ref_arr = np.zeros(np.shape(y0.x)) if ref is None else ref
+    y = y0
     x0v = np.asarray(y.x)
-    base = np.linalg.norm(x0v - ref) if ref is not None else np.linalg.norm(x0v)
+    base = np.linalg.norm(x0v - ref_arr)
     bound = opts.divergence_factor * (base + 1.0)
-    ts_all, ys_all = [np.array([0.0])], [jax.tree.map(lambda a: np.asarray(a)[None], y)]
+    ts_all, ys_all = [grid[:1]], [jax.tree.map(lambda a: np.asarray(a)[None], y)]
     status, message, t_fault, agents = "ok", "completed", None, ()
     bar = progress_bar(n_chunks, "simulating", "chunk", progress)
     start = time.perf_counter()
     for k in range(n_chunks):
-        t0c, t1c = float(edges[k]), float(edges[k + 1])
-        ts = np.linspace(t0c, t1c, per + 1)[1:]
-        ys, ok, _ = _solve_chunk(loop, gains, y, jnp.asarray(t0c), jnp.asarray(t1c),
-                                 jnp.asarray(ts), opts.solver, float(opts.dt), float(opts.rtol),
-                                 float(opts.atol), int(opts.max_steps))
-        ys = jax.tree.map(np.asarray, ys)
-        finite = np.all(np.stack([np.all(np.isfinite(a).reshape(a.shape[0], -1), axis=1)
-                                  for a in jax.tree.leaves(ys)]), axis=0)
+        lo, hi = k * per, min((k + 1) * per, n_save)
+        t0c, t1c = float(grid[lo]), float(grid[hi])
+        ts = grid[lo + 1: hi + 1]
+        padded = np.concatenate([ts, np.full(SAVES_PER_CALL - len(ts), t1c)])
+        out = _solve_chunk(loop, gains, y, np.asarray(t0c), np.asarray(t1c), padded, ref_arr,
+                           solver, controller, np.asarray(float(dt0)), int(max_steps))
+        y_end = out[1]
+        m = len(ts)
+        ys, finite, dist, ok = jax.device_get((out[0], out[2], out[3], out[4]))
+        ys = jax.tree.map(lambda a, m=m: a[:m], ys)
+        finite, dist, ok = finite[:m], dist[:m], bool(ok)
         xs = ys.x
-        dist = np.linalg.norm((xs - ref if ref is not None else xs).reshape(len(ts), -1), axis=1)
-        dist = np.where(finite, dist, np.inf)
         bad = (~finite) | (dist > bound)
-        if not bool(ok) and not bad.any():
-            bad = ~finite  # unreached saves hold inf
-        if bad.any() or not bool(ok):
+        if bad.any() or not ok:
             i = int(np.argmax(bad)) if bad.any() else len(ts)
-            keep = jax.tree.map(lambda a, i=i: a[:i], ys)
             ts_all.append(ts[:i])
-            ys_all.append(keep)
-            if not bool(ok) and (not bad.any() or not np.isfinite(np.asarray(ys.x[i])).any()):
+            ys_all.append(jax.tree.map(lambda a, i=i: a[:i], ys))
+            if not ok and (not bad.any() or not np.isfinite(np.asarray(xs[i])).any()):
                 status = "max_steps"
                 message = (f"max_steps = {opts.max_steps} exhausted in [{t0c:.4g}, {t1c:.4g}] s; "
                            "raise options.max_steps, or use the fixed-step Heun solver")
-            elif bad.any() and not finite[i]:
+            elif not finite[i]:
                 status = "non-finite"
                 agents = _bad_agents(jax.tree.map(lambda a, i=i: a[i], ys))
                 message = f"the state became non-finite by t = {ts[i]:.4g} s at agents {list(agents)}"
-            elif bad.any():
+            else:
                 status = "diverged"
                 dev = np.linalg.norm(xs[i] - (ref if ref is not None else 0), axis=1)
                 agents = tuple(int(a) for a in np.argsort(-dev)[:3])
@@ -253,19 +261,77 @@ def simulate(
                            f"exceeded {bound:.3e} at t = {ts[i]:.4g} s (agents farthest out: "
                            f"{list(agents)})")
             t_fault = float(ts[i]) if i < len(ts) else t0c
-            bar.close()
             break
         ts_all.append(ts)
         ys_all.append(ys)
-        y = jax.tree.map(lambda a: jnp.asarray(a[-1]), ys)
+        y = y_end
         bar.update(1)
-    else:
-        bar.close()
+    bar.close()
     wall = time.perf_counter() - start
     states = jax.tree.map(lambda *a: np.concatenate(a), *ys_all)
     return Trajectory(ts=np.concatenate(ts_all), states=states, status=status, message=message,
                       t_fault=t_fault, fault_agents=tuple(agents), wall_time=wall, loop=loop,
                       gains=gains)
+
+
+_LOOP_KEYS = tuple(f.name for f in dataclasses.fields(LoopOptions))
+
+
+def simulate(game, plants=None, coalition_graphs=None, global_graph=None, x0=None, t1=None, *,
+             gains: Gains | None = None, disturbance=None, loop: LoopOptions | None = None,
+             options: SimulationOptions | None = None, saveat: float | None = None, xdot0=None,
+             x_star=None, progress: bool = True, **loop_options) -> Trajectory:
+    """Simulate the paper's distributed algorithm.
+
+    Either ``simulate(problem, t1=None, ...)`` with a :class:`jaxne.Problem`, or the parts:
+    ``simulate(game, plants, coalition_graphs, global_graph, x0, t1, ...)``.
+
+    **Arguments:** ``game``; ``plants`` (one ELPlant or one per agent); ``coalition_graphs``;
+    ``global_graph``; ``x0`` ``(n, r)`` initial configurations; ``t1`` horizon (s);
+    ``gains`` (default the paper's); ``disturbance`` (default none); ``loop``
+    (:class:`jaxne.LoopOptions`); ``options`` (:class:`SimulationOptions`); ``saveat``
+    seconds between saved states (overrides ``options.save_every``); ``xdot0``; ``x_star``
+    (enables the divergence test on the error); ``progress`` (a tqdm bar over chunks).
+    ``loop_options``: :class:`LoopOptions` fields as keywords (``sign="tanh"``,
+    ``eta0="x0"``, ...; the first release's way, still accepted).
+
+    **Returns:** a :class:`Trajectory`.
+    """
+    from .problem import Problem, default_options
+
+    unknown = sorted(set(loop_options) - set(_LOOP_KEYS))
+    if unknown:
+        fail(unknown[0], "unknown keyword argument",
+             f"use one of {list(_LOOP_KEYS)} or pass loop=LoopOptions(...)")
+    if saveat is not None and (isinstance(saveat, bool) or not isinstance(saveat, (int, float))
+                               or not (math.isfinite(saveat) and saveat > 0)):
+        fail("saveat", f"must be a finite positive number of seconds, got {saveat!r}",
+             "pass saveat > 0")
+    if isinstance(game, Problem):
+        pr = game.replace(**loop_options) if loop_options else game
+        if loop is not None:
+            pr = pr.replace(loop=loop)
+        t1 = pr.t1 if (t1 is None and plants is None) else (t1 if t1 is not None else plants)
+        opts = options or (default_options(pr.loop, pr.options) if "sign" in loop_options
+                           else pr.options)
+        if saveat is not None:
+            opts = dataclasses.replace(opts, save_every=float(saveat))
+        lp, y = pr.build(disturbance=disturbance)
+        if xdot0 is not None:
+            y = lp.initial_state(pr.x0, xdot0)
+        return simulate_loop(lp, y, pr.gains if gains is None else gains, t1, options=opts,
+                             x_star=x_star, progress=progress)
+    if t1 is None or isinstance(t1, bool) or not (isinstance(t1, (int, float, np.floating))
+                                                  and math.isfinite(t1) and t1 > 0):
+        fail("t1", f"must be a finite positive number of seconds, got {t1!r}", "pass t1 > 0")
+    lo = dataclasses.replace(loop or LoopOptions(), **loop_options)
+    opts = options or default_options(lo)
+    if saveat is not None:
+        opts = dataclasses.replace(opts, save_every=float(saveat))
+    lp = ClosedLoop(game, plants, coalition_graphs, global_graph, disturbance, lo)
+    y = lp.initial_state(x0, xdot0)
+    return simulate_loop(lp, y, Gains() if gains is None else gains, t1, options=opts,
+                         x_star=x_star, progress=progress)
 
 
 def _bad_agents(state: LoopState) -> tuple[int, ...]:
@@ -274,13 +340,3 @@ def _bad_agents(state: LoopState) -> tuple[int, ...]:
         a = np.asarray(a)
         bad |= ~np.all(np.isfinite(a.reshape(a.shape[0], -1)), axis=1)
     return tuple(int(i) for i in np.flatnonzero(bad))
-
-
-def _check_inertia(loop: ClosedLoop, y: LoopState) -> None:
-    E = jax.vmap(lambda p, x: p.inertia(x, p.mu))(loop.plant, y.x)
-    w = np.linalg.eigvalsh(0.5 * (np.asarray(E) + np.swapaxes(np.asarray(E), 1, 2)))
-    bad = np.flatnonzero(w.min(axis=1) <= 0)
-    if len(bad):
-        fail("plants", f"the inertia matrix E is not positive definite at x0 for agents "
-             f"{bad.tolist()} (smallest eigenvalue {w.min():.4g})",
-             "check the plant parameters (for the USV: erratum 1 makes M symmetric)")

@@ -38,12 +38,11 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from .assumptions import validate_graphs
 from .errors import fail
 from .game import CoalitionGame
-from .graphs import Graph
+from .graphs import Graph, validate_graphs
 
-__all__ = ["gain_bounds", "tracker_matrix", "estimator_lambda"]
+__all__ = ["gain_bounds", "sufficient_gains", "tracker_matrix", "estimator_lambda"]
 
 
 def tracker_matrix(L: np.ndarray) -> np.ndarray:
@@ -166,3 +165,24 @@ def _bounds(hbar, ell, norm_B, n, lam_L, hurwitz, c_p, lamQ):
                 f"{'converges' if hurwitz < 0 else 'may not converge'} (max Re eig of "
                 f"-Xi L Xi^T = {hurwitz:+.4g})")
     return out, reasons
+
+
+def sufficient_gains(bounds: dict, gains, factor: float = 1.01):
+    """Gains just above Theorem 1's sufficient bounds: ``(Gains, note)``, or ``(None, reason)``.
+
+    ``bounds`` is :func:`gain_bounds`'s result; each of alpha, beta, kappa becomes ``factor``
+    times its bound, gamma ``max(gamma, factor / 4)``. A gain whose bound has no meaning (the
+    kappa bound on a digraph that is not weight-balanced) keeps its value in ``gains``, and
+    the note says so. No alpha bound (a game that is not strongly monotone): ``None``.
+    """
+    from .dynamics import Gains
+
+    if bounds.get("alpha") is None:
+        return None, f"no sufficient gains: {bounds['reasons'].get('alpha')}"
+    g = gains.to_dict()
+    vals = {k: (factor * bounds[k] if bounds.get(k) else g[k]) for k in ("alpha", "beta", "kappa")}
+    vals["gamma"] = max(g["gamma"], factor * bounds["gamma"])
+    missing = [k for k in ("alpha", "beta", "kappa") if not bounds.get(k)]
+    note = f"{factor:g} x Theorem 1's sufficient bounds" + (
+        f"; no bound for {missing}, the given value is kept ({bounds['reasons']})" if missing else "")
+    return Gains(**vals), note

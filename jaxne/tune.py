@@ -15,7 +15,7 @@ Default loss, per sample, on the save grid ``ts`` of ``[0, t1]``:
       + w_p relu(peak/peak_ref - 1)^2``
 
 with ``E = int sum_a ||u_a||^2 dt`` the integrated control effort and ``E_ref``, ``peak_ref``
-those of the scenario's gains on the first held-out sample (so the weights are unitless).
+those of the problem's gains on the first held-out sample (so the weights are unitless).
 A user loss ``loss(out) -> scalar`` receives the rollout's dict (``error``, ``effort``,
 ``peak_u``, ``d_hat``, ``mu_error``, ``finite``) and ``ts``.
 """
@@ -26,18 +26,18 @@ import dataclasses
 import math
 
 import diffrax
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
-from ._progress import progress_bar
-from .dynamics import Gains
+from .dynamics import GAIN_NAMES, Gains
 from .errors import fail
-from .montecarlo import MCConfig, _build, _one_rollout
-from .montecarlo import sample_batch as _inputs
+from .metrics import time_to
+from .montecarlo import MCConfig, batch_rollout, sample_batch, setup
 from .oracle import solve_ne
+from .progress import progress_bar
+from .simulate import save_grid
 
 __all__ = ["TuneResult", "tune", "evaluate_gains", "default_loss"]
 
@@ -64,39 +64,32 @@ def default_loss(out, ts, t1, refs, effort_weight, peak_weight):
     return track + effort_weight * eff + peak_weight * peak
 
 
-def _rollouts(loop, y0, xs, gains, dists, mus, ts, t1, dt, adjoint=None):
-    f = lambda d, m: _one_rollout(loop, y0, xs, gains, d, m, ts, t1, dt, solver=diffrax.Heun(),
-                                  adjoint=adjoint)
-    return jax.vmap(f)(dists, mus)
+def _fixed_step(problem, **loop_changes):
+    """The problem on fixed Heun steps at its own ``dt`` (both training and evaluation)."""
+    opts = dataclasses.replace(problem.options, solver="heun")
+    return problem.replace(options=opts, **loop_changes)
 
 
-def evaluate_gains(scenario, gains: Gains, *, t1: float, samples: int = 4, key=0,
+def evaluate_gains(problem, gains: Gains, *, t1: float, samples: int = 4, key=0,
                    config: MCConfig | None = None, refs=None, effort_weight=1e-2, peak_weight=10.0,
                    loss=None):
     """Held-out evaluation with the **exact** sgn: mean loss, median time to 1e-3, peak control."""
-    sc = dataclasses.replace(scenario, sign="exact")
+    sc = _fixed_step(problem, sign="exact")
     cfg = config or MCConfig()
     x_star = solve_ne(sc.game).x
-    loop, y0, xs = _build(sc, t1, cfg, x_star)
-    ts = jnp.linspace(0.0, t1, max(2, int(round(t1 / sc.options.save_every)) + 1))
+    loop, y0, xs = setup(sc, t1, cfg, x_star)
+    ts = jnp.asarray(save_grid(t1, float(sc.options.save_every)))
     k = jax.random.PRNGKey(int(key))
-    dists, mus = _inputs(sc, k, range(_HELDOUT_OFFSET, _HELDOUT_OFFSET + samples), t1, cfg)
-    out = eqx.filter_jit(_rollouts)(loop, y0, xs, gains, dists, mus, ts, t1, float(sc.options.dt))
+    dists, mus = sample_batch(sc, k, range(_HELDOUT_OFFSET, _HELDOUT_OFFSET + samples), t1, cfg)
+    out = batch_rollout(loop, y0, xs, gains, dists, mus, ts, t1, sc.options)
     out = jax.tree.map(np.asarray, out)
     if refs is None:
         refs = {"effort": float(out["effort"][0, -1]), "peak": float(out["peak_u"][0])}
     lf = loss or (lambda o, t: default_loss(o, t, t1, refs, effort_weight, peak_weight))
     losses = np.array([float(lf(jax.tree.map(lambda a, i=i: a[i], out), ts)) for i in range(samples)])
-    tsn = np.asarray(ts)
     ok = np.asarray(out["finite"], dtype=bool) & np.all(np.isfinite(out["error"]), axis=1)
-    below = out["error"] < 1e-3
-    t3 = []
-    for i in range(samples):
-        bad = np.flatnonzero(~below[i])
-        if not ok[i] or (len(bad) and bad[-1] == len(tsn) - 1):
-            t3.append(None)
-        else:
-            t3.append(float(tsn[0] if not len(bad) else tsn[bad[-1] + 1]))
+    t3 = [None if not (ok[i] and np.isfinite(v)) else float(v)
+          for i, v in enumerate(time_to(np.asarray(ts), out["error"], 1e-3))]
     finite = bool(np.all(ok))
     reached = [v for v in t3 if v is not None]
     return {"heldout_loss": float(np.mean(losses)) if finite else None,
@@ -108,36 +101,39 @@ def evaluate_gains(scenario, gains: Gains, *, t1: float, samples: int = 4, key=0
             "gains": gains.to_dict()}, refs
 
 
-def training_loss(scenario, *, t1: float, config: MCConfig, refs: dict, loss=None,
+def training_loss(problem, *, t1: float, config: MCConfig, refs: dict, loss=None,
                   effort_weight: float = 1e-2, peak_weight: float = 10.0):
-    """``batch_loss(log_gains, dists, mus) -> (mean loss, mean loss)`` on the scenario's own sign.
+    """``batch_loss(log_gains, dists, mus) -> (mean loss, mean loss)`` on the problem's own sign,
+    fixed Heun steps at its ``dt``.
 
     Differentiable in ``log_gains`` by forward mode (the rollout uses ``diffrax.ForwardMode``).
     """
-    x_star = solve_ne(scenario.game).x
-    loop, y0, xs = _build(scenario, t1, config, x_star)
-    ts = jnp.linspace(0.0, t1, max(2, int(round(t1 / scenario.options.save_every)) + 1))
-    dt = float(scenario.options.dt)
+    problem = _fixed_step(problem)
+    x_star = solve_ne(problem.game).x
+    loop, y0, xs = setup(problem, t1, config, x_star)
+    ts = jnp.asarray(save_grid(t1, float(problem.options.save_every)))
     lf = loss or (lambda o, t: default_loss(o, t, t1, refs, effort_weight, peak_weight))
 
     def batch_loss(theta, dists, mus):
-        g = Gains(*jnp.exp(theta), check=False)
-        out = _rollouts(loop, y0, xs, g, dists, mus, ts, t1, dt, adjoint=diffrax.ForwardMode())
+        g = Gains(*jnp.exp(theta))
+        out = batch_rollout(loop, y0, xs, g, dists, mus, ts, t1, problem.options,
+                            adjoint=diffrax.ForwardMode())
         val = jnp.mean(jax.vmap(lambda o: lf(o, ts))(out))
         return val, val
 
     return batch_loss
 
 
-def tune(scenario, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: float = 20.0,
+def tune(problem, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: float = 20.0,
          learning_rate: float = 0.1, clip: float = 1.0, epsilon: float = 0.05,
          effort_weight: float = 1e-2, peak_weight: float = 10.0, heldout: int = 4,
          optimizer=None, config: MCConfig | None = None, progress: bool = True,
          theory_gains: Gains | None = None) -> TuneResult:
-    """Tune ``alpha, beta, gamma, kappa`` on ``scenario`` by gradient through its rollouts.
+    """Tune ``alpha, beta, gamma, kappa`` on ``problem`` by gradient through its rollouts.
 
-    **Arguments:** ``scenario``; ``loss`` (``loss(out, ts) -> scalar`` per sample, default
-    :func:`default_loss`); ``steps``; ``batch`` (fresh random samples per step); ``key`` (seed);
+    **Arguments:** ``problem`` (a :class:`jaxne.Problem`); ``loss`` (``loss(out, ts) ->
+    scalar`` per sample, default :func:`default_loss`); ``steps``; ``batch`` (fresh random
+    samples per step); ``key`` (seed);
     ``t1`` (training and evaluation horizon); ``learning_rate``/``clip`` of the default
     ``optax.chain(clip_by_global_norm, adam)`` (or pass ``optimizer``); ``epsilon`` of the
     smooth sign used in training; ``effort_weight``, ``peak_weight``; ``heldout`` evaluation
@@ -157,15 +153,15 @@ def tune(scenario, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: flo
             fail(name, f"invalid value {v!r}", f"pass a positive {name}")
     cfg = config or MCConfig()
     seed = int(key)
-    base_eval, refs = evaluate_gains(scenario, scenario.gains, t1=t1, samples=heldout, key=seed,
+    base_eval, refs = evaluate_gains(problem, problem.gains, t1=t1, samples=heldout, key=seed,
                                      config=cfg, effort_weight=effort_weight, peak_weight=peak_weight,
                                      loss=loss)
-    sc = dataclasses.replace(scenario, sign="tanh", epsilon=epsilon)
+    sc = _fixed_step(problem, sign="tanh", epsilon=epsilon)
     batch_loss = training_loss(sc, t1=t1, config=cfg, refs=refs, loss=loss,
                                effort_weight=effort_weight, peak_weight=peak_weight)
     grad_fn = jax.jit(jax.jacfwd(batch_loss, has_aux=True))
     opt = optimizer or optax.chain(optax.clip_by_global_norm(clip), optax.adam(learning_rate))
-    g0 = scenario.gains
+    g0 = problem.gains
     theta = jnp.log(jnp.array([g0.alpha, g0.beta, g0.gamma, g0.kappa]))
     state = opt.init(theta)
     history = []
@@ -173,10 +169,10 @@ def tune(scenario, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: flo
     bar = progress_bar(steps, "tuning", "step", progress)
     previous, scale = (theta, state), 1.0
     for step in range(steps):
-        dists, mus = _inputs(sc, k, range(step * batch, (step + 1) * batch), t1, cfg)
+        dists, mus = sample_batch(sc, k, range(step * batch, (step + 1) * batch), t1, cfg)
         grad, val = grad_fn(theta, dists, mus)
         val = float(val)
-        rec = {"step": step, "loss": val, "gains": dict(zip(("alpha", "beta", "gamma", "kappa"),
+        rec = {"step": step, "loss": val, "gains": dict(zip(GAIN_NAMES,
                                                             np.exp(np.asarray(theta)).tolist()))}
         if not (np.isfinite(val) and np.all(np.isfinite(np.asarray(grad)))):
             # back to the gains before the step that led here, with half the step length
@@ -200,13 +196,13 @@ def tune(scenario, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: flo
     accepted = [h for h in history if not h["skipped"]]
     best = min(accepted, key=lambda h: h["loss"]) if accepted else None
     # the candidate with the lowest minibatch loss (the last one may have been pushed astray)
-    tuned = Gains(**best["gains"]) if best else scenario.gains
+    tuned = Gains(**best["gains"]) if best else problem.gains
     evaluation = {"paper": base_eval}
     if theory_gains is not None:
-        evaluation["theory"] = evaluate_gains(scenario, theory_gains, t1=t1, samples=heldout,
+        evaluation["theory"] = evaluate_gains(problem, theory_gains, t1=t1, samples=heldout,
                                               key=seed, config=cfg, refs=refs, loss=loss,
                                               effort_weight=effort_weight, peak_weight=peak_weight)[0]
-    evaluation["tuned"] = evaluate_gains(scenario, tuned, t1=t1, samples=heldout, key=seed,
+    evaluation["tuned"] = evaluate_gains(problem, tuned, t1=t1, samples=heldout, key=seed,
                                          config=cfg, refs=refs, loss=loss,
                                          effort_weight=effort_weight, peak_weight=peak_weight)[0]
     settings = {"steps": steps, "batch": batch, "seed": seed, "t1": t1, "epsilon": epsilon,

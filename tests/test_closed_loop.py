@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jaxne
-from benchmarks.scipy_baseline import NumpyClosedLoop, NumpyUSV, quadratic_model
+from jaxne.baseline import NumpyClosedLoop, NumpyUSV, quadratic_model
 from jaxne.disturbances import NoDisturbance, paper_disturbance
 from jaxne.dynamics import ClosedLoop, Gains
 from jaxne.plants import USV3DOF, TwoLinkArm
@@ -128,7 +128,7 @@ def test_affine_tracker_fast_path_equals_autodiff(scenario):
 
         sc = load(scenario)
         loop = ClosedLoop(sc.game, sc.plants, sc.coalition_graphs, sc.global_graph, NoDisturbance(12, 3),
-                          cost_scale=0.03)
+                          jaxne.LoopOptions(cost_scale=0.03))
         n = 12
     else:
         game, cg, gg, _ = _setup()

@@ -27,15 +27,19 @@ def test_every_public_object_has_a_docstring():
 
 
 def test_readme_game_snippets_run():
-    """The README's "A game in a few lines" code, run as written: it reaches the NE."""
+    """The README's Python code of "A game in a few lines" and "Problems, rollouts and your own
+    scenarios", run as written: the loop reaches the NE and the gradient is finite."""
     import pathlib
     import re
+
+    import numpy as np
 
     text = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
     section = text[text.index("## A game in a few lines"):text.index("## What you see on bad input")]
     code = "\n".join(re.findall(r"```python\n(.*?)```", section, re.S))
     scope = {}
     exec(compile(code, "README.md", "exec"), scope)
-    traj, ne = scope["traj"], scope["ne"]
+    traj, ne, grad = scope["traj"], scope["ne"], np.asarray(scope["grad"])
     assert ne.certificate.ok(1e-8, 1e-7)
     assert traj.status == "ok" and float(traj.error_to(ne.x)[-1]) < 1e-2
+    assert grad.shape == (4,) and np.all(np.isfinite(grad)) and np.abs(grad).max() > 0

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import jaxne
-from jaxne import _io, _qp
+from jaxne import files, qp
 from jaxne.errors import AccuracyWarning, SolverError, ValidationError
 from jaxne.plants import TwoLinkArm
 from jaxne.random_games import random_quadratic_game
@@ -44,7 +44,7 @@ def test_clarabel_infeasible_is_reported():
 
 
 def test_clarabel_iteration_limit_is_reported(monkeypatch):
-    monkeypatch.setitem(_qp.CLARABEL_SETTINGS, "max_iter", 1)
+    monkeypatch.setitem(qp.CLARABEL_SETTINGS, "max_iter", 1)
     with pytest.raises(SolverError, match=r"'user_limit'.*max_iter"):
         jaxne.solve_ne(random_quadratic_game(1, 9, 2, 3, p=2), check_slater=False)
 
@@ -106,7 +106,7 @@ def test_bad_simulation_options_named(field, value, match):
 
 
 def test_scenario_simulation_options_named():
-    base = (ROOT / "examples" / "usv-monotone.toml").read_text()
+    base = (ROOT / "jaxne" / "scenarios" / "usv-monotone.toml").read_text()
     for key, value, match in (("chunks", "0", "simulation.chunks"), ("max_steps", "-3", "simulation.max_steps"),
                               ("dt", "nan", "simulation.dt: must be finite")):
         text = re.sub(rf"^{key} = .*$", "", base, flags=re.M).replace(
@@ -132,14 +132,14 @@ def test_bad_gains_file_is_one_line(tmp_path):
 
 def test_interrupted_write_leaves_the_old_file(tmp_path, monkeypatch):
     path = tmp_path / "summary.json"
-    _io.atomic_write_json(path, {"complete": True})
+    files.atomic_write_json(path, {"complete": True})
 
     def killed(src, dst):  # the process dies between writing the data and the rename
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(_io.os, "replace", killed)
+    monkeypatch.setattr(files.os, "replace", killed)
     with pytest.raises(KeyboardInterrupt):
-        _io.atomic_write_json(path, {"complete": False, "big": list(range(10_000))})
+        files.atomic_write_json(path, {"complete": False, "big": list(range(10_000))})
     assert json.loads(path.read_text()) == {"complete": True}
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]  # no temporary left behind
     mask = os.umask(0)

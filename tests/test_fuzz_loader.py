@@ -15,9 +15,9 @@ from hypothesis import strategies as st
 
 from jaxne import scenarios
 from jaxne.errors import JaxneError
-from jaxne.scenarios import _read
+from jaxne.scenarios import read_tables
 
-BASES = {name: _read(name)[0] for name in ("usv-paper", "usv-monotone")}
+BASES = {name: read_tables(name)[0] for name in ("usv-paper", "usv-monotone")}
 
 scalars = st.one_of(
     st.booleans(), st.integers(-(2**63), 2**63 - 1), st.integers(-3, 20),

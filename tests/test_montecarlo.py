@@ -145,7 +145,7 @@ def test_norm_keeps_nan_and_has_a_finite_gradient_at_zero():
     import jax
     import jax.numpy as jnp
 
-    from jaxne.montecarlo import _norm
+    from jaxne.metrics import norm as _norm
 
     assert np.isnan(float(_norm(jnp.array([np.nan, 1.0]))))
     assert np.isinf(float(_norm(jnp.array([np.inf, 1.0]))))

@@ -31,7 +31,7 @@ def test_paper_scenario_has_every_printed_value():
     assert all(g.is_connected() for g in sc.coalition_graphs)
     cert = jaxne.certify(sc.game, sc.x0, exploitability=False)
     assert np.isclose(cert.monotonicity_margin, -14.30, atol=0.01)  # NOTES.md erratum 7
-    sc.game.check_slater()
+    jaxne.assumptions.slater_margins(sc.game)
 
 
 def test_monotone_scenario_certified():
@@ -50,7 +50,7 @@ def _write(tmp_path, text, name="s.toml"):
 
 
 def _variant(tmp_path, extra):
-    return _write(tmp_path, f'[scenario]\nextends = "{EXAMPLES / "usv-paper"}"\n' + extra)
+    return _write(tmp_path, f'[scenario]\nextends = "{pathlib.Path(jaxne.scenarios.__file__).parent / "usv-paper"}"\n' + extra)
 
 
 @pytest.mark.parametrize("extra,field", [
@@ -123,8 +123,7 @@ def test_cli_errors_are_one_line_without_traceback(tmp_path):
 
 def test_simulate_flags_non_finite_and_divergence():
     sc = load("usv-paper")
-    import dataclasses
-    hot = dataclasses.replace(sc, cost_scale=0.03)  # measured: non-finite at t ~ 0.32 s
+    hot = sc.replace(cost_scale=0.03)  # measured: non-finite at t ~ 0.32 s
     tr = hot.simulate(t1=2.0, progress=False,
                       options=jaxne.SimulationOptions(dt=1e-3, save_every=0.05, chunks=2))
     assert tr.status == "non-finite" and tr.t_fault is not None and tr.t_fault < 1.0

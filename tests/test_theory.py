@@ -140,7 +140,7 @@ def test_graph_assumption_errors_name_the_graph():
 @given(st.integers(2, 5), st.integers(2, 5), st.data())
 def test_graph_validation_matches_connectivity(m1, m2, data):
     """validate_graphs raises GraphError exactly when a graph breaks Assumption 4."""
-    from jaxne.assumptions import validate_graphs
+    from jaxne.graphs import validate_graphs
 
     def undirected(m):
         pairs = [(p, q) for p in range(m) for q in range(p + 1, m)]

@@ -1,22 +1,20 @@
 """Tuning: forward-mode gradients match finite differences; divergent steps are skipped."""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxne.montecarlo import MCConfig
+from jaxne.montecarlo import MCConfig, sample_batch
 from jaxne.scenarios import load
-from jaxne.tune import _inputs, training_loss, tune
+from jaxne.tune import training_loss, tune
 
 
 def test_gradient_matches_central_differences():
-    sc = dataclasses.replace(load("usv-monotone"), sign="tanh", epsilon=0.05)
+    sc = load("usv-monotone").replace(sign="tanh", epsilon=0.05)
     cfg = MCConfig()
     refs = {"effort": 1e8, "peak": 3000.0}
     f = training_loss(sc, t1=0.4, config=cfg, refs=refs, effort_weight=1.0, peak_weight=1.0)
-    dists, mus = _inputs(sc, jax.random.PRNGKey(0), [0], 0.4, cfg)
+    dists, mus = sample_batch(sc, jax.random.PRNGKey(0), [0], 0.4, cfg)
     theta = jnp.log(jnp.array([3.0, 13.0, 3.0, 19.0]))
     grad, val = jax.jit(jax.jacfwd(f, has_aux=True))(theta, dists, mus)
     loss = jax.jit(lambda th: f(th, dists, mus)[0])

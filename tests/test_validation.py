@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import jaxne
+from jaxne.assumptions import slater_margins
 from jaxne.errors import InfeasibleError, JaxneError, ValidationError
 
 
@@ -93,13 +94,13 @@ def test_infeasible_and_slater_violations_reported(lo, hi, total):
     strict = lo < hi - 1e-6 and (total is None or 2 * lo < total - 1e-6)
     degenerate = lo <= hi + 1e-9 and (total is None or 2 * lo <= total + 1e-9)
     if strict:
-        assert min(game.check_slater()) > 0
+        assert min(slater_margins(game)) > 0
     elif not degenerate or (hi - lo > 1e-6 and (total is None or abs(2 * lo - total) > 1e-6)):
         with pytest.raises(InfeasibleError, match="constraints of coalition 0"):
-            game.check_slater()
+            slater_margins(game)
     else:  # a sliver (interior thinner than 1e-6) or a boundary case: refused, or a tiny margin
         try:
-            margins = game.check_slater()
+            margins = slater_margins(game)
         except InfeasibleError:
             return
         assert 0 < min(margins) <= 1e-6, margins  # found by hypothesis: lo = -1.2e-7, hi = 0

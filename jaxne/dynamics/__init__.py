@@ -3,10 +3,13 @@
 from .action_estimation import estimate_actions as estimate_actions
 from .auxiliary import ne_seeking_auxiliary as ne_seeking_auxiliary
 from .closed_loop import ClosedLoop as ClosedLoop
+from .closed_loop import LoopOutputs as LoopOutputs
 from .closed_loop import stack_plants as stack_plants
 from .controller import adaptive_el_controller as adaptive_el_controller
 from .gradient_tracking import track_coalition_gradient as track_coalition_gradient
 from .multipliers import coupling_multiplier_consensus as coupling_multiplier_consensus
 from .multipliers import local_multiplier_flow as local_multiplier_flow
+from .options import LoopOptions as LoopOptions
+from .state import GAIN_NAMES as GAIN_NAMES
 from .state import Gains as Gains
 from .state import LoopState as LoopState

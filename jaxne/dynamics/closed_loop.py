@@ -2,7 +2,7 @@
 
 :class:`ClosedLoop` is one pure vector field ``f(t, state, gains)`` over a :class:`LoopState`,
 vmapped over agents, with all consensus terms as segment sums over edge lists. It is what
-:func:`jaxne.simulate` hands to diffrax.
+:func:`jaxne.rollout` hands to diffrax.
 """
 
 from __future__ import annotations
@@ -13,20 +13,21 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Float
 
-from ..assumptions import validate_graphs
 from ..errors import fail
 from ..game import CoalitionGame
-from ..graphs import Graph
+from ..graphs import Graph, validate_graphs
 from ..plants.base import ELPlant
 from .action_estimation import estimate_actions
 from .auxiliary import ne_seeking_auxiliary
 from .controller import adaptive_el_controller
 from .gradient_tracking import track_coalition_gradient
 from .multipliers import coupling_multiplier_consensus, local_multiplier_flow
+from .options import LoopOptions
 from .state import Gains, LoopState
 
-__all__ = ["ClosedLoop", "stack_plants"]
+__all__ = ["ClosedLoop", "LoopOutputs", "stack_plants"]
 
 
 def stack_plants(plants, n: int) -> ELPlant:
@@ -74,12 +75,26 @@ def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray
     return out
 
 
+@eqx.filter_jit
+def _inertias(plant, x):
+    return jax.vmap(lambda p, xa: p.inertia(xa, p.mu))(plant, x)
+
+
 def _sign(kind: str, epsilon: float):
     if kind == "exact":
         return jnp.sign
-    if kind == "tanh":
-        return lambda e: jnp.tanh(e / epsilon)
-    fail("sign", f"unknown sign {kind!r}", "use 'exact' (the paper) or 'tanh'")
+    return lambda e: jnp.tanh(e / epsilon)
+
+
+class LoopOutputs(eqx.Module):
+    """What the loop computes besides its derivative, at one ``(t, y)``.
+
+    - ``u``: the control inputs of (EL_controller a), EL coordinates, ``(n, r)``;
+    - ``e``: the tracking errors ``e = x' - xhat'`` of (EL_controller d), ``(n, r)``.
+    """
+
+    u: Float[Array, "n r"]
+    e: Float[Array, "n r"]
 
 
 class ClosedLoop(eqx.Module):
@@ -88,9 +103,13 @@ class ClosedLoop(eqx.Module):
     **Arguments:** ``game``; ``plants`` (one :class:`jaxne.plants.ELPlant` or one per agent);
     ``coalition_graphs`` (one undirected connected graph per coalition, local indices);
     ``global_graph`` (strongly connected digraph over all agents); ``disturbance`` (a callable
-    ``d(t) -> (n, r)``, physical frame); ``sign`` (``"exact"`` or ``"tanh"``), ``epsilon`` (the
-    tanh boundary layer); ``adaptation_gain`` (multiplies (EL_controller b), paper: 1);
-    ``cost_scale`` (every cost multiplied by ``c > 0``: the NE is unchanged, the loop slower).
+    ``d(t) -> (n, r)``, physical frame; default none); ``options``
+    (:class:`jaxne.dynamics.LoopOptions`: the sign, initial estimates, ``cost_scale``, ...).
+
+    A pure function of ``(t, y, gains)`` (diffrax's ``f(t, y, args)``): every array it holds
+    (plant parameters, disturbance, constraint data) is a pytree leaf, so a loop can be
+    vmapped over plants or disturbances (:meth:`with_plant_parameters`,
+    :meth:`with_disturbance`) and gains can be traced.
     """
 
     game: CoalitionGame
@@ -107,14 +126,12 @@ class ClosedLoop(eqx.Module):
     own_slot: jax.Array
     quad_H: jax.Array | None
     quad_h: jax.Array | None
-    sign: str = eqx.field(static=True)
-    epsilon: float = eqx.field(static=True)
-    adaptation_gain: float = eqx.field(static=True)
-    cost_scale: float = eqx.field(static=True)
+    options: LoopOptions = eqx.field(static=True)
 
     def __init__(self, game: CoalitionGame, plants, coalition_graphs: Sequence[Graph],
-                 global_graph: Graph, disturbance, *, sign: str = "exact", epsilon: float = 0.05,
-                 adaptation_gain: float = 1.0, cost_scale: float = 1.0):
+                 global_graph: Graph, disturbance=None, options: LoopOptions | None = None):
+        from ..disturbances import NoDisturbance
+
         validate_graphs(game, coalition_graphs, global_graph)
         n, r = game.n, game.r
         self.plant = stack_plants(plants, n)
@@ -122,15 +139,15 @@ class ClosedLoop(eqx.Module):
         if dof != r:
             fail("plants", f"the plants have {dof} degrees of freedom but the game's actions have "
                  f"r = {r}", "use plants whose configuration is the agent's action")
-        for name, val in (("epsilon", epsilon), ("adaptation_gain", adaptation_gain),
-                          ("cost_scale", cost_scale)):
-            if not (np.isfinite(val) and val > 0):
-                fail(name, f"must be finite and positive, got {val!r}", f"pass {name} > 0")
-        _sign(sign, epsilon)
+        options = LoopOptions() if options is None else options
+        if not isinstance(options, LoopOptions):
+            fail("options", f"expected a jaxne.LoopOptions, got {type(options).__name__}",
+                 "pass options=jaxne.LoopOptions(...)")
+        self.options = options
         self.game = game
         self.coalition_graph = Graph.disjoint_union(list(coalition_graphs))
         self.global_graph = global_graph
-        self.disturbance = disturbance
+        self.disturbance = NoDisturbance(n, r) if disturbance is None else disturbance
         zeros = lambda *s: jnp.zeros(s)
         self.B = game.local_A if game.local_A is not None else zeros(n, 0, r)
         self.b = game.local_b if game.local_b is not None else zeros(n, 0)
@@ -149,52 +166,74 @@ class ClosedLoop(eqx.Module):
         self.member_index, self.member_mask = jnp.asarray(idx), jnp.asarray(mask)
         self.own_slot = jnp.asarray(own)
         self.quad_H, self.quad_h = _affine_tracker_model(game, idx, mask)
-        self.sign, self.epsilon = sign, float(epsilon)
-        self.adaptation_gain, self.cost_scale = float(adaptation_gain), float(cost_scale)
+
+    # ------------------------------------------------------------ compatibility
+    sign = property(lambda self: self.options.sign, doc="``options.sign``.")
+    epsilon = property(lambda self: self.options.epsilon, doc="``options.epsilon``.")
+    adaptation_gain = property(lambda self: self.options.adaptation_gain,
+                               doc="``options.adaptation_gain``.")
+    cost_scale = property(lambda self: self.options.cost_scale, doc="``options.cost_scale``.")
 
     @property
     def m_max(self) -> int:
         """Size of the largest coalition (the tracker's padded member axis)."""
         return int(self.member_index.shape[1])
 
-    def initial_state(self, x0, xdot0=None, *, eta0="zero", estimates0="zero", mu_hat0="zero",
-                      d_hat0: float = 0.0) -> LoopState:
-        """The paper's initial conditions (all algorithm states zero) at plant state ``x0``.
+    # ------------------------------------------------------------ variations
+    def with_plant_parameters(self, mu: dict) -> ClosedLoop:
+        """The same loop on plants with true parameters ``mu`` (a dict of ``(n,)`` arrays, like
+        ``loop.plant.mu``); what Monte Carlo varies. The controller never sees ``mu``."""
+        return eqx.tree_at(lambda lo: lo.plant.mu, self, mu)
 
-        ``eta0``: ``"zero"`` (the paper) or ``"x0"`` (start the auxiliary agent at the plant,
-        which removes the initial reference jump). ``estimates0``: ``"zero"`` (the paper) or
-        ``"eta0"`` (every agent starts knowing the others' initial ``eta``). ``mu_hat0``:
-        ``"zero"`` (the paper), ``"plant"`` (the simulated plant's own parameters, i.e. a
-        correct prior) or an ``(n, v)`` array (a nominal model). ``d_hat0``: the initial
-        disturbance-bound estimate (paper: 0).
+    def with_disturbance(self, disturbance) -> ClosedLoop:
+        """The same loop under another disturbance ``d(t) -> (n, r)``."""
+        return eqx.tree_at(lambda lo: lo.disturbance, self, disturbance)
+
+    # ------------------------------------------------------------ state
+    def initial_state(self, x0, xdot0=None) -> LoopState:
+        """The initial :class:`LoopState` at plant configuration ``x0`` (and velocity ``xdot0``,
+        default 0), with the algorithm's states set by :attr:`options` (``eta0``,
+        ``estimates0``, ``mu_hat0``, ``d_hat0``; all zero as in the paper by default).
+
+        Checks that every plant's inertia matrix ``E`` is positive definite at ``x0``. The
+        arrays are float64 of fixed shapes, so every rollout from here reuses one compilation.
         """
+        o = self.options
         n, r = self.game.n, self.game.r
         x0 = self.game.check_point(x0, "x0")
         xdot0 = jnp.zeros((n, r)) if xdot0 is None else self.game.check_point(xdot0, "xdot0")
-        if eta0 not in ("zero", "x0"):
-            fail("eta0", f"unknown choice {eta0!r}", "use 'zero' (the paper) or 'x0'")
-        if estimates0 not in ("zero", "eta0"):
-            fail("estimates0", f"unknown choice {estimates0!r}", "use 'zero' (the paper) or 'eta0'")
-        eta = x0 if eta0 == "x0" else jnp.zeros((n, r))
-        s = jnp.broadcast_to(eta, (n, n, r)) if estimates0 == "eta0" else jnp.zeros((n, n, r))
+        eta = x0 if o.eta0 == "x0" else jnp.zeros((n, r))
+        s = jnp.broadcast_to(eta, (n, n, r)) if o.estimates0 == "eta0" else jnp.zeros((n, n, r))
         v = self.plant.num_params // n  # the plant is stacked over agents
         q, p, m = self.B.shape[1], self.G.shape[1], self.m_max
         z = jnp.zeros
-        if isinstance(mu_hat0, str):
-            if mu_hat0 not in ("zero", "plant"):
-                fail("mu_hat0", f"unknown choice {mu_hat0!r}", "use 'zero', 'plant' or an (n, v) array")
-            mu0 = z((n, v)) if mu_hat0 == "zero" else jax.vmap(lambda pl: pl.mu_vector())(self.plant)
+        if o.mu_hat0 == "zero":
+            mu0 = z((n, v))
+        elif o.mu_hat0 == "plant":
+            mu0 = jax.vmap(lambda pl: pl.mu_vector())(self.plant)
         else:
-            mu0 = jnp.asarray(mu_hat0, dtype=float)
+            mu0 = jnp.asarray(o.mu_hat0, dtype=float)
             if mu0.shape != (n, v):
-                fail("mu_hat0", f"expected shape ({n}, {v}), got {mu0.shape}",
+                fail("loop.mu_hat0", f"expected shape ({n}, {v}), got {mu0.shape}",
                      "give one parameter vector per agent")
-        if not (np.isfinite(d_hat0) and d_hat0 >= 0):
-            fail("d_hat0", f"must be finite and >= 0, got {d_hat0!r}", "pass d_hat0 >= 0")
-        return LoopState(x=x0, xdot=xdot0, mu_hat=mu0, d_hat=jnp.full(n, float(d_hat0)), eta=eta,
-                         theta=z((n, r)), omega=z((n, q)), lam=z((n, p)), rho=z((n, p)),
-                         xi=z((n, m, r)), zeta=z((n, m, r)), s=jnp.asarray(s))
+        y = LoopState(x=x0, xdot=xdot0, mu_hat=mu0, d_hat=jnp.full(n, float(o.d_hat0)), eta=eta,
+                      theta=z((n, r)), omega=z((n, q)), lam=z((n, p)), rho=z((n, p)),
+                      xi=z((n, m, r)), zeta=z((n, m, r)), s=jnp.asarray(s))
+        self.check_inertia(y.x)
+        return jax.tree.map(lambda a: jnp.asarray(np.asarray(a, dtype=np.float64)), y)
 
+    def check_inertia(self, x) -> None:
+        """Raise a :class:`jaxne.errors.ValidationError` naming the agents whose ``E(x)`` is not
+        positive definite."""
+        E = np.asarray(_inertias(self.plant, jnp.asarray(x, dtype=float)))
+        w = np.linalg.eigvalsh(0.5 * (E + np.swapaxes(E, 1, 2)))
+        bad = np.flatnonzero(w.min(axis=1) <= 0)
+        if len(bad):
+            fail("plants", f"the inertia matrix E is not positive definite at x0 for agents "
+                 f"{bad.tolist()} (smallest eigenvalue {w.min():.4g})",
+                 "check the plant parameters (for the USV: erratum 1 makes M symmetric)")
+
+    # ------------------------------------------------------------ the field
     def tracker_inputs(self, estimates, *, exact_autodiff: bool = False):
         """``dJ_ij(chi_ij)/dx_ik`` on the padded member axis, times ``cost_scale``.
 
@@ -203,15 +242,18 @@ class ClosedLoop(eqx.Module):
         with ``exact_autodiff=True``, by autodiff of the costs at every agent's estimate.
         """
         n, r = self.game.n, self.game.r
+        c = self.options.cost_scale
         if self.quad_H is not None and not exact_autodiff:
             g = jnp.einsum("akl,al->ak", self.quad_H, estimates.reshape(n, n * r)) + self.quad_h
             g = g.reshape(n, self.m_max, r)
-            return self.cost_scale * jnp.where(self.member_mask[:, :, None], g, 0.0)
+            return c * jnp.where(self.member_mask[:, :, None], g, 0.0)
         full = self.game.partial_gradients(estimates)  # (n, n, r)
         picked = jnp.take_along_axis(full, self.member_index[:, :, None], axis=1)
-        return self.cost_scale * jnp.where(self.member_mask[:, :, None], picked, 0.0)
+        return c * jnp.where(self.member_mask[:, :, None], picked, 0.0)
 
-    def _parts(self, t, y: LoopState, gains: Gains):
+    def field_and_outputs(self, t, y: LoopState, gains: Gains) -> tuple[LoopState, LoopOutputs]:
+        """``(dy/dt, outputs)`` at ``(t, y)`` in one evaluation: every block of the paper."""
+        o = self.options
         S = y.estimates()
         grad_in = self.tracker_inputs(S)
         xi_own = jnp.take_along_axis(y.xi, self.own_slot[:, None, None], axis=1)[:, 0]
@@ -223,11 +265,11 @@ class ClosedLoop(eqx.Module):
         dxi, dzeta = track_coalition_gradient(y.xi, y.zeta, grad_in, self.coalition_graph,
                                               gains.beta)
         ds = estimate_actions(S, self.global_graph, gains.kappa)
-        sign = _sign(self.sign, self.epsilon)
+        sign = _sign(o.sign, o.epsilon)
 
         def agent(plant, x, xd, eta, theta, dth, mu_hat, d_hat, d):
             u, dmu, dd, e = adaptive_el_controller(plant, x, xd, eta, theta, dth, mu_hat, d_hat,
-                                                   gains.gamma, sign, self.adaptation_gain)
+                                                   gains.gamma, sign, o.adaptation_gain)
             return plant.acceleration(x, xd, u, d), u, dmu, dd, e
 
         d = self.disturbance(t)
@@ -235,13 +277,17 @@ class ClosedLoop(eqx.Module):
                                              y.mu_hat, y.d_hat, d)
         dy = LoopState(x=y.xdot, xdot=xdd, mu_hat=dmu, d_hat=dd, eta=deta, theta=dtheta,
                        omega=domega, lam=dlam, rho=drho, xi=dxi, zeta=dzeta, s=ds)
-        return dy, u, e
+        return dy, LoopOutputs(u=u, e=e)
 
     def __call__(self, t, y: LoopState, gains: Gains) -> LoopState:
         """The vector field ``dy/dt`` (diffrax signature ``f(t, y, args)``)."""
-        return self._parts(t, y, gains)[0]
+        return self.field_and_outputs(t, y, gains)[0]
+
+    def outputs(self, t, y: LoopState, gains: Gains) -> LoopOutputs:
+        """The controls ``u`` and tracking errors ``e`` at ``(t, y)`` (:class:`LoopOutputs`)."""
+        return self.field_and_outputs(t, y, gains)[1]
 
     def controls(self, t, y: LoopState, gains: Gains):
-        """``(u, e)``: EL-coordinate control inputs and tracking errors at ``(t, y)``, ``(n, r)`` each."""
-        _, u, e = self._parts(t, y, gains)
-        return u, e
+        """``(u, e)`` at ``(t, y)``, ``(n, r)`` each (the tuple form of :meth:`outputs`)."""
+        out = self.outputs(t, y, gains)
+        return out.u, out.e

@@ -5,9 +5,27 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
-__all__ = ["Gains", "LoopState"]
+from ..errors import fail
+
+__all__ = ["GAIN_NAMES", "Gains", "LoopState"]
+
+#: The gains in the order of :class:`Gains`'s fields.
+GAIN_NAMES = ("alpha", "beta", "gamma", "kappa")
+
+
+def _as_gain(v):
+    """A gain as a float64 array; non-numeric input is kept for __check_init__ to report."""
+    if isinstance(v, jax.core.Tracer):
+        return v
+    if isinstance(v, (str, bytes, bool)) or v is None:
+        return v
+    try:
+        return jnp.asarray(v, float)
+    except (TypeError, ValueError):
+        return v
 
 
 class Gains(eqx.Module):
@@ -19,31 +37,31 @@ class Gains(eqx.Module):
     - ``kappa``: action estimation (EstAct).
     """
 
-    alpha: Float[Array, ""]
-    beta: Float[Array, ""]
-    gamma: Float[Array, ""]
-    kappa: Float[Array, ""]
+    alpha: Float[Array, "*batch"]
+    beta: Float[Array, "*batch"]
+    gamma: Float[Array, "*batch"]
+    kappa: Float[Array, "*batch"]
 
-    def __init__(self, alpha=3.0, beta=13.0, gamma=3.0, kappa=19.0, *, check: bool = True):
-        vals = dict(alpha=alpha, beta=beta, gamma=gamma, kappa=kappa)
-        if check:
-            from ..errors import fail
-            for k, v in vals.items():
-                if isinstance(v, jax.core.Tracer):
-                    continue  # traced values (inside jit or grad) are not checked
-                try:
-                    fv = float(v) if not isinstance(v, (str, bytes, bool)) else float("nan")
-                except (TypeError, ValueError):
-                    fv = float("nan")
-                if not (fv > 0 and fv < float("inf")):
-                    fail(f"gains.{k}", f"must be a finite positive number, got {v!r}",
-                         f"pass {k} > 0 (the paper uses alpha=3, beta=13, gamma=3, kappa=19)")
-        self.alpha, self.beta = jnp.asarray(alpha, float), jnp.asarray(beta, float)
-        self.gamma, self.kappa = jnp.asarray(gamma, float), jnp.asarray(kappa, float)
+    def __init__(self, alpha=3.0, beta=13.0, gamma=3.0, kappa=19.0):
+        self.alpha, self.beta = _as_gain(alpha), _as_gain(beta)
+        self.gamma, self.kappa = _as_gain(gamma), _as_gain(kappa)
+
+    def __check_init__(self):
+        """Every concrete gain (a scalar, or an array of them to vmap over) finite and > 0;
+        traced values (inside ``jit``, ``vmap``, ``grad``) are skipped."""
+        for k in GAIN_NAMES:
+            v = getattr(self, k)
+            if isinstance(v, jax.core.Tracer):
+                continue  # traced values (inside jit, vmap or grad) are not checked
+            arr = np.asarray(v)
+            if arr.dtype == object or not np.issubdtype(arr.dtype, np.number) or not (
+                    np.all(np.isfinite(arr)) and np.all(arr > 0)):
+                fail(f"gains.{k}", f"must be a finite positive number, got {v!r}",
+                     f"pass {k} > 0 (the paper uses alpha=3, beta=13, gamma=3, kappa=19)")
 
     def to_dict(self) -> dict:
         """``{"alpha": ..., "beta": ..., "gamma": ..., "kappa": ...}`` as floats."""
-        return {k: float(getattr(self, k)) for k in ("alpha", "beta", "gamma", "kappa")}
+        return {k: float(getattr(self, k)) for k in GAIN_NAMES}
 
 
 class LoopState(eqx.Module):

@@ -4,7 +4,7 @@ Body frame: ``x' = Psi(phi) nu``, ``M nu' = -Pi(nu) nu - Phi nu + tau + d``. EL 
 ``E = Psi M Psi^T``, ``C = Psi (Pi(nu) - M Psi^T Psi') Psi^T``, ``D = Psi Phi Psi^T`` with
 ``nu = Psi^T x'``; then ``E x'' + C x' + D x' = Psi (tau + d)``.
 
-Errata (NOTES.md), both named here and in ``examples/usv-paper.toml``:
+Errata (NOTES.md), both named here and in ``jaxne/scenarios/usv-paper.toml``:
 
 - **Erratum 1.** ``M[2, 1] = m x_g - N_deltadot`` (Fossen's model), not the printed
   ``m x_g - N_thetadot``, so that ``M`` is symmetric (1.0948 off-diagonal with Table I) and

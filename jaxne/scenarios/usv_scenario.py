@@ -9,6 +9,7 @@ from ..errors import fail
 from ..graphs import Graph
 from ..plants import USV3DOF
 from ..plants.usv import TABLE_I, TABLE_I_PRINTED, USV_PARAM_NAMES
+from ..problem import Scene
 from .usv_game import SwarmSpec, usv_confrontation_game
 
 __all__ = ["build_usv"]
@@ -64,7 +65,8 @@ def _edges(t, key, labels, directed):
 
 
 def build_usv(top) -> dict:
-    """Build the USV confrontation's game, plants, graphs, initial state and disturbance."""
+    """Build the USV confrontation's game, plants, graphs, initial state, disturbance and the
+    :class:`jaxne.problem.Scene` its figures draw (box, command centres, supply lines)."""
     bf = top.table("battlefield")
     box = tuple(bf.get(k, float) for k in ("x_min", "x_max", "y_min", "y_max"))
     if not (box[0] < box[1] and box[2] < box[3]):
@@ -138,5 +140,10 @@ def build_usv(top) -> dict:
     else:
         fail("disturbance.kind", f"unknown kind {kind!r}", "use 'paper', 'none', 'sinusoid' or 'square'")
     dt.done()
+    scene = Scene(box=box, centres=(tuple(map(float, red.command_centre)),
+                                    tuple(map(float, blue.command_centre))),
+                  lines=((line_r, line_r + float(np.mean(red.g_tilde))),
+                         (line_b, line_b - float(np.mean(blue.g_tilde)))),
+                  coalition_names=("red", "blue"), heading=2)
     return dict(game=game, plants=plant, coalition_graphs=cg, global_graph=gg,
-                x0=np.concatenate([x_red, x_blue]), disturbance=dist)
+                x0=np.concatenate([x_red, x_blue]), disturbance=dist, scene=scene)

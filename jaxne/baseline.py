@@ -7,8 +7,9 @@ gradient model ``dJ_a/dv = H_a v + h_a`` (``v = vec(x)``), taken from a quadrati
 finite differences of its cost values (no autodiff). The regressor is read off the affine
 expression by evaluating it at unit parameter vectors.
 
-Used by the tests (trajectories agree with jaxne's to 1e-6, smooth sign) and, later, as the
-benchmark's baseline.
+Used by the tests (trajectories agree with jaxne's to 1e-6, smooth sign) and as the
+baseline of ``python -m benchmarks``. It lives in the package so that both can import it;
+nothing in jaxne's own code path does.
 """
 
 from __future__ import annotations
@@ -65,15 +66,18 @@ class NumpyUSV:
         return E, C, D, P
 
     def expression(self, mu, x, xd, yh, yt):
+        """``E yhat + C ytilde + D ytilde`` at parameters ``mu`` (the regressor's expression)."""
         E, C, D, _ = self._mats(mu, x[2], xd)
         return E @ yh + C @ yt + D @ yt
 
     def regressor(self, x, xd, yh, yt):
+        """``(Upsilon, known)``, read off the affine expression at unit parameter vectors."""
         known = self.expression(np.zeros(10), x, xd, yh, yt)
         U = np.stack([self.expression(np.eye(10)[k], x, xd, yh, yt) - known for k in range(10)], 1)
         return U, known
 
     def acceleration(self, x, xd, u, d):
+        """``xdd`` of the USV in EL coordinates under input ``u`` and body-frame disturbance ``d``."""
         E, C, D, P = self._mats(self.mu, x[2], xd)
         return np.linalg.solve(E, u + P @ d - C @ xd - D @ xd)
 
@@ -98,9 +102,11 @@ class NumpyClosedLoop:
                        ("rho", (n, self.p)), ("xi", (n, n, r)), ("zeta", (n, n, r)), ("s", (n, n, r))]
 
     def pack(self, d):
+        """The state dict as one flat vector (in the order of ``shapes``)."""
         return np.concatenate([np.asarray(d[k], float).reshape(-1) for k, _ in self.shapes])
 
     def unpack(self, y):
+        """A flat state vector as the state dict."""
         out, i = {}, 0
         for k, shp in self.shapes:
             size = int(np.prod(shp))
@@ -109,6 +115,7 @@ class NumpyClosedLoop:
         return out
 
     def rhs(self, t, y):
+        """The closed loop's right-hand side at ``(t, y)``, flat in and out."""
         st = self.unpack(y)
         n, r = self.n, self.r
         al, be, ga, ka = self.gains

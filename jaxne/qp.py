@@ -23,7 +23,7 @@ _STATUS_FIX = {
     cp.INFEASIBLE_INACCURATE: "check that the constraints are feasible (game.check_slater())",
     cp.UNBOUNDED: "check that the game is monotone (jaxne.certify) and the constraints bounded",
     cp.UNBOUNDED_INACCURATE: "check that the game is monotone (jaxne.certify)",
-    cp.USER_LIMIT: "clarabel hit its iteration limit: raise jaxne._qp.CLARABEL_SETTINGS['max_iter'] "
+    cp.USER_LIMIT: "clarabel hit its iteration limit: raise jaxne.qp.CLARABEL_SETTINGS['max_iter'] "
                    "or rescale the costs and lengths towards 1",
 }
 

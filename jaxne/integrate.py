@@ -1,0 +1,188 @@
+"""One rollout of the closed loop: the package's only call of ``diffrax.diffeqsolve``.
+
+:func:`rollout` is a pure function of the loop, the initial state and the gains. It composes
+with ``jax.jit``, ``jax.vmap`` (over gains, initial states, plants and disturbances: see
+:meth:`jaxne.dynamics.ClosedLoop.with_plant_parameters`) and ``jax.jacfwd`` / ``jax.grad``
+(pass ``adjoint=diffrax.ForwardMode()`` for forward mode), and takes diffrax's own objects
+(solver, step-size controller, ``SaveAt``, adjoint, progress meter). :func:`jaxne.simulate`
+(chunks, progress bar, fault flags), :func:`jaxne.montecarlo`, :func:`jaxne.tune` and the
+benchmarks are layers on it.
+
+**Default solver, and why.** With the exact ``sgn`` of (EL_controller) the vector field is
+discontinuous on ``e = 0``, where the loop slides; adaptive steppers then collapse their step
+(DESIGN.md: Tsit5 + PID needed 15,055 steps where tanh needed 90; diffrax treats a
+discontinuous field as invalid input unless the jump times are known). So:
+
+- ``sign = "exact"`` (the paper): fixed-step Heun (``diffrax.Heun`` + ``ConstantStepSize``);
+  the chattering amplitude is proportional to ``dt``;
+- ``sign = "tanh"``: the boundary layer makes the field smooth; adaptive Tsit5 with a PID
+  controller (``rtol = 1e-6``, ``atol = 1e-8``).
+
+**Fixed steps at the cost of a hand-written loop.** Each diffrax step carries bookkeeping
+(step-size control, interpolation, saving, error flags) that costs about as much as one
+evaluation of the 12-USV field on a CPU. :class:`Substepped` makes ``k`` plain Heun (or Euler)
+steps of ``dt`` inside one diffrax step of ``k dt``, so that bookkeeping is paid once per
+``k`` steps; with save times on multiples of ``k dt`` the result is the same fixed-step
+solution. :func:`jaxne.simulate` uses it with ``k`` = steps per save interval.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import ClassVar
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .dynamics import ClosedLoop, Gains, LoopState
+
+__all__ = ["Substepped", "default_controller", "default_solver", "rollout"]
+
+_FIXED = (diffrax.Heun, diffrax.Euler)
+
+
+def _axpy(a, x, y):
+    """``y + a x`` over matching pytrees."""
+    return jax.tree.map(lambda xi, yi: yi + a * xi, x, y)
+
+
+class Substepped(diffrax.AbstractSolver):
+    """``substeps`` fixed steps of ``diffrax.Heun`` or ``diffrax.Euler`` in one diffrax step.
+
+    A step of diffrax from ``t0`` to ``t1`` makes ``substeps`` steps of ``h = (t1 - t0) /
+    substeps`` with the plain explicit formula (Heun: ``y + h/2 (k1 + k2)``, ``k2 = f(t + h,
+    y + h k1)``), in a ``lax.fori_loop``. Use it with ``diffrax.ConstantStepSize`` and
+    ``dt0 = substeps * dt``; save at multiples of ``dt0`` (between them the dense output is
+    linear). No error estimate: fixed steps only. Reverse-mode derivatives go through the
+    inner loop (it has a static trip count); forward mode too.
+
+    **Arguments:** ``solver`` (``diffrax.Heun()`` or ``diffrax.Euler()``), ``substeps`` (>= 1).
+    """
+
+    solver: diffrax.AbstractSolver
+    substeps: int = eqx.field(static=True)
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar[Callable[..., diffrax.LocalLinearInterpolation]] = (
+        diffrax.LocalLinearInterpolation)
+
+    def __check_init__(self):
+        if not isinstance(self.solver, _FIXED):
+            raise TypeError(f"Substepped: solver must be diffrax.Heun() or diffrax.Euler(), got "
+                            f"{type(self.solver).__name__}")
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1:
+            raise ValueError(f"Substepped: substeps must be a positive integer, got {self.substeps!r}")
+
+    def order(self, terms):
+        """The order of the inner method (2 for Heun, 1 for Euler)."""
+        return self.solver.order(terms)
+
+    def init(self, terms, t0, t1, y0, args):
+        """No solver state."""
+        return None
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        """``substeps`` explicit steps from ``t0`` to ``t1``."""
+        del solver_state, made_jump
+        h = (t1 - t0) / self.substeps
+        heun = isinstance(self.solver, diffrax.Heun)
+
+        def body(i, y):
+            t = t0 + i * h
+            k1 = terms.vf(t, y, args)
+            if not heun:
+                return _axpy(h, k1, y)
+            k2 = terms.vf(t + h, _axpy(h, k1, y), args)
+            return jax.tree.map(lambda yi, a, b: yi + 0.5 * h * (a + b), y, k1, k2)
+
+        y1 = jax.lax.fori_loop(0, self.substeps, body, y0)
+        return y1, None, dict(y0=y0, y1=y1), None, diffrax.RESULTS.successful
+
+    def func(self, terms, t0, y0, args):
+        """The vector field at ``(t0, y0)``."""
+        return terms.vf(t0, y0, args)
+
+
+def default_solver(loop: ClosedLoop) -> diffrax.AbstractSolver:
+    """Heun for the exact ``sgn`` (fixed steps), Tsit5 for the smooth ``tanh`` sign."""
+    return diffrax.Heun() if loop.options.sign == "exact" else diffrax.Tsit5()
+
+
+def default_controller(loop: ClosedLoop, solver=None, *, rtol: float = 1e-6,
+                       atol: float = 1e-8) -> diffrax.AbstractStepSizeController:
+    """``ConstantStepSize`` for the exact ``sgn`` or a fixed-step solver, else a PID controller."""
+    solver = default_solver(loop) if solver is None else solver
+    if loop.options.sign == "exact" or isinstance(solver, _FIXED + (Substepped,)):
+        return diffrax.ConstantStepSize()
+    return diffrax.PIDController(rtol=rtol, atol=atol)
+
+
+def _concrete(v) -> float | None:
+    try:
+        return float(v)
+    except (TypeError, jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
+        return None
+
+
+def rollout(loop: ClosedLoop, y0: LoopState, gains: Gains, *, t1, dt=1e-3, t0=0.0,
+            solver: diffrax.AbstractSolver | None = None,
+            stepsize_controller: diffrax.AbstractStepSizeController | None = None,
+            saveat: diffrax.SaveAt | None = None, adjoint: diffrax.AbstractAdjoint | None = None,
+            max_steps: int | None = None, running_cost: Callable | None = None,
+            throw: bool = False,
+            progress_meter: diffrax.AbstractProgressMeter | None = None) -> diffrax.Solution:
+    """Integrate the closed loop ``loop`` from ``y0`` over ``[t0, t1]`` with ``gains``.
+
+    **Arguments:**
+
+    - ``loop``: a :class:`jaxne.dynamics.ClosedLoop`; ``y0``: its :class:`LoopState`
+      (``loop.initial_state(x0)``); ``gains``: :class:`jaxne.Gains` (traced values welcome).
+    - ``t1``, ``t0``: the interval (s); ``dt``: the fixed step, or the first adaptive step.
+    - ``solver``, ``stepsize_controller``: diffrax objects (default :func:`default_solver`,
+      :func:`default_controller`).
+    - ``saveat``: a ``diffrax.SaveAt`` (default ``t1=True``); its ``fn`` receives ``(t, y,
+      gains)``, with ``y`` as described below.
+    - ``adjoint``: how derivatives are taken (default ``RecursiveCheckpointAdjoint``; pass
+      ``diffrax.ForwardMode()`` under ``jax.jacfwd``).
+    - ``max_steps``: default ``ceil((t1 - t0) / dt) + 16`` for fixed steps when ``t0``,
+      ``t1``, ``dt`` are concrete, else 1,000,000.
+    - ``running_cost``: ``c(t, y, outputs, gains) -> pytree`` integrated along the solution
+      (``outputs`` is the :class:`jaxne.dynamics.LoopOutputs` of the same evaluation, e.g.
+      :func:`jaxne.metrics.effort_rate`). Then the state is ``(y, integral)``: in
+      ``sol.ys`` and in every ``saveat`` function.
+    - ``throw``: raise on a failed solve (default ``False``: check ``sol.result``; under
+      ``vmap`` unreached save slots hold ``inf``).
+    - ``progress_meter``: a ``diffrax.AbstractProgressMeter``.
+
+    **Returns:** the ``diffrax.Solution`` (``ts``, ``ys``, ``stats``, ``result``).
+    """
+    solver = default_solver(loop) if solver is None else solver
+    if stepsize_controller is None:
+        stepsize_controller = default_controller(loop, solver)
+    saveat = diffrax.SaveAt(t1=True) if saveat is None else saveat
+    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    if max_steps is None:
+        span, step = _concrete(t1), _concrete(dt)
+        start = _concrete(t0)
+        fixed = isinstance(stepsize_controller, diffrax.ConstantStepSize)
+        if fixed and None not in (span, step, start) and step > 0:
+            max_steps = int(math.ceil((span - start) / step * (1 + 1e-12))) + 16
+        else:
+            max_steps = 1_000_000
+    if running_cost is None:
+        term = diffrax.ODETerm(loop)
+        state0 = y0
+    else:
+        def field(t, z, args):
+            dy, out = loop.field_and_outputs(t, z[0], args)
+            return dy, running_cost(t, z[0], out, args)
+
+        term = diffrax.ODETerm(field)
+        dt_sample = jax.eval_shape(lambda: running_cost(t0, y0, loop.outputs(t0, y0, gains), gains))
+        state0 = (y0, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), dt_sample))
+    kw = {} if progress_meter is None else {"progress_meter": progress_meter}
+    return diffrax.diffeqsolve(term, solver, t0, t1, dt, state0, args=gains, saveat=saveat,
+                               stepsize_controller=stepsize_controller, adjoint=adjoint,
+                               max_steps=max_steps, throw=throw, **kw)

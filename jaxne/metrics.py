@@ -1,0 +1,66 @@
+"""Measures of a rollout, one home each: used by ``run``, Monte Carlo, tuning and the plots.
+
+Conventions (the same everywhere):
+
+- **relative error** ``||x(t) - x*|| / ||x(0) - x*||`` (Frobenius over agents and coordinates);
+- **time to a threshold**: the first saved time after which the error stays below the
+  threshold to the end; ``NaN`` when it is not below at the last saved time (never reached,
+  or reached and left), and ``NaN`` for a non-finite curve;
+- **effort rate** ``sum_a ||u_a||^2`` (EL coordinates); the **integrated effort** is its
+  integral, accumulated along the rollout (:func:`jaxne.rollout`'s ``running_cost``);
+- **peak control** ``max_a ||u_a||`` over agents (and over saved times).
+
+:func:`norm` keeps NaN and inf (a diverged sample must never look converged) and has a finite
+derivative at 0 (no NaN tangents when tuning).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+__all__ = ["effort_rate", "norm", "peak_control", "relative_error", "time_to"]
+
+
+def norm(v: Float[Array, "..."], axis=None) -> Float[Array, "..."]:
+    """Euclidean norm over ``axis`` that keeps NaN/inf and is differentiable at 0."""
+    sq = jnp.sum(v**2, axis=axis)
+    zero = sq == 0
+    return jnp.where(zero, 0.0, jnp.sqrt(jnp.where(zero, 1.0, sq)))
+
+
+def relative_error(x: Float[Array, "*T n r"], x_star: Float[Array, "n r"],
+                   x0: Float[Array, "n r"] | None = None) -> Float[Array, "*T"]:
+    """``||x - x*|| / ||x0 - x*||``; ``x0`` defaults to ``x[0]`` (a time axis first)."""
+    x, x_star = jnp.asarray(x), jnp.asarray(x_star)
+    err = norm(x - x_star, axis=(-2, -1))
+    base = norm((x[0] if x0 is None else jnp.asarray(x0)) - x_star, axis=(-2, -1))
+    return err / jnp.maximum(base, 1e-300)
+
+
+def time_to(ts: Float[Array, " T"], err: Float[Array, "*S T"], threshold: float) -> np.ndarray:
+    """First time in ``ts`` after which ``err`` stays below ``threshold`` (over the last axis).
+
+    **Returns:** a float array of the leading shape (a 0-d array for one curve), ``NaN`` where
+    the last value is not below the threshold. ``float(...)`` of it, or
+    :func:`jaxne.files.atomic_write_json` (NaN -> null), gives the reported value.
+    """
+    ts, err = np.asarray(ts, dtype=float), np.asarray(err, dtype=float)
+    if err.shape[-1] == 0:
+        return np.full(err.shape[:-1], np.nan)
+    below = err < threshold  # False for NaN
+    idx = np.arange(err.shape[-1])
+    last_bad = np.where(~below, idx, -1).max(axis=-1)
+    first_good = np.clip(last_bad + 1, 0, err.shape[-1] - 1)
+    return np.where(below[..., -1], ts[first_good], np.nan)
+
+
+def effort_rate(t, y, outputs, gains) -> Float[Array, ""]:
+    """``sum_a ||u_a||^2``: the integrand of the integrated control effort (a ``running_cost``)."""
+    return jnp.sum(outputs.u ** 2)
+
+
+def peak_control(u: Float[Array, "*T n r"]) -> Float[Array, ""]:
+    """``max ||u_a||`` over agents and any leading (time) axes; NaN if any entry is NaN."""
+    return jnp.max(norm(jnp.asarray(u), axis=-1))

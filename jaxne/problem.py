@@ -1,0 +1,169 @@
+"""A :class:`Problem`: everything a verb needs (game, plants, graphs, x0, gains, options).
+
+Every verb (:func:`jaxne.simulate`, ``jaxne run``, :func:`jaxne.montecarlo`,
+:func:`jaxne.tune`, the benchmarks) takes a Problem. The USV confrontation is one builder of
+it (:func:`jaxne.scenarios.load` on a ``kind = "usv-confrontation"`` file); a user's own
+function is another (``kind = "python"``, ``build = "FILE.py:FUNCTION"``), or build one in
+Python directly::
+
+    problem = jaxne.Problem(game, TwoLinkArm(), [red, blue], ring, np.zeros((5, 2)),
+                            loop=jaxne.LoopOptions(eta0="x0", mu_hat0="plant"), t1=60.0)
+    loop, y0 = problem.build()          # the pure vector field and its initial state
+    traj = problem.simulate()           # chunks, progress bar, fault flags
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import equinox as eqx
+import numpy as np
+
+from .dynamics import ClosedLoop, Gains, LoopOptions, LoopState
+from .errors import fail
+from .graphs import validate_graphs
+from .simulate import SimulationOptions, Trajectory, simulate_loop
+
+__all__ = ["Problem", "Scene"]
+
+
+class Scene(eqx.Module):
+    """What the figures draw besides the trajectories (all optional, plane coordinates).
+
+    - ``box``: ``(x_min, x_max, y_min, y_max)``, a rectangle (the USV battlefield);
+    - ``centres``: one ``(x, y)`` point per coalition (command centres);
+    - ``lines``: one ``(line, limit)`` pair of vertical lines per coalition (supply line, and
+      the mean-x limit its coupling constraint sets);
+    - ``coalition_names``: one name per coalition for legends (default ``coalition 1``, ...);
+    - ``heading``: the index of the coordinate of ``x`` that is a heading angle in radians
+      (the USV's 2), drawn in ``headings.png``; ``None``: no heading figure.
+    """
+
+    box: tuple | None = None
+    centres: tuple | None = None
+    lines: tuple | None = None
+    coalition_names: tuple | None = None
+    heading: int | None = None
+
+
+class Problem(eqx.Module):
+    """A closed-loop problem any verb accepts.
+
+    **Arguments:** ``game`` (:class:`jaxne.CoalitionGame`); ``plants`` (one
+    :class:`jaxne.plants.ELPlant` or one per agent); ``coalition_graphs`` (one
+    :class:`jaxne.Graph` per coalition); ``global_graph`` (the strongly connected digraph);
+    ``x0`` ``(n, r)``; keyword: ``gains`` (:class:`jaxne.Gains`, default the paper's),
+    ``loop`` (:class:`jaxne.LoopOptions`), ``options`` (:class:`jaxne.SimulationOptions`;
+    default Heun at ``dt = 1e-3`` for the exact sgn, Tsit5 for tanh),
+    ``disturbance`` (``d(t) -> (n, r)``, default none), ``name``, ``description``, ``t1``
+    (default horizon, s), ``scene`` (:class:`Scene`, for figures), ``config`` (the resolved
+    scenario tables when loaded from TOML, for reports), ``source`` (where it came from).
+
+    Checked when built: types, ``x0``'s shape, ``t1 > 0``, the graphs (Assumption 4).
+    """
+
+    game: object
+    plants: object
+    coalition_graphs: list
+    global_graph: object
+    x0: np.ndarray
+    gains: Gains = eqx.field(default_factory=Gains)
+    loop: LoopOptions = eqx.field(default_factory=LoopOptions)
+    options: SimulationOptions | None = None
+    disturbance: object = None
+    name: str = "problem"
+    description: str = ""
+    t1: float = 60.0
+    scene: Scene = eqx.field(default_factory=Scene)
+    config: dict | None = None
+    source: dict | None = None
+
+    def __post_init__(self):
+        if self.options is None:  # the solver that suits the sign: Heun for sgn, Tsit5 for tanh
+            self.options = default_options(self.loop)
+
+    def __check_init__(self):
+        from .game import CoalitionGame
+
+        if not isinstance(self.game, CoalitionGame):
+            fail("problem.game", f"expected a jaxne.CoalitionGame, got {type(self.game).__name__}",
+                 "build the game with jaxne.CoalitionGame(...)")
+        for field, cls in (("gains", Gains), ("loop", LoopOptions), ("options", SimulationOptions),
+                           ("scene", Scene)):
+            v = getattr(self, field)
+            if not isinstance(v, cls):
+                fail(f"problem.{field}", f"expected a jaxne.{cls.__name__}, got {type(v).__name__}",
+                     f"pass {field}=jaxne.{cls.__name__}(...)")
+        t1 = self.t1
+        if isinstance(t1, bool) or not isinstance(t1, (int, float, np.floating)) or not (
+                math.isfinite(t1) and t1 > 0):
+            fail("problem.t1", f"must be a finite positive number of seconds, got {t1!r}",
+                 "pass t1 > 0")
+        if not isinstance(self.name, str) or not self.name:
+            fail("problem.name", f"must be a non-empty string, got {self.name!r}", "name the problem")
+        self.game.check_point(self.x0, "x0")
+        validate_graphs(self.game, self.coalition_graphs, self.global_graph)
+
+    # ------------------------------------------------------------------ verbs
+    def build(self, *, loop: LoopOptions | None = None, disturbance=None) -> tuple[ClosedLoop, LoopState]:
+        """``(ClosedLoop, LoopState)``: the pure vector field and its initial state at ``x0``
+        (``loop``/``disturbance`` override the problem's for this build)."""
+        cl = ClosedLoop(self.game, self.plants, self.coalition_graphs, self.global_graph,
+                        self.disturbance if disturbance is None else disturbance,
+                        self.loop if loop is None else loop)
+        return cl, cl.initial_state(self.x0)
+
+    def replace(self, **changes) -> Problem:
+        """A copy with some fields changed (``problem.replace(t1=10.0, gains=...)``); a
+        :class:`LoopOptions` field name (``sign``, ``cost_scale``, ...) changes ``loop``."""
+        loop_keys = {f.name for f in dataclasses.fields(LoopOptions)}
+        lo = {k: changes.pop(k) for k in list(changes) if k in loop_keys}
+        if lo:
+            changes["loop"] = dataclasses.replace(changes.get("loop", self.loop), **lo)
+        return dataclasses.replace(self, **changes)
+
+    def simulate(self, *, t1: float | None = None, gains: Gains | None = None, x_star=None,
+                 progress: bool = True, options: SimulationOptions | None = None,
+                 disturbance=None, **loop_changes) -> Trajectory:
+        """Simulate this problem (see :func:`jaxne.simulate`); ``loop_changes`` are
+        :class:`LoopOptions` fields (``sign="tanh"``, ...) for this run only."""
+        pr = self.replace(**loop_changes) if loop_changes else self
+        if options is None and "sign" in loop_changes and pr.loop.sign != self.loop.sign:
+            options = default_options(pr.loop, pr.options)
+        loop, y0 = pr.build(disturbance=disturbance)
+        return simulate_loop(loop, y0, self.gains if gains is None else gains,
+                             self.t1 if t1 is None else t1, options=options or self.options,
+                             x_star=x_star, progress=progress)
+
+    # ------------------------------------------------------------- reports
+    def simulation_choices(self) -> dict:
+        """The numerical and modelling options of this problem, as reported in ``summary.json``."""
+        o = self.options
+        lo = self.loop.to_dict()
+        return {"solver": o.solver, "dt": o.dt, "rtol": o.rtol, "atol": o.atol,
+                "save_every": o.save_every, "chunks": o.chunks, **lo,
+                "epsilon": lo["epsilon"] if lo["sign"] == "tanh" else None, "t1": self.t1}
+
+    # ----------------------------------------------- the old Scenario's names
+    @property
+    def raw(self) -> dict:
+        """The resolved scenario tables (the old ``Scenario.raw``), ``{}`` when not from TOML."""
+        return self.config or {}
+
+    sign = property(lambda self: self.loop.sign, doc="``loop.sign``.")
+    epsilon = property(lambda self: self.loop.epsilon, doc="``loop.epsilon``.")
+    eta0 = property(lambda self: self.loop.eta0, doc="``loop.eta0``.")
+    estimates0 = property(lambda self: self.loop.estimates0, doc="``loop.estimates0``.")
+    mu_hat0 = property(lambda self: self.loop.mu_hat0, doc="``loop.mu_hat0``.")
+    d_hat0 = property(lambda self: self.loop.d_hat0, doc="``loop.d_hat0``.")
+    adaptation_gain = property(lambda self: self.loop.adaptation_gain, doc="``loop.adaptation_gain``.")
+    cost_scale = property(lambda self: self.loop.cost_scale, doc="``loop.cost_scale``.")
+
+
+def default_options(loop: LoopOptions, base: SimulationOptions | None = None) -> SimulationOptions:
+    """``base`` (default :class:`SimulationOptions`) with the solver that suits ``loop.sign``:
+    Heun for the exact sgn, Tsit5 for tanh."""
+    base = SimulationOptions() if base is None else base
+    want = "heun" if loop.sign == "exact" else "tsit5"
+    return dataclasses.replace(base, solver=want)

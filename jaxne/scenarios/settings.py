@@ -1,0 +1,59 @@
+"""The ``[gains]`` and ``[simulation]`` tables of a scenario file, over any Problem's values.
+
+``[simulation]`` holds the numerical options (:class:`jaxne.SimulationOptions`: ``solver``,
+``dt``, ``rtol``, ``atol``, ``save_every``, ``chunks``, ``max_steps``, ``divergence_factor``),
+the horizon ``t1`` and the loop options (:class:`jaxne.LoopOptions`: ``sign``, ``epsilon``,
+``eta0``, ``estimates0``, ``cost_scale``, ``adaptation_gain``, ``mu_hat0``, ``d_hat0``).
+A key that is absent keeps the base value (the Problem's own, or the defaults).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+
+from ..dynamics import GAIN_NAMES, Gains, LoopOptions
+from ..errors import JaxneError, fail
+from ..simulate import SimulationOptions, check_options
+from .tables import Table
+
+__all__ = ["read_gains", "read_simulation"]
+
+_NUMERIC = {"solver": str, "dt": float, "rtol": float, "atol": float, "save_every": float,
+            "chunks": int, "max_steps": int, "divergence_factor": float}
+_LOOP = {"sign": str, "epsilon": float, "eta0": str, "estimates0": str, "cost_scale": float,
+         "adaptation_gain": float, "mu_hat0": str, "d_hat0": float}
+
+
+def read_gains(top: Table, base: Gains | None) -> Gains:
+    """``[gains]``: every gain required when ``base`` is None, else each optional."""
+    t = top.table("gains", required=base is None)
+    old = base.to_dict() if base is not None else {}
+    vals = {k: t.get(k, float, old.get(k, dataclasses.MISSING)) for k in GAIN_NAMES}
+    t.done()
+    return Gains(**vals)
+
+
+def read_simulation(top: Table, *, options: SimulationOptions | None, loop: LoopOptions,
+                    t1: float | None) -> tuple[SimulationOptions, LoopOptions, float]:
+    """``[simulation]`` over the base ``options``, ``loop`` and ``t1`` (``t1`` required when
+    the base has none). The solver defaults to Heun for the exact sgn and Tsit5 for tanh."""
+    sim = top.table("simulation", required=t1 is None)
+    lo = {k: sim.get(k, kind, getattr(loop, k)) for k, kind in _LOOP.items()}
+    sign_changed = lo["sign"] != loop.sign
+    if options is None or sign_changed:
+        base = SimulationOptions(solver="heun" if lo["sign"] == "exact" else "tsit5")
+        if options is not None:
+            base = dataclasses.replace(options, solver=base.solver)
+        options = base
+    values = {k: sim.get(k, kind, getattr(options, k)) for k, kind in _NUMERIC.items()}
+    t1 = sim.get("t1", float, dataclasses.MISSING if t1 is None else t1)
+    sim.done()
+    check_options(types.SimpleNamespace(**values), "simulation")
+    if not t1 > 0:
+        fail("simulation.t1", f"must be positive, got {t1}", "set t1 > 0 seconds")
+    try:
+        new_loop = LoopOptions(**lo)
+    except JaxneError as exc:  # name the file's table, not the Python field
+        raise type(exc)(str(exc).replace("loop.", "simulation.", 1)) from exc
+    return SimulationOptions(**values), new_loop, t1

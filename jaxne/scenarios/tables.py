@@ -1,0 +1,148 @@
+"""Reading scenario files: TOML tables that record which keys were read, value conversion with
+errors that name the dotted field, ``extends`` merging, and where scenario names are found.
+
+Scenario names resolve, in order: an existing path; the scenarios shipped with the package
+(``usv-paper``, ``usv-monotone``: package data, read with ``importlib.resources``); a file
+``NAME.toml`` in ``./examples``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.resources
+import math
+import pathlib
+import tomllib
+
+import numpy as np
+
+from ..errors import ValidationError, fail
+
+__all__ = ["Table", "convert", "merge", "parse", "read_tables", "scenario_dirs"]
+
+
+def scenario_dirs() -> list[pathlib.Path]:
+    """Where scenario names are looked up: the package's shipped scenarios, then ``./examples``."""
+    shipped = pathlib.Path(str(importlib.resources.files("jaxne.scenarios")))
+    return [shipped, pathlib.Path.cwd() / "examples"]
+
+
+class Table:
+    """A TOML table that records which keys were read, to reject unknown ones."""
+
+    def __init__(self, data, path: str):
+        if not isinstance(data, dict):
+            fail(path, f"expected a table, got {type(data).__name__}", f"write [{path}] as a table")
+        self.data, self.path, self.used = data, path, set()
+
+    def name(self, key: str) -> str:
+        """The dotted name of ``key`` in this table (``simulation.dt``)."""
+        return f"{self.path}.{key}" if self.path else key
+
+    def get(self, key, kind, default=dataclasses.MISSING):
+        """The value of ``key`` converted to ``kind`` (float, int, str, ("array", shape))."""
+        if key not in self.data:
+            if default is dataclasses.MISSING:
+                fail(self.name(key), "is missing", f"add {key} = ... to [{self.path}]")
+            return default
+        self.used.add(key)
+        return convert(self.data[key], kind, self.name(key))
+
+    def table(self, key, required=True) -> Table:
+        """The sub-table ``key`` (an empty one when absent and not ``required``)."""
+        if key not in self.data:
+            if required:
+                fail(self.name(key), "table is missing", f"add a [{self.name(key)}] table")
+            return Table({}, self.name(key))
+        self.used.add(key)
+        return Table(self.data[key], self.name(key))
+
+    def done(self):
+        """Reject every key that was not read."""
+        extra = sorted(set(self.data) - self.used)
+        if extra:
+            fail(self.name(extra[0]), "unknown key",
+                 f"remove it or check the spelling; [{self.path or 'top level'}] accepts "
+                 f"{sorted(self.used)}")
+
+
+def convert(value, kind, name):
+    """``value`` as ``kind`` or a :class:`ValidationError` naming ``name``."""
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            fail(name, f"expected a number, got {value!r}", "write a number")
+        if not math.isfinite(value):
+            fail(name, f"must be finite, got {value!r}", "write a finite number")
+        return float(value)
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            fail(name, f"expected an integer, got {value!r}", "write an integer")
+        return value
+    if kind is str:
+        if not isinstance(value, str):
+            fail(name, f"expected a string, got {value!r}", "write a quoted string")
+        return value
+    if isinstance(kind, tuple) and kind[0] == "array":
+        shape = kind[1]
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            fail(name, f"expected a numeric array of shape {shape}, got {value!r}",
+                 "write a list of numbers")
+        if arr.dtype == object or arr.ndim != len(shape) or any(
+                s is not None and s != d for s, d in zip(shape, arr.shape)):
+            fail(name, f"expected shape {tuple('any' if s is None else s for s in shape)}, got "
+                 f"{arr.shape}", "fix the list's length")
+        if not np.all(np.isfinite(arr)):
+            fail(name, "has non-finite entries", "write finite numbers")
+        return arr
+    raise AssertionError(kind)
+
+
+def merge(base: dict, over: dict) -> dict:
+    """``over`` merged into ``base`` table by table, key by key."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def parse(text: str, where) -> dict:
+    """TOML text as tables, or a :class:`ValidationError` with the line and column."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValidationError(f"scenario file {where}: malformed TOML ({exc}). Fix: correct the "
+                              "syntax at that line") from exc
+
+
+def extend(data: dict, folder: pathlib.Path, seen=()) -> dict:
+    """Merge ``data`` over the scenario its ``[scenario] extends`` names, if any."""
+    meta = data.get("scenario")
+    parent = meta.get("extends") if isinstance(meta, dict) else None
+    if parent is None:
+        return data
+    if not isinstance(parent, str) or not parent or parent in seen:
+        fail("scenario.extends", f"bad or circular parent {parent!r}", "name another scenario")
+    sibling = folder / f"{parent}.toml"
+    base, _ = read_tables(sibling if sibling.exists() else parent, seen + (parent,))
+    data = dict(data, scenario={k: v for k, v in meta.items() if k != "extends"})
+    return merge(base, data)
+
+
+def read_tables(name_or_path, seen=()) -> tuple[dict, pathlib.Path]:
+    """The merged tables of a scenario (``extends`` resolved) and the file they came from."""
+    p = pathlib.Path(str(name_or_path))
+    if p.suffix != ".toml" or not p.is_file():
+        cands = [d / f"{name_or_path}.toml" for d in scenario_dirs()] + [p]
+        found = [c for c in cands if c.is_file()]
+        if not found:
+            names = sorted({f.stem for d in scenario_dirs() if d.is_dir() for f in d.glob("*.toml")})
+            fail("scenario", f"no scenario named or at {str(name_or_path)!r}",
+                 f"pass a path to a .toml file or one of {names}")
+        p = found[0]
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        fail("scenario", f"cannot read {p} ({exc})", "pass a readable UTF-8 TOML file")
+    return extend(parse(text, p), p.parent, seen), p.resolve()

@@ -1,0 +1,158 @@
+"""jaxne.rollout composes with jit, vmap, jacfwd and grad; simulate compiles once per problem."""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxne
+from jaxne.disturbances import paper_disturbance
+from jaxne.plants import USV3DOF
+from jaxne.random_games import random_quadratic_game
+
+
+def _problem(sign="tanh"):
+    """Four USVs in two coalitions of a random strongly monotone game (small: fast to compile)."""
+    game = random_quadratic_game(3, 4, 3, 2, margin=1.0)
+    pair = jaxne.Graph.from_edges(2, [(0, 1)], directed=False)
+    ring = jaxne.Graph.from_edges(4, [(0, 1), (1, 2), (2, 3), (3, 0)], directed=True)
+    x0 = np.random.default_rng(0).normal(size=(4, 3))
+    return jaxne.Problem(game, USV3DOF(), [pair, pair], ring, x0, disturbance=paper_disturbance(4),
+                         loop=jaxne.LoopOptions(sign=sign, eta0="x0", estimates0="eta0"), t1=2.0)
+
+
+PROBLEM = _problem()
+LOOP, Y0 = PROBLEM.build()
+X_STAR = jnp.asarray(jaxne.solve_ne(PROBLEM.game).x)
+FIXED = dict(t1=2.0, dt=0.5, solver=jaxne.Substepped(diffrax.Heun(), 500))  # Heun, dt = 1e-3
+
+
+def _final_x(gains, **kw):
+    return jaxne.rollout(LOOP, Y0, gains, **{**FIXED, **kw}).ys.x[-1]
+
+
+def test_rollout_under_jit_equals_eager_and_matches_simulate():
+    eager = _final_x(jaxne.Gains())
+    jitted = jax.jit(lambda g: _final_x(g))(jaxne.Gains())
+    assert np.abs(np.asarray(eager) - np.asarray(jitted)).max() < 1e-12  # one compilation vs another
+    traj = PROBLEM.simulate(progress=False, options=jaxne.SimulationOptions(solver="heun", dt=1e-3))
+    assert np.abs(np.asarray(traj.x[-1]) - np.asarray(eager)).max() < 1e-9
+
+
+def test_vmap_over_eight_gain_sets_equals_one_at_a_time():
+    alphas = jnp.linspace(2.0, 6.0, 8)
+    batch = jaxne.Gains(alphas, 13.0 * jnp.ones(8), 3.0 * jnp.ones(8), jnp.linspace(10, 30, 8))
+    xs = jax.jit(jax.vmap(_final_x))(batch)
+    for k in (0, 3, 7):
+        one = _final_x(jaxne.Gains(alphas[k], 13.0, 3.0, batch.kappa[k]))
+        assert np.abs(np.asarray(xs[k]) - np.asarray(one)).max() < 1e-9
+    assert np.abs(np.asarray(xs[0]) - np.asarray(xs[7])).max() > 1e-3  # the gains matter
+
+
+def _shifted(s):
+    return eqx.tree_at(lambda y: (y.x, y.eta, y.s), Y0, (Y0.x + s, Y0.eta + s, Y0.s + s))
+
+
+def test_vmap_over_initial_states_plants_and_disturbances():
+    g = jaxne.Gains()
+    y0s = jax.vmap(_shifted)(jnp.array([0.0, 0.5, -0.5]))
+    by_state = jax.vmap(lambda y: jaxne.rollout(LOOP, y, g, **FIXED).ys.x[-1])(y0s)
+    mus = jax.tree.map(lambda a: jnp.stack([a, 1.1 * a]), LOOP.plant.mu)
+    by_plant = jax.vmap(lambda m: jaxne.rollout(LOOP.with_plant_parameters(m), Y0, g,
+                                                **FIXED).ys.x[-1])(mus)
+    dists = jax.tree.map(lambda a: jnp.stack([a, 0.0 * a]), LOOP.disturbance)
+    by_dist = jax.vmap(lambda d: jaxne.rollout(LOOP.with_disturbance(d), Y0, g,
+                                               **FIXED).ys.x[-1])(dists)
+    base = np.asarray(_final_x(g))
+    for batch, k in ((by_state, 0), (by_plant, 0), (by_dist, 0)):
+        assert np.abs(np.asarray(batch[k]) - base).max() < 1e-9
+    one_state = jaxne.rollout(LOOP, _shifted(0.5), g, **FIXED).ys.x[-1]
+    assert np.abs(np.asarray(by_state[1]) - np.asarray(one_state)).max() < 1e-9
+    one_plant = jaxne.rollout(LOOP.with_plant_parameters(jax.tree.map(lambda a: 1.1 * a, LOOP.plant.mu)),
+                              Y0, g, **FIXED).ys.x[-1]
+    assert np.abs(np.asarray(by_plant[1]) - np.asarray(one_plant)).max() < 1e-9
+    assert np.abs(np.asarray(by_dist[1]) - base).max() > 1e-6  # the disturbance was switched off
+
+
+def _loss(log_gains, adjoint):
+    g = jaxne.Gains(*jnp.exp(log_gains))
+    x = jaxne.rollout(LOOP, Y0, g, adjoint=adjoint, **FIXED).ys.x[-1]
+    return jnp.sum((x - X_STAR) ** 2)
+
+
+def test_jacfwd_and_grad_match_central_differences():
+    """d loss / d log-gains of a 2-s smooth-sign rollout: forward mode, reverse mode, and
+    central differences agree to 1e-4 relative."""
+    theta = jnp.log(jnp.array([3.0, 13.0, 3.0, 19.0]))
+    fwd = np.asarray(jax.jit(jax.jacfwd(lambda t: _loss(t, diffrax.ForwardMode())))(theta))
+    rev = np.asarray(jax.jit(jax.grad(lambda t: _loss(t, diffrax.RecursiveCheckpointAdjoint())))(theta))
+    f = jax.jit(lambda t: _loss(t, None))
+    h = 1e-5
+    fd = np.array([(f(theta.at[k].add(h)) - f(theta.at[k].add(-h))) / (2 * h) for k in range(4)])
+    scale = np.abs(fd).max()
+    assert scale > 0 and np.all(np.abs(fd) > 1e-6 * scale)  # every gain moves the loss
+    assert np.allclose(fwd, fd, rtol=1e-4, atol=1e-4 * scale), (fwd, fd)
+    assert np.allclose(rev, fwd, rtol=1e-8, atol=1e-10 * scale)
+
+
+def test_running_cost_integrates_the_effort():
+    """The integrated effort from running_cost equals a trapezoid of sum ||u||^2 on a fine grid."""
+    ts = jnp.linspace(0.0, 0.5, 501)
+    sol = jaxne.rollout(LOOP, Y0, jaxne.Gains(), t1=0.5, dt=1e-4, solver=diffrax.Heun(),
+                        saveat=diffrax.SaveAt(ts=ts), running_cost=jaxne.metrics.effort_rate)
+    y, effort = sol.ys
+    u = jax.vmap(lambda t, s: LOOP.outputs(t, s, jaxne.Gains()).u)(ts, y)
+    trap = np.trapezoid(np.sum(np.asarray(u) ** 2, axis=(1, 2)), np.asarray(ts))
+    assert abs(float(effort[-1]) - trap) <= 1e-3 * trap
+
+
+def test_substepped_equals_plain_fixed_steps():
+    """k Heun steps inside one diffrax step: the same solution as k diffrax Heun steps."""
+    ts = jnp.array([0.5, 1.0])
+    plain = jaxne.rollout(LOOP, Y0, jaxne.Gains(), t1=1.0, dt=1e-3, saveat=diffrax.SaveAt(ts=ts),
+                          solver=diffrax.Heun())
+    sub = jaxne.rollout(LOOP, Y0, jaxne.Gains(), t1=1.0, dt=0.5, saveat=diffrax.SaveAt(ts=ts),
+                        solver=jaxne.Substepped(diffrax.Heun(), 500))
+    assert np.abs(np.asarray(plain.ys.x) - np.asarray(sub.ys.x)).max() < 1e-9
+    with pytest.raises(TypeError, match="Heun"):
+        jaxne.Substepped(diffrax.Tsit5(), 3)
+
+
+def test_simulate_compiles_once_across_horizons():
+    """A new t1 reuses the compiled solve: no backend compilation on the second horizon."""
+    problem = _problem(sign="exact")
+    compiles = []
+    listener = lambda event, duration, **kw: compiles.append(event) if "backend_compile" in event else None
+    problem.simulate(t1=1.0, progress=False)
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        for t1 in (3.0, 7.25):
+            traj = problem.simulate(t1=t1, progress=False)
+            assert traj.status == "ok" and traj.ts[-1] == t1
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    assert compiles == []
+
+
+def test_gains_validate_concrete_values_and_skip_tracers():
+    with pytest.raises(jaxne.errors.ValidationError, match="gains.kappa"):
+        jaxne.Gains(kappa=jnp.array([1.0, -1.0]))
+    with pytest.raises(jaxne.errors.ValidationError, match="gains.alpha"):
+        jaxne.Gains(alpha="fast")
+    assert float(jax.jit(lambda a: jaxne.Gains(alpha=a).alpha)(-1.0)) == -1.0  # traced: not checked
+
+
+def test_loop_options_are_checked_once_and_name_the_field():
+    for kw, field in ((dict(sign="sgn"), "loop.sign"), (dict(epsilon=0.0), "loop.epsilon"),
+                      (dict(mu_hat0="nominal"), "loop.mu_hat0"), (dict(d_hat0=-1.0), "loop.d_hat0"),
+                      (dict(cost_scale=float("nan")), "loop.cost_scale")):
+        with pytest.raises(jaxne.errors.ValidationError, match=field):
+            jaxne.LoopOptions(**kw)
+    lo = jaxne.LoopOptions(mu_hat0=np.ones((4, 10)), cost_scale=0.5)
+    assert hash(lo) == hash(jaxne.LoopOptions(mu_hat0=np.ones((4, 10)), cost_scale=0.5))
+    assert lo.changed_from_printed() == {"mu_hat0": "array", "cost_scale": 0.5}
+    y = jaxne.ClosedLoop(PROBLEM.game, USV3DOF(), PROBLEM.coalition_graphs, PROBLEM.global_graph,
+                         options=lo).initial_state(PROBLEM.x0)
+    assert np.array_equal(np.asarray(y.mu_hat), np.ones((4, 10)))
