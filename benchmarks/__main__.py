@@ -40,7 +40,7 @@ def main(argv=None):
     ap.add_argument("--readme", action="store_true",
                     help="also write the table into README.md between its <!-- results.md --> marks")
     args = ap.parse_args(argv)
-    from jaxne.cli import use_all_cpu_cores
+    from jaxne.runtime import use_all_cpu_cores
 
     use_all_cpu_cores(None)  # the batch is sharded over one CPU device per core
     samples, t1 = (8, 0.2) if args.quick else (256, 2.0)

@@ -107,7 +107,7 @@ if __name__ == "__main__":
     import sys
 
     if "--batch" in sys.argv:
-        from jaxne.cli import use_all_cpu_cores
+        from jaxne.runtime import use_all_cpu_cores
 
         use_all_cpu_cores(None)
         import json

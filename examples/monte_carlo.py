@@ -1,6 +1,6 @@
 """A batched Monte Carlo study: random disturbances and plant-parameter errors, statistics, plots.
 
-Run:  python examples/monte_carlo.py [--samples 64] [--chunk 32] [--t1 20] [--out DIR]
+Run:  python examples/monte_carlo.py [--scenario usv-monotone] [--samples 64] [--chunk 32] [--t1 20]
 Every chunk of samples is one vmapped, jitted rollout, sharded over all visible devices (force
 several CPU devices with XLA_FLAGS=--xla_force_host_platform_device_count=4). Chunks are written
 as they finish: rerun with --resume after an interruption and nothing is lost. Across machines,
@@ -16,8 +16,9 @@ from jaxne.montecarlo import MCConfig, montecarlo
 from jaxne.plots import montecarlo_figures
 
 
-def main(samples: int, chunk: int, t1: float, out: pathlib.Path, resume: bool = False):
-    sc = jaxne.scenarios.load("usv-monotone")
+def main(samples: int, chunk: int, t1: float, out: pathlib.Path, resume: bool = False,
+         scenario: str = "usv-monotone"):
+    sc = jaxne.scenarios.load(scenario)  # a shipped name or any scenario file
     # disturbance bounds per channel and the spread of the true parameters around Table I
     cfg = MCConfig(amplitude=3.0, max_frequency=1.0, square_amplitude=0.5, noise_amplitude=0.2,
                    mu_spread=0.2)
@@ -40,5 +41,6 @@ if __name__ == "__main__":
     ap.add_argument("--t1", type=float, default=20.0)
     ap.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/monte_carlo"))
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--scenario", default="usv-monotone", help="a scenario name or .toml file")
     args = ap.parse_args()
-    main(args.samples, args.chunk, args.t1, args.out, args.resume)
+    main(args.samples, args.chunk, args.t1, args.out, args.resume, args.scenario)

@@ -1,6 +1,6 @@
 """Tune the four gains by gradient through the simulator (optax), then compare on held-out seeds.
 
-Run:  python examples/tune_gains.py [--steps 10] [--batch 2] [--t1 20] [--out DIR]
+Run:  python examples/tune_gains.py [--scenario usv-monotone] [--steps 10] [--batch 2] [--t1 20]
 Each step draws fresh random disturbances, rolls the closed loop out with the smooth sign
 tanh(e/eps), and differentiates the loss in forward mode; the paper's, Theorem 1's and the
 tuned gains are then evaluated with the exact sgn on seeds never used in training.
@@ -22,8 +22,9 @@ def fast_and_gentle(out, ts):
     return jnp.trapezoid(out["error"] ** 2, ts) / ts[-1] + 1e-8 * out["effort"][-1]
 
 
-def main(steps: int, batch: int, t1: float, out: pathlib.Path, custom_loss: bool = False):
-    sc = jaxne.scenarios.load("usv-monotone")
+def main(steps: int, batch: int, t1: float, out: pathlib.Path, custom_loss: bool = False,
+         scenario: str = "usv-monotone"):
+    sc = jaxne.scenarios.load(scenario)  # a shipped name or any scenario file
     res = tune(sc, loss=fast_and_gentle if custom_loss else None, steps=steps, batch=batch, t1=t1,
                learning_rate=0.1, heldout=2)
     print("| gains | held-out loss | time to 1e-3 (s) | peak control |\n|---|---|---|---|")
@@ -35,7 +36,7 @@ def main(steps: int, batch: int, t1: float, out: pathlib.Path, custom_loss: bool
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "tuned_gains.json", {"gains": res.gains.to_dict(), "evaluation": res.evaluation})
     figures = tuning_figures(res.history, out, name=sc.name)
-    print(f"wrote {out / 'tuned_gains.json'} (use: jaxne run usv-monotone --gains ...) and {figures}")
+    print(f"wrote {out / 'tuned_gains.json'} (use: jaxne run {scenario} --gains ...) and {figures}")
     return res
 
 
@@ -46,5 +47,6 @@ if __name__ == "__main__":
     ap.add_argument("--t1", type=float, default=20.0)
     ap.add_argument("--out", type=pathlib.Path, default=pathlib.Path("results/tune_gains"))
     ap.add_argument("--custom-loss", action="store_true", help="use fast_and_gentle instead")
+    ap.add_argument("--scenario", default="usv-monotone", help="a scenario name or .toml file")
     args = ap.parse_args()
-    main(args.steps, args.batch, args.t1, args.out, args.custom_loss)
+    main(args.steps, args.batch, args.t1, args.out, args.custom_loss, args.scenario)

@@ -11,6 +11,8 @@ import argparse
 import pathlib
 import sys
 
+from .runtime import use_all_cpu_cores as use_all_cpu_cores
+
 __all__ = ["main", "use_all_cpu_cores"]
 
 
@@ -26,21 +28,6 @@ def _run(args) -> int:
         run_scenario(sc, t1=args.t1, out=out, progress=not args.quiet,
                      gains=_read_gains(args.gains) if args.gains else None)
     return 0
-
-
-def use_all_cpu_cores(count: int | None) -> None:
-    """Expose one CPU device per core (the sample axis is sharded over devices); a no-op when
-    the user set ``XLA_FLAGS=--xla_force_host_platform_device_count`` or JAX has started."""
-    import os
-
-    import jax
-
-    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
-        return
-    try:
-        jax.config.update("jax_num_cpu_devices", int(count or os.cpu_count() or 1))
-    except Exception:  # noqa: BLE001 - older JAX, or backends already initialised
-        pass
 
 
 def _montecarlo(args) -> int:
@@ -92,7 +79,8 @@ def _tune(args) -> int:
         theory_note = ("1.01 x Theorem 1's sufficient bounds" + (f"; no bound for {missing}, the "
                        f"scenario's value is kept ({bounds['reasons']})" if missing else ""))
     res = tune(sc, steps=args.steps, batch=args.batch, key=args.seed, t1=args.t1,
-               learning_rate=args.lr, progress=not args.quiet, theory_gains=theory_gains)
+               learning_rate=args.lr, heldout=args.heldout, progress=not args.quiet,
+               theory_gains=theory_gains)
     out = pl.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if theory_gains is None:
@@ -174,6 +162,8 @@ def main(argv=None) -> int:
     tu.add_argument("--batch", type=int, default=4, help="random samples per step (default 4)")
     tu.add_argument("--t1", type=float, default=30.0, help="training and evaluation horizon (s)")
     tu.add_argument("--lr", type=float, default=0.1, help="adam learning rate on log-gains")
+    tu.add_argument("--heldout", type=int, default=4,
+                    help="held-out samples each gain set is evaluated on (default 4)")
     tu.add_argument("--seed", type=int, default=0)
     tu.add_argument("--out", default="results/tune", help="output folder")
     tu.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -181,8 +171,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     import matplotlib
 
-    matplotlib.use("Agg")  # figures are files: no display needed, the same on every machine
     from .errors import JaxneError
+    from .runtime import enable_compilation_cache
+
+    matplotlib.use("Agg")  # figures are files: no display needed, the same on every machine
+    enable_compilation_cache()  # a second run of the same problem skips XLA's compilation
 
     try:
         if args.verb == "run":

@@ -267,7 +267,7 @@ def _load_chunk(path: pathlib.Path, expect: dict):
 def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | None = None,
                out=None, resume: bool = False, config: MCConfig | None = None, gains=None,
                devices=None, progress: bool = True, process_index: int | None = None,
-               process_count: int | None = None) -> MCResult | None:
+               process_count: int | None = None, on_chunk=None) -> MCResult | None:
     """Run ``n_samples`` closed-loop rollouts of ``problem`` over random disturbances and plants.
 
     **Arguments:** ``problem`` (a :class:`jaxne.Problem`, e.g. from :func:`jaxne.scenarios.load`;
@@ -278,7 +278,9 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
     (:class:`MCConfig`); ``gains``; ``devices`` (default every local device: the sample axis
     is sharded over them); ``progress`` (a bar over chunks with samples per second);
     ``process_index``/``process_count`` (default from ``jax.process_index()`` /
-    ``jax.process_count()``: with several processes each runs its own chunks).
+    ``jax.process_count()``: with several processes each runs its own chunks); ``on_chunk``
+    (called as ``on_chunk(index, arrays)`` after each chunk this process computes, once its
+    file is written: progress reports, or a test that stops a run half-way).
 
     **Returns:** an :class:`MCResult` once every chunk exists (``None`` on a process whose
     peers have not finished yet: aggregate later with ``resume=True``).
@@ -339,7 +341,9 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
         results[k] = arrays
         if path is not None:
             _save_chunk(path, arrays, {**meta_common, "chunk_index": k,
-                                       "samples": [lo, hi]})
+                                       "samples": [lo, hi], "process": pi})
+        if on_chunk is not None:
+            on_chunk(k, arrays)
         done_samples += hi - lo
         bar.update(1)
         bar.set_postfix(samples_per_s=f"{done_samples / (time.perf_counter() - start):.2f}")

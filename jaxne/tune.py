@@ -26,6 +26,7 @@ import dataclasses
 import math
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -39,7 +40,8 @@ from .oracle import solve_ne
 from .progress import progress_bar
 from .simulate import save_grid
 
-__all__ = ["TuneResult", "tune", "evaluate_gains", "default_loss"]
+__all__ = ["TuneResult", "tune", "evaluate_gains", "default_loss", "DefaultLoss", "BatchLoss",
+           "training_loss", "loss_and_gradient"]
 
 _HELDOUT_OFFSET = 1_000_000  # held-out sample indices start here; training never reaches them
 
@@ -101,27 +103,64 @@ def evaluate_gains(problem, gains: Gains, *, t1: float, samples: int = 4, key=0,
             "gains": gains.to_dict()}, refs
 
 
-def training_loss(problem, *, t1: float, config: MCConfig, refs: dict, loss=None,
-                  effort_weight: float = 1e-2, peak_weight: float = 10.0):
-    """``batch_loss(log_gains, dists, mus) -> (mean loss, mean loss)`` on the problem's own sign,
-    fixed Heun steps at its ``dt``.
+class DefaultLoss(eqx.Module):
+    """:func:`default_loss` with its references and weights as arrays: a new ``refs`` or weight
+    reuses the compiled training program (a Python float would be baked into it)."""
 
-    Differentiable in ``log_gains`` by forward mode (the rollout uses ``diffrax.ForwardMode``).
+    t1: float
+    effort_ref: jax.Array
+    peak_ref: jax.Array
+    effort_weight: jax.Array
+    peak_weight: jax.Array
+
+    def __call__(self, out, ts):
+        refs = {"effort": self.effort_ref, "peak": self.peak_ref}
+        return default_loss(out, ts, self.t1, refs, self.effort_weight, self.peak_weight)
+
+
+class BatchLoss(eqx.Module):
+    """``batch_loss(log_gains, dists, mus) -> (mean loss, mean loss)``: the mean per-sample
+    loss of a minibatch of sampled rollouts (:func:`jaxne.montecarlo.batch_rollout`), in
+    forward mode (``diffrax.ForwardMode``). A module, not a closure, so that two tuning runs
+    of the same problem and horizon share one compiled program (:func:`loss_and_gradient`)."""
+
+    loop: eqx.Module
+    y0: eqx.Module
+    x_star: jax.Array
+    ts: jax.Array
+    t1: float = eqx.field(static=True)
+    options: object = eqx.field(static=True)
+    loss: object
+
+    def __call__(self, theta, dists, mus):
+        g = Gains(*jnp.exp(theta))
+        out = batch_rollout(self.loop, self.y0, self.x_star, g, dists, mus, self.ts, self.t1,
+                            self.options, adjoint=diffrax.ForwardMode())
+        val = jnp.mean(jax.vmap(lambda o: self.loss(o, self.ts))(out))
+        return val, val
+
+
+@eqx.filter_jit
+def loss_and_gradient(batch_loss: BatchLoss, theta, dists, mus):
+    """``(d loss / d theta, loss)`` of a :class:`BatchLoss` at log-gains ``theta``, by
+    ``jax.jacfwd``: one compiled program per problem structure, horizon and batch size."""
+    return jax.jacfwd(batch_loss, has_aux=True)(theta, dists, mus)
+
+
+def training_loss(problem, *, t1: float, config: MCConfig, refs: dict, loss=None,
+                  effort_weight: float = 1e-2, peak_weight: float = 10.0) -> BatchLoss:
+    """The :class:`BatchLoss` of ``problem`` on its own sign, fixed Heun steps at its ``dt``.
+
+    ``loss(out, ts)`` is the per-sample loss (default :class:`DefaultLoss` with ``refs`` and
+    the weights). Differentiate it with :func:`loss_and_gradient`.
     """
     problem = _fixed_step(problem)
     x_star = solve_ne(problem.game).x
     loop, y0, xs = setup(problem, t1, config, x_star)
     ts = jnp.asarray(save_grid(t1, float(problem.options.save_every)))
-    lf = loss or (lambda o, t: default_loss(o, t, t1, refs, effort_weight, peak_weight))
-
-    def batch_loss(theta, dists, mus):
-        g = Gains(*jnp.exp(theta))
-        out = batch_rollout(loop, y0, xs, g, dists, mus, ts, t1, problem.options,
-                            adjoint=diffrax.ForwardMode())
-        val = jnp.mean(jax.vmap(lambda o: lf(o, ts))(out))
-        return val, val
-
-    return batch_loss
+    lf = loss or DefaultLoss(float(t1), *(jnp.asarray(float(v)) for v in
+                                          (refs["effort"], refs["peak"], effort_weight, peak_weight)))
+    return BatchLoss(loop, y0, xs, ts, float(t1), problem.options, lf)
 
 
 def tune(problem, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: float = 20.0,
@@ -159,7 +198,6 @@ def tune(problem, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: floa
     sc = _fixed_step(problem, sign="tanh", epsilon=epsilon)
     batch_loss = training_loss(sc, t1=t1, config=cfg, refs=refs, loss=loss,
                                effort_weight=effort_weight, peak_weight=peak_weight)
-    grad_fn = jax.jit(jax.jacfwd(batch_loss, has_aux=True))
     opt = optimizer or optax.chain(optax.clip_by_global_norm(clip), optax.adam(learning_rate))
     g0 = problem.gains
     theta = jnp.log(jnp.array([g0.alpha, g0.beta, g0.gamma, g0.kappa]))
@@ -170,7 +208,7 @@ def tune(problem, loss=None, steps: int = 30, batch: int = 4, key=0, *, t1: floa
     previous, scale = (theta, state), 1.0
     for step in range(steps):
         dists, mus = sample_batch(sc, k, range(step * batch, (step + 1) * batch), t1, cfg)
-        grad, val = grad_fn(theta, dists, mus)
+        grad, val = loss_and_gradient(batch_loss, theta, dists, mus)
         val = float(val)
         rec = {"step": step, "loss": val, "gains": dict(zip(GAIN_NAMES,
                                                             np.exp(np.asarray(theta)).tolist()))}

@@ -1,9 +1,14 @@
 """Run by test_montecarlo.py in fresh processes (device count and jax.distributed need a new JAX)."""
 
 import json
+import os
+import pathlib
+import signal
 import sys
 
 import numpy as np
+
+TINY = pathlib.Path(__file__).with_name("data") / "tiny.toml"
 
 
 def main():
@@ -17,21 +22,22 @@ def main():
     from jaxne.montecarlo import montecarlo
     from jaxne.scenarios import load
 
-    sc = load("usv-monotone")
+    sc = load(TINY)
     if mode == "sharded":
         assert len(jax.devices()) == 4, jax.devices()
-        a = montecarlo(sc, 8, 3, chunk=8, t1=0.5, progress=False)
-        b = montecarlo(sc, 8, 3, chunk=8, t1=0.5, progress=False, devices=jax.devices()[:1])
+        a = montecarlo(sc, 8, 3, chunk=8, t1=0.3, progress=False)
+        # one device, chunks of 2: the batch test_montecarlo.py compiles (a cached program)
+        b = montecarlo(sc, 8, 3, chunk=2, t1=0.3, progress=False, devices=jax.devices()[:1])
         diff = max(float(np.nanmax(np.abs(getattr(a, f).astype(float) - getattr(b, f).astype(float))))
                    for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite"))
         print(json.dumps({"devices": len(jax.devices()), "diff": diff}))
     elif mode == "distributed":
-        res = montecarlo(sc, 4, 5, chunk=2, t1=0.5, out=out, progress=False)
-        mine = sorted(p.name for p in __import__("pathlib").Path(out, "chunks").glob("chunk_*.npz"))
+        res = montecarlo(sc, 4, 5, chunk=1, t1=0.3, out=out, progress=False)
         print(json.dumps({"process": jax.process_index(), "count": jax.process_count(),
-                          "aggregated": res is not None, "files": mine}))
-    elif mode == "slow-chunks":
-        montecarlo(sc, 6, 7, chunk=2, t1=0.5, out=out, progress=False, resume=True)
+                          "aggregated": res is not None}))
+    elif mode == "die-after-first-chunk":  # SIGKILL itself once its first chunk is on disk
+        montecarlo(sc, 6, 7, chunk=2, t1=0.3, out=out, progress=False,
+                   on_chunk=lambda k, arrays: os.kill(os.getpid(), signal.SIGKILL))
 
 
 if __name__ == "__main__":

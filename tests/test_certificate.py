@@ -4,6 +4,7 @@ import json
 
 import jax.numpy as jnp
 import numpy as np
+from conftest import fd_pseudo_jacobian
 
 import jaxne
 from jaxne.random_games import random_quadratic_game
@@ -65,9 +66,9 @@ def test_estimated_multipliers_certify_the_oracle_point():
 def test_monotonicity_and_lipschitz_exact_for_quadratic():
     game = random_quadratic_game(14, 5, 2, 2, margin=0.7)
     cert = jaxne.certify(game, np.zeros((5, 2)), exploitability=False)
-    assert np.isclose(cert.monotonicity_margin, 0.7) and cert.lipschitz_exact
-    M, _ = game.affine_model(np.zeros((5, 2)))
-    assert np.isclose(cert.lipschitz, np.linalg.norm(M, 2))
+    assert np.isclose(cert.monotonicity_margin, 0.7) and cert.lipschitz_exact  # 0.7 by construction
+    M = fd_pseudo_jacobian(game, np.zeros((5, 2)))  # from cost values, not jaxne's Jacobian
+    assert np.isclose(cert.lipschitz, np.linalg.norm(M, 2), rtol=1e-8)
 
 
 def test_report_and_json():

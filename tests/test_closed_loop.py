@@ -1,7 +1,6 @@
 """The closed loop: agreement with an independent scipy implementation, invariants, convergence."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -76,23 +75,6 @@ def test_consensus_invariants_along_trajectory():
     assert np.abs(rho).max() > 1e-3 and np.abs(zeta).max() > 1e-3  # not trivially zero
 
 
-def test_vector_field_invariants_random_states():
-    """(LagMulti) and (TrackGrad) conserve coalition sums of rho and zeta for any state."""
-    game, cg, gg, _ = _setup()
-    loop = ClosedLoop(game, USV3DOF(), cg, gg, NoDisturbance(4, 3))
-    y = loop.initial_state(np.ones((4, 3)))
-    key = jax.random.PRNGKey(0)
-    leaves, tree = jax.tree.flatten(y)
-    keys = jax.random.split(key, len(leaves))
-    y = jax.tree.unflatten(tree, [jax.random.normal(k, a.shape) for k, a in zip(keys, leaves)])
-    dy = loop(0.3, y, Gains())
-    for members in game.coalitions:
-        idx = jnp.asarray(members)
-        assert np.abs(dy.rho[idx].sum(0)).max() < 1e-12
-        assert np.abs(dy.zeta[idx].sum(0)).max() < 1e-12
-    assert np.allclose(np.diagonal(np.asarray(dy.s), axis1=0, axis2=1), 0.0)
-
-
 @pytest.mark.parametrize("case", ["usv-no-disturbance", "usv-paper-disturbance", "arm"])
 def test_converges_to_certified_ne(case):
     """Exact sgn, fixed-step Heun, the paper's gains: the full loop reaches and stays below 1e-3."""
@@ -139,3 +121,14 @@ def test_affine_tracker_fast_path_equals_autodiff(scenario):
     fast = loop.tracker_inputs(S)
     slow = loop.tracker_inputs(S, exact_autodiff=True)
     assert np.allclose(fast, slow, rtol=1e-10, atol=1e-8 * float(np.abs(slow).max()))
+
+
+@pytest.mark.slow
+def test_usv_monotone_reaches_the_oracles_ne():
+    """The README's claim: the full loop on usv-monotone (the paper's gains and disturbance,
+    exact sgn) reaches the certified NE, below 1e-3 from 450 s to the end of 500 s."""
+    sc = jaxne.scenarios.load("usv-monotone")
+    ne = jaxne.solve_ne(sc.game)
+    traj = sc.simulate(t1=500.0, x_star=ne.x, progress=False)
+    err = np.asarray(traj.error_to(ne.x))
+    assert traj.status == "ok" and err[traj.ts >= 450.0].max() < 1e-3

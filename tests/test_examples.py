@@ -36,18 +36,30 @@ def test_custom_plant_reaches_the_ne(tmp_path):
 
 
 def test_usv_confrontation(tmp_path):
-    traj, err = _load("usv_confrontation").main("usv-monotone", 1.0, tmp_path)
-    assert traj.status == "ok" and np.all(np.isfinite(err)) and err[-1] < 1.0
+    """The example is what `jaxne run usv-monotone` computes: the same trajectory, approaching."""
+    import jaxne
+
+    traj, err = _load("usv_confrontation").main("usv-monotone", 2.0, tmp_path)
+    sc = jaxne.scenarios.load("usv-monotone")
+    ref = sc.simulate(t1=2.0, progress=False)
+    assert traj.status == "ok" and np.array_equal(np.asarray(traj.x), np.asarray(ref.x))
+    assert np.all(np.diff(err[len(err) // 2:]) < 0) and err[-1] < err[0]  # approaching the NE
     assert (tmp_path / "battlefield.png").exists() and (tmp_path / "error.png").exists()
 
 
+TINY = str(pathlib.Path(__file__).with_name("data") / "tiny.toml")  # the examples take any scenario
+
+
+@pytest.mark.xdist_group("test_montecarlo")  # the same tiny batches as test_montecarlo.py
 def test_monte_carlo(tmp_path):
-    res = _load("monte_carlo").main(4, 2, 0.5, tmp_path)
+    res = _load("monte_carlo").main(4, 2, 0.3, tmp_path, scenario=TINY)
     assert res.stats["samples"] == 4 and (tmp_path / "mc_fan_chart.png").exists()
+    assert res.error.shape == (4, 4) and np.all(res.finite)
 
 
+@pytest.mark.xdist_group("test_tune")  # the same held-out evaluation as test_tune.py
 def test_tune_gains(tmp_path):
-    res = _load("tune_gains").main(1, 1, 0.3, tmp_path, custom_loss=True)
+    res = _load("tune_gains").main(1, 1, 0.2, tmp_path, custom_loss=True, scenario=TINY)
     assert set(res.evaluation) >= {"paper", "tuned"}
     saved = json.loads((tmp_path / "tuned_gains.json").read_text())
     assert set(saved["gains"]) == {"alpha", "beta", "gamma", "kappa"}

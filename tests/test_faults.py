@@ -8,8 +8,6 @@ import json
 import os
 import pathlib
 import re
-import subprocess
-import sys
 import warnings
 
 import cvxpy as cp
@@ -115,19 +113,20 @@ def test_scenario_simulation_options_named():
             jaxne.scenarios.loads(text)
 
 
-def test_bad_gains_file_is_one_line(tmp_path):
+def test_bad_gains_file_is_one_line(tmp_path, capsys):
+    from jaxne.cli import main
+
     for doc, match in (({"gains": {"alpha": "fast", "beta": 1, "gamma": 1, "kappa": 1}}, "gains.alpha"),
                        ({"gains": {"alpha": 1}}, "--gains.*alpha, beta, gamma, kappa"),
                        ("not json", "--gains: cannot read")):
         path = tmp_path / "g.json"
         path.write_text(doc if isinstance(doc, str) else json.dumps(doc))
-        proc = subprocess.run([sys.executable, "-m", "jaxne.cli", "run", "usv-monotone", "--t1", "0.1",
-                               "--gains", str(path), "--out", str(tmp_path / "o"), "--quiet"],
-                              capture_output=True, text=True)
-        assert proc.returncode == 2, proc.stderr
-        lines = proc.stderr.strip().splitlines()
-        assert len(lines) == 1 and re.search(match, lines[0]), proc.stderr
-        assert "Fix:" in lines[0] and "Traceback" not in proc.stderr
+        assert main(["run", "usv-monotone", "--t1", "0.1", "--gains", str(path),
+                     "--out", str(tmp_path / "o"), "--quiet"]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and re.search(match, lines[0]), lines
+        assert "Fix:" in lines[0] and "Traceback" not in lines[0]
+    assert not (tmp_path / "o").exists()  # refused before anything ran
 
 
 def test_interrupted_write_leaves_the_old_file(tmp_path, monkeypatch):
@@ -178,10 +177,11 @@ def test_bad_montecarlo_and_tune_arguments():
             tune(sc, progress=False, **kw)
 
 
+@pytest.mark.xdist_group("test_montecarlo")  # the tiny batch of test_montecarlo.py
 def test_diverging_monte_carlo_sample_is_flagged():
     from jaxne.montecarlo import MCConfig, montecarlo
 
-    sc = load("usv-monotone")
+    sc = load(pathlib.Path(__file__).with_name("data") / "tiny.toml")
     res = montecarlo(sc, 2, 0, chunk=2, t1=0.3, config=MCConfig(amplitude=1e200), progress=False)
     assert not res.finite.any() and res.stats["non_finite"] == 2
     assert res.stats["never_below_1e-3_share"] == 1.0

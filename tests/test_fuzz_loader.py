@@ -10,6 +10,7 @@ import copy
 import math
 
 import pytest
+from conftest import examples
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -62,23 +63,21 @@ def _only_own_errors(call):
     except JaxneError as exc:
         msg = str(exc)
         assert msg and "Fix:" in msg, msg
-    except RecursionError:  # pragma: no cover - hypothesis never builds such depth here
-        raise
 
 
-@settings(max_examples=2500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(2500), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(edited())
 def test_edited_scenarios_raise_only_jaxne_errors(data):
     _only_own_errors(lambda: scenarios.from_dict(data))
 
 
-@settings(max_examples=500, deadline=None)
+@settings(max_examples=examples(500), deadline=None)
 @given(st.text(max_size=200))
 def test_random_text_raises_only_jaxne_errors(text):
     _only_own_errors(lambda: scenarios.loads(text))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(st.dictionaries(st.sampled_from(["scenario", "gains", "simulation", "red", "graphs", "x"]),
                        values, max_size=6))
 def test_random_tables_raise_only_jaxne_errors(data):

@@ -3,6 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -27,7 +28,7 @@ def test_undirected_stores_both_arrows():
     assert np.all(np.linalg.eigvalsh(L) >= -1e-12)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.integers(2, 9), st.data())
 def test_laplacian_apply_matches_dense(n, data):
     pairs = [(p, q) for p in range(n) for q in range(n) if p != q]
@@ -63,15 +64,28 @@ def test_disjoint_union_offsets():
     assert u.n == 5 and np.allclose(L[:2, 2:], 0) and np.allclose(L[2:, 2:], b.laplacian())
 
 
-@settings(max_examples=50, deadline=None)
-@given(st.integers(1, 6), st.lists(st.tuples(st.integers(-3, 9), st.integers(-3, 9)), max_size=6))
-def test_bad_edges_raise_graph_error(n, edges):
+@st.composite
+def edge_lists(draw):
+    """``(n, edges)``: distinct in-range non-loop arrows half of the time, else anything."""
+    n = draw(st.integers(1, 6))
+    if draw(st.booleans()) and n > 1:
+        pairs = [(p, q) for p in range(n) for q in range(n) if p != q]
+        return n, draw(st.lists(st.sampled_from(pairs), unique=True, max_size=6))
+    return n, draw(st.lists(st.tuples(st.integers(-3, 9), st.integers(-3, 9)), max_size=6))
+
+
+@settings(max_examples=examples(50, 30), deadline=None)
+@given(edge_lists())
+def test_bad_edges_raise_graph_error(case):
+    n, edges = case
     bad = any(p == q or min(p, q) < 0 or max(p, q) >= n for p, q in edges) or len(set(edges)) < len(edges)
     if bad:
         with pytest.raises(GraphError):
             Graph.from_edges(n, edges, directed=True)
     else:
-        Graph.from_edges(n, edges, directed=True)
+        g = Graph.from_edges(n, edges, directed=True)
+        assert g.num_arrows == len(edges)
+        assert sorted(zip(np.asarray(g.senders).tolist(), np.asarray(g.receivers).tolist())) == sorted(edges)
 
 
 def test_nonpositive_weight_named():

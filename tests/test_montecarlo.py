@@ -7,7 +7,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -27,21 +26,38 @@ def _env(**extra):
     return env
 
 
-def test_sample_inputs_bounded_and_deterministic():
+TINY = pathlib.Path(__file__).with_name("data") / "tiny.toml"
+
+
+def test_sample_inputs_bounded_and_reproducible():
     import jax
 
     sc = load("usv-monotone")
     cfg = MCConfig()
     d1, mu1 = sample_inputs(jax.random.PRNGKey(1), 5, 12, 3, sc.plants.mu, 10.0, cfg)
     d2, mu2 = sample_inputs(jax.random.PRNGKey(1), 5, 12, 3, sc.plants.mu, 10.0, cfg)
+    d3, _ = sample_inputs(jax.random.PRNGKey(1), 6, 12, 3, sc.plants.mu, 10.0, cfg)
     ts = np.linspace(0, 10, 201)
     vals = np.stack([np.asarray(d1(t)) for t in ts])
-    assert np.allclose(vals, np.stack([np.asarray(d2(t)) for t in ts]))
+    assert np.array_equal(vals, np.stack([np.asarray(d2(t)) for t in ts]))
+    assert not np.allclose(vals, np.stack([np.asarray(d3(t)) for t in ts]))  # another sample
     assert np.abs(vals).max() <= cfg.bound() + 1e-12
     assert len(np.unique(np.sign(np.diff(vals[:, 0, 0])))) > 1  # it varies
     for k, v in sc.plants.mu.items():
         nominal = float(v)
         assert np.all(np.abs(np.asarray(mu1[k]) - nominal) <= cfg.mu_spread * abs(nominal) + 1e-15)
+
+
+def test_results_do_not_depend_on_the_chunking():
+    """A sample's inputs come from fold_in(key, index): 6 samples in chunks of 2 or of 4 (the
+    second padded) give the same per-sample results."""
+    sc = load(TINY)
+    runs = [montecarlo(sc, 6, 11, chunk=c, t1=0.3, progress=False) for c in (2, 4)]
+    for r in runs[1:]:
+        for f in ("error", "effort", "peak_u", "d_hat", "mu_error"):
+            assert np.abs(getattr(r, f) - getattr(runs[0], f)).max() <= 1e-9 * (
+                1 + np.abs(getattr(runs[0], f)).max()), f
+    assert np.abs(runs[0].error[0] - runs[0].error[1]).max() > 1e-6  # the samples differ
 
 
 def test_sharded_equals_unsharded():
@@ -61,26 +77,32 @@ def _files_equal(a: pathlib.Path, b: pathlib.Path):
 
 
 def test_kill_after_first_chunk_then_resume(tmp_path):
+    """A worker SIGKILLs itself right after its first chunk is written; the resumed run keeps
+    that file untouched, computes only the rest, and ends identical to an uninterrupted run."""
     full, cut = tmp_path / "full", tmp_path / "cut"
-    sc = load("usv-monotone")
-    montecarlo(sc, 6, 7, chunk=2, t1=0.5, out=full, progress=False)
-    proc = subprocess.Popen([sys.executable, WORKER, "slow-chunks", str(cut)], env=_env(),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    sc = load(TINY)
+    montecarlo(sc, 6, 7, chunk=2, t1=0.3, out=full, progress=False)
+    proc = subprocess.run([sys.executable, WORKER, "die-after-first-chunk", str(cut)], env=_env(),
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr[-3000:]
     first = cut / "chunks" / "chunk_00000.npz"
-    deadline = time.time() + 300
-    while not first.exists() and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert first.exists()
+    assert sorted(p.name for p in (cut / "chunks").glob("chunk_*.npz")) == [first.name]
     assert not (cut / "montecarlo.npz").exists()  # killed before the end: no aggregate yet
+    before = first.stat()
     with pytest.raises(jaxne.JaxneError, match="--resume"):
-        montecarlo(sc, 6, 7, chunk=2, t1=0.5, out=cut, progress=False)
-    res = montecarlo(sc, 6, 7, chunk=2, t1=0.5, out=cut, progress=False, resume=True)
-    assert res.error.shape[0] == 6
+        montecarlo(sc, 6, 7, chunk=2, t1=0.3, out=cut, progress=False)
+    computed = []
+    res = montecarlo(sc, 6, 7, chunk=2, t1=0.3, out=cut, progress=False, resume=True,
+                     on_chunk=lambda k, arrays: computed.append(k))
+    assert computed == [1, 2] and res.error.shape[0] == 6
+    after = first.stat()
+    assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
     _files_equal(full, cut)
     with pytest.raises(jaxne.JaxneError, match="different run"):
-        montecarlo(sc, 6, 8, chunk=2, t1=0.5, out=cut, progress=False, resume=True)
+        montecarlo(sc, 6, 8, chunk=2, t1=0.3, out=cut, progress=False, resume=True)
+    with pytest.raises(jaxne.JaxneError, match="different run"):
+        montecarlo(sc, 6, 7, chunk=2, t1=0.3, out=cut, progress=False, resume=True,
+                   gains=jaxne.Gains(alpha=2.0))
 
 
 def _free_port():
@@ -89,7 +111,37 @@ def _free_port():
         return s.getsockname()[1]
 
 
-def test_two_processes_split_the_samples_and_agree(tmp_path):
+def _writer(path):
+    with np.load(path) as z:
+        return json.loads(str(z["meta"]))["process"]
+
+
+def test_processes_split_the_chunks_k_mod_p(tmp_path):
+    """Process I of P computes exactly the chunks k with k mod P = I (each file records its
+    writer), returns None until its peers are done, and a final resume aggregates the same
+    result as one process."""
+    sc = load(TINY)
+    out = tmp_path / "split"
+    mine = {0: [], 1: []}
+    for i in (1, 0):  # one after the other here; at once on two machines (resume: the folder is shared)
+        res = montecarlo(sc, 6, 5, chunk=2, t1=0.3, out=out, progress=False, process_index=i,
+                         process_count=2, resume=i == 0,
+                         on_chunk=lambda k, arrays, i=i: mine[i].append(k))
+        assert (res is None) == (i == 1)  # process 1 finishes first: chunks 0 and 2 are missing
+    assert mine == {0: [0, 2], 1: [1]}
+    names = sorted((out / "chunks").glob("chunk_*.npz"))
+    assert [_writer(p) for p in names] == [0, 1, 0]
+    merged = montecarlo(sc, 6, 5, chunk=2, t1=0.3, out=out, progress=False, resume=True,
+                        process_index=0, process_count=1)
+    single = montecarlo(sc, 6, 5, chunk=2, t1=0.3, progress=False)
+    for f in ("error", "effort", "peak_u", "d_hat", "mu_error"):
+        assert np.array_equal(getattr(merged, f), getattr(single, f))
+
+
+@pytest.mark.slow
+def test_two_processes_on_jax_distributed_split_the_samples_and_agree(tmp_path):
+    """Two real processes on jax.distributed (127.0.0.1): process I writes exactly the chunks k
+    with k mod 2 = I, and the merged result equals one process's."""
     out = tmp_path / "dist"
     port = str(_free_port())
     procs = [subprocess.Popen([sys.executable, WORKER, "distributed", str(out), str(i), port],
@@ -102,27 +154,32 @@ def test_two_processes_split_the_samples_and_agree(tmp_path):
         outs.append(json.loads(stdout.strip().splitlines()[-1]))
     assert {o["process"] for o in outs} == {0, 1} and all(o["count"] == 2 for o in outs)
     names = sorted((out / "chunks").glob("chunk_*.npz"))
-    assert [p.name for p in names] == ["chunk_00000.npz", "chunk_00001.npz"]
-    sc = load("usv-monotone")
-    merged = montecarlo(sc, 4, 5, chunk=2, t1=0.5, out=out, progress=False, resume=True,
+    assert [p.name for p in names] == [f"chunk_{k:05d}.npz" for k in range(4)]
+    assert [_writer(p) for p in names] == [0, 1, 0, 1]
+    sc = load(TINY)
+    merged = montecarlo(sc, 4, 5, chunk=1, t1=0.3, out=out, progress=False, resume=True,
                         process_index=0, process_count=1)
-    single = montecarlo(sc, 4, 5, chunk=2, t1=0.5, progress=False)
+    single = montecarlo(sc, 4, 5, chunk=2, t1=0.3, progress=False)
     for f in ("error", "effort", "peak_u", "d_hat", "mu_error"):
         assert np.abs(getattr(merged, f) - getattr(single, f)).max() <= 1e-10
 
 
 def test_cli_montecarlo_writes_statistics_and_figures(tmp_path):
+    """The summary's statistics are those of the per-sample arrays it writes, recomputed here."""
     from jaxne.cli import main
 
-    rc = main(["montecarlo", "usv-monotone", "--samples", "3", "--chunk", "2", "--t1", "0.5",
+    rc = main(["montecarlo", str(TINY), "--samples", "3", "--chunk", "2", "--t1", "0.3",
                "--out", str(tmp_path), "--quiet"])
     assert rc == 0
-    summary = json.loads((tmp_path / "montecarlo_summary.json").read_text())
-    st = summary["stats"]
-    assert st["samples"] == 3 and "never_below_1e-3_share" in st
-    for key in ("final_relative_error", "time_to_1e-3", "peak_control", "integrated_control_effort",
-                "d_hat_final", "mu_error_final"):
-        assert key in st
+    st = json.loads((tmp_path / "montecarlo_summary.json").read_text())["stats"]
+    with np.load(tmp_path / "montecarlo.npz") as z:
+        err, peak, ts, eff = z["error"], z["peak_u"].reshape(-1), z["ts"], z["effort"]
+    assert st["samples"] == 3 == len(err) and st["non_finite"] == 0
+    assert np.isclose(st["final_relative_error"]["q50"], np.median(err[:, -1]), rtol=1e-12)
+    assert np.isclose(st["peak_control"]["q95"], np.quantile(peak, 0.95), rtol=1e-12)
+    assert np.isclose(st["integrated_control_effort"]["q05"], np.quantile(eff[:, -1], 0.05), rtol=1e-12)
+    never = np.mean(~(err[:, -1] < 1e-3))
+    assert st["never_below_1e-3_share"] == never and ts[-1] == 0.3
     for f in ("mc_fan_chart.png", "mc_histograms.png"):
         assert (tmp_path / f).stat().st_size > 1000
 

@@ -1,5 +1,7 @@
 """solve_ne on random strongly monotone games: certified, and equal to an independent solver."""
 
+import re
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -55,6 +57,23 @@ def test_unconstrained_game_is_linear_solve():
     assert res.certificate.exploitability <= 1e-12
 
 
+def _own_gradient(game):
+    """F(vec x) from the costs alone (not jaxne's pseudo_gradient): each agent's row is the
+    gradient of its coalition's mean cost in its own action."""
+    import jax
+
+    n, r = game.n, game.r
+    owner = np.repeat(np.arange(len(game.coalitions)), [len(c) for c in game.coalitions])
+
+    def coalition_means(v):
+        J = game.cost(v.reshape(n, r))
+        return jnp.stack([J[jnp.asarray(c)].mean() for c in game.coalitions])
+
+    jac = jax.jit(jax.jacrev(coalition_means))
+    rows = np.repeat(owner, r)
+    return lambda v: np.asarray(jac(jnp.asarray(v)))[rows, np.arange(n * r)]
+
+
 def test_nonquadratic_game_by_josephy_newton(independent_solver):
     game = random_quadratic_game(6, 10, 2, 2, p=1, nonquadratic=0.8)
     assert not game.is_quadratic()
@@ -64,15 +83,20 @@ def test_nonquadratic_game_by_josephy_newton(independent_solver):
     assert res.certificate.relative_exploitability <= 1e-7
     # fixed point of the natural map, checked by a projection done independently of the oracle
     assert res.certificate.natural_residual <= 1e-8 * (1 + np.abs(res.x).max())
+    x_ind, lam_ind, _ = independent_solver(game, F=_own_gradient(game), tol=1e-11)
+    assert np.abs(res.x - x_ind).max() <= 1e-6 * max(1.0, np.abs(res.x).max())
+    assert np.allclose(res.coupling_multipliers.reshape(-1), lam_ind, atol=1e-6 * max(1, lam_ind.max()))
 
 
-def test_cost_scaling_leaves_ne_unchanged():
-    game = random_quadratic_game(7, 8, 2, 2, p=1)
-    scaled = jaxne.CoalitionGame(game.coalitions, lambda x: 1e-3 * game.cost(x),
-                                 game.local_A, game.local_b, game.coupling_A, game.coupling_b)
-    a, b = jaxne.solve_ne(game), jaxne.solve_ne(scaled)
-    assert np.allclose(a.x, b.x, atol=1e-9)
-    assert np.allclose(1e-3 * a.coupling_multipliers, b.coupling_multipliers, atol=1e-12)
+def test_usv_monotone_ne_matches_the_independent_solver(independent_solver):
+    """The shipped scenario's NE (boxes on the position only, supply lines active) from clarabel's
+    KKT programme and from extragradient agree."""
+    game = jaxne.scenarios.load("usv-monotone").game
+    res = jaxne.solve_ne(game)
+    x_ind, lam_ind, _ = independent_solver(game, tol=1e-13, max_iter=400_000)
+    assert np.abs(res.x - x_ind).max() <= 1e-6 * np.abs(res.x).max()
+    assert np.allclose(res.coupling_multipliers.reshape(-1), lam_ind, rtol=1e-5)
+    assert np.all(lam_ind > 0)  # both supply lines active, as the README says
 
 
 def test_non_monotone_game_refused_with_margin():
@@ -80,7 +104,10 @@ def test_non_monotone_game_refused_with_margin():
         return jnp.array([-jnp.sum((x[0] - x[2]) ** 2), jnp.sum(x[1] ** 2), jnp.sum(x[2] ** 2)])
     B = np.broadcast_to(np.array([[1.0], [-1.0]]), (3, 2, 1))
     game = jaxne.CoalitionGame([[0, 1], [2]], J, B, np.ones((3, 2)))
-    with pytest.raises(NotMonotoneError, match=r"-1"):
+    # by hand: F = (-(x0 - x2), x1, 2 x2) (coalition means), so dF/dx is this matrix
+    jac = np.array([[-1.0, 0, 1], [0, 1, 0], [0, 0, 2]])
+    margin = np.linalg.eigvalsh(0.5 * (jac + jac.T)).min()
+    with pytest.raises(NotMonotoneError, match=re.escape(f"is {margin:+.6g})")):
         jaxne.solve_ne(game)
 
 

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -19,7 +20,7 @@ def _draw(plant, *vs):
 
 
 @pytest.mark.parametrize("plant", PLANTS, ids=["usv", "usv-printed", "arm"])
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(x=vec, xd=vec, yh=vec, yt=vec)
 def test_regressor_reproduces_expression(plant, x, xd, yh, yt):
     x, xd, yh, yt = _draw(plant, x, xd, yh, yt)
@@ -33,7 +34,7 @@ def test_regressor_reproduces_expression(plant, x, xd, yh, yt):
 
 
 @pytest.mark.parametrize("plant", PLANTS, ids=["usv", "usv-printed", "arm"])
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(x=vec, xd=vec, w=vec)
 def test_Edot_minus_2C_is_skew_and_E_positive(plant, x, xd, w):
     x, xd, w = _draw(plant, x, xd, w)
@@ -45,7 +46,7 @@ def test_Edot_minus_2C_is_skew_and_E_positive(plant, x, xd, w):
     assert np.allclose(E, E.T, atol=1e-12) and np.linalg.eigvalsh(E).min() > 0
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(x=vec, nu=vec, tau=vec, d=vec)
 def test_usv_el_form_matches_body_frame_model(x, nu, tau, d):
     plant = USV3DOF()
@@ -101,7 +102,7 @@ def test_controller_vjp_form_equals_explicit_regressor():
 
 
 @pytest.mark.parametrize("plant", PLANTS[:2], ids=["usv", "usv-printed"])
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(x=vec, xd=vec, yh=vec, yt=vec, d=vec)
 def test_usv_matrix_free_forms_equal_the_generic_el_formulas(plant, x, xd, yh, yt, d):
     from jaxne.plants import ELPlant

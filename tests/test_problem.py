@@ -8,6 +8,7 @@ import pytest
 
 import jaxne
 from jaxne.cli import main
+from jaxne.dynamics import GAIN_NAMES
 from jaxne.errors import ValidationError
 from jaxne.montecarlo import nominal_mu, sample_batch
 
@@ -72,15 +73,27 @@ def test_every_verb_runs_on_a_user_problem(tmp_path):
     assert summary["scenario"] == "custom-game" and summary["status"] == "ok"
     assert summary["final_relative_error"] < 1.0 and "battlefield.png" in summary["figures"]
     mc = tmp_path / "mc"
-    assert main(["montecarlo", str(CUSTOM), "--samples", "2", "--chunk", "2", "--t1", "0.5",
+    assert main(["montecarlo", str(CUSTOM), "--samples", "2", "--chunk", "2", "--t1", "0.3",
                  "--out", str(mc), "--quiet"]) == 0
     stats = json.loads((mc / "montecarlo_summary.json").read_text())["stats"]
     assert stats["samples"] == 2 and stats["non_finite"] == 0
     tu = tmp_path / "tune"
-    assert main(["tune", str(CUSTOM), "--steps", "1", "--batch", "1", "--t1", "0.3",
+    # two held-out samples at t1 = 0.3: the Monte Carlo batch above, compiled once for both
+    assert main(["tune", str(CUSTOM), "--steps", "1", "--batch", "1", "--t1", "0.3", "--heldout", "2",
                  "--out", str(tu), "--quiet"]) == 0
     doc = json.loads((tu / "tuned_gains.json").read_text())
-    assert doc["scenario"] == "custom-game" and doc["evaluation"]["paper"]["heldout_loss"] is not None
+    assert doc["scenario"] == "custom-game" and set(doc["gains"]) == set(GAIN_NAMES)
+    for k in ("paper", "theory", "tuned"):
+        assert doc["evaluation"][k]["heldout_loss"] is not None and doc["evaluation"][k]["peak_control"] > 0
+    assert (tu / "tune_loss.png").exists() and (tu / "tune_gains.png").exists()
+    again = tmp_path / "again"  # the tuned gains file drives a run
+    assert main(["run", str(CUSTOM), "--t1", "1", "--out", str(again), "--quiet",
+                 "--gains", str(tu / "tuned_gains.json")]) == 0
+    used = json.loads((again / "summary.json").read_text())["gains"]
+    assert {k: used[k] for k in GAIN_NAMES} == doc["gains"]
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"gains": {"alpha": 1}}')
+    assert main(["run", str(CUSTOM), "--t1", "1", "--gains", str(bad), "--quiet"]) == 2
 
 
 def test_problem_checks_its_fields():

@@ -11,6 +11,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+from conftest import examples
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -28,7 +29,7 @@ def _game(seed, n, r, N, p, nonquadratic=0.0):
     return random_quadratic_game(seed, n, r, N, p=p, nonquadratic=nonquadratic)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(games, st.sampled_from([0.0, 0.0, 0.3]))
 @example((0, 3, 2, 1, 1), 0.3)  # found: Josephy-Newton stalled on the projection's accuracy
 @example((8, 10, 3, 1, 1), 0.0)  # found: natural residual 4e-8 from an unpolished projection
@@ -56,7 +57,7 @@ def _relabelled(game, perm):
     return jaxne.CoalitionGame(game.coalitions, cost, action_dim=game.r, **kw)
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=examples(20), deadline=None)
 @given(games, st.randoms(use_true_random=False))
 def test_relabelling_agents_within_a_coalition_permutes_the_ne(spec, rnd):
     game = _game(*spec)
@@ -75,7 +76,7 @@ def test_relabelling_agents_within_a_coalition_permutes_the_ne(spec, rnd):
         1 + np.abs(a.coupling_multipliers).max())
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=examples(20), deadline=None)
 @given(games, st.floats(1e-3, 1e3))
 def test_scaling_costs_leaves_the_ne_unchanged(spec, c):
     game = _game(*spec)
@@ -95,7 +96,7 @@ _LOOP = ClosedLoop(_GAME, USV3DOF(), [jaxne.Graph.from_edges(3, [(0, 1), (1, 2)]
 _FIELD = jax.jit(_LOOP.__call__)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.integers(0, 2**31 - 1), st.floats(0, 100), st.tuples(*[st.floats(0.1, 50)] * 4),
        st.floats(1e-3, 1e3))
 def test_vector_field_conserves_coalition_sums(seed, t, g, spread):

@@ -56,54 +56,66 @@ def _shifted(s):
 
 
 def test_vmap_over_initial_states_plants_and_disturbances():
+    """One vmapped program over initial states, plant parameters and disturbances at once:
+    each batch element changes one of them, and equals its own unbatched rollout."""
     g = jaxne.Gains()
-    y0s = jax.vmap(_shifted)(jnp.array([0.0, 0.5, -0.5]))
-    by_state = jax.vmap(lambda y: jaxne.rollout(LOOP, y, g, **FIXED).ys.x[-1])(y0s)
-    mus = jax.tree.map(lambda a: jnp.stack([a, 1.1 * a]), LOOP.plant.mu)
-    by_plant = jax.vmap(lambda m: jaxne.rollout(LOOP.with_plant_parameters(m), Y0, g,
-                                                **FIXED).ys.x[-1])(mus)
-    dists = jax.tree.map(lambda a: jnp.stack([a, 0.0 * a]), LOOP.disturbance)
-    by_dist = jax.vmap(lambda d: jaxne.rollout(LOOP.with_disturbance(d), Y0, g,
-                                               **FIXED).ys.x[-1])(dists)
+    mu, dist = LOOP.plant.mu, LOOP.disturbance
+    stack = lambda *trees: jax.tree.map(lambda *a: jnp.stack(a), *trees)
+    y0s = stack(Y0, _shifted(0.5), Y0, Y0)
+    mus = stack(mu, mu, jax.tree.map(lambda a: 1.1 * a, mu), mu)
+    dists = stack(dist, dist, dist, jax.tree.map(lambda a: 0.0 * a, dist))
+    one = lambda y, m, d: jaxne.rollout(LOOP.with_plant_parameters(m).with_disturbance(d), y, g,
+                                        **FIXED).ys.x[-1]
+    batch = np.asarray(jax.jit(jax.vmap(one))(y0s, mus, dists))
     base = np.asarray(_final_x(g))
-    for batch, k in ((by_state, 0), (by_plant, 0), (by_dist, 0)):
-        assert np.abs(np.asarray(batch[k]) - base).max() < 1e-9
-    one_state = jaxne.rollout(LOOP, _shifted(0.5), g, **FIXED).ys.x[-1]
-    assert np.abs(np.asarray(by_state[1]) - np.asarray(one_state)).max() < 1e-9
-    one_plant = jaxne.rollout(LOOP.with_plant_parameters(jax.tree.map(lambda a: 1.1 * a, LOOP.plant.mu)),
-                              Y0, g, **FIXED).ys.x[-1]
-    assert np.abs(np.asarray(by_plant[1]) - np.asarray(one_plant)).max() < 1e-9
-    assert np.abs(np.asarray(by_dist[1]) - base).max() > 1e-6  # the disturbance was switched off
+    assert np.abs(batch[0] - base).max() < 1e-9
+    for k in (1, 2, 3):
+        alone = np.asarray(one(*jax.tree.map(lambda a, k=k: a[k], (y0s, mus, dists))))
+        assert np.abs(batch[k] - alone).max() < 1e-9, k
+        assert np.abs(batch[k] - base).max() > 1e-6, k  # the change matters
 
 
 def _loss(log_gains, adjoint):
     g = jaxne.Gains(*jnp.exp(log_gains))
-    x = jaxne.rollout(LOOP, Y0, g, adjoint=adjoint, **FIXED).ys.x[-1]
+    short = dict(t1=0.5, dt=0.25, solver=jaxne.Substepped(diffrax.Heun(), 250))  # Heun, dt = 1e-3
+    x = jaxne.rollout(LOOP, Y0, g, adjoint=adjoint, **short).ys.x[-1]
     return jnp.sum((x - X_STAR) ** 2)
 
 
-def test_jacfwd_and_grad_match_central_differences():
-    """d loss / d log-gains of a 2-s smooth-sign rollout: forward mode, reverse mode, and
-    central differences agree to 1e-4 relative."""
-    theta = jnp.log(jnp.array([3.0, 13.0, 3.0, 19.0]))
-    fwd = np.asarray(jax.jit(jax.jacfwd(lambda t: _loss(t, diffrax.ForwardMode())))(theta))
-    rev = np.asarray(jax.jit(jax.grad(lambda t: _loss(t, diffrax.RecursiveCheckpointAdjoint())))(theta))
-    f = jax.jit(lambda t: _loss(t, None))
+_THETA = jnp.log(jnp.array([3.0, 13.0, 3.0, 19.0]))
+#: jax.jacfwd of the 0.5-s loss (ForwardMode adjoint), the loss itself as auxiliary output
+_FORWARD = jax.jit(jax.jacfwd(lambda t: (_loss(t, diffrax.ForwardMode()),) * 2, has_aux=True))
+
+
+def test_jacfwd_matches_central_differences():
+    """d loss / d log-gains of a 0.5-s smooth-sign rollout by forward mode (jax.jacfwd with
+    diffrax.ForwardMode) agrees with central differences to 1e-4 relative (the differences
+    use the same program's primal values: one compilation)."""
+    fwd = np.asarray(_FORWARD(_THETA)[0])
+    value = lambda t: float(_FORWARD(t)[1])
     h = 1e-5
-    fd = np.array([(f(theta.at[k].add(h)) - f(theta.at[k].add(-h))) / (2 * h) for k in range(4)])
+    fd = np.array([(value(_THETA.at[k].add(h)) - value(_THETA.at[k].add(-h))) / (2 * h)
+                   for k in range(4)])
     scale = np.abs(fd).max()
     assert scale > 0 and np.all(np.abs(fd) > 1e-6 * scale)  # every gain moves the loss
     assert np.allclose(fwd, fd, rtol=1e-4, atol=1e-4 * scale), (fwd, fd)
-    assert np.allclose(rev, fwd, rtol=1e-8, atol=1e-10 * scale)
+
+
+@pytest.mark.slow  # reverse mode through the loop compiles for 20 s (tuning uses forward mode)
+def test_grad_with_checkpointed_adjoint_equals_jacfwd():
+    """Reverse mode (jax.grad, diffrax.RecursiveCheckpointAdjoint) equals forward mode."""
+    rev = np.asarray(jax.jit(jax.grad(lambda t: _loss(t, diffrax.RecursiveCheckpointAdjoint())))(_THETA))
+    fwd = np.asarray(_FORWARD(_THETA)[0])
+    assert np.allclose(rev, fwd, rtol=1e-8, atol=1e-10 * np.abs(fwd).max())
 
 
 def test_running_cost_integrates_the_effort():
     """The integrated effort from running_cost equals a trapezoid of sum ||u||^2 on a fine grid."""
     ts = jnp.linspace(0.0, 0.5, 501)
-    sol = jaxne.rollout(LOOP, Y0, jaxne.Gains(), t1=0.5, dt=1e-4, solver=diffrax.Heun(),
+    sol = jaxne.rollout(LOOP, Y0, jaxne.Gains(), t1=0.5, dt=1e-3, solver=diffrax.Heun(),
                         saveat=diffrax.SaveAt(ts=ts), running_cost=jaxne.metrics.effort_rate)
     y, effort = sol.ys
-    u = jax.vmap(lambda t, s: LOOP.outputs(t, s, jaxne.Gains()).u)(ts, y)
+    u = jax.jit(jax.vmap(lambda t, s: LOOP.outputs(t, s, jaxne.Gains()).u))(ts, y)
     trap = np.trapezoid(np.sum(np.asarray(u) ** 2, axis=(1, 2)), np.asarray(ts))
     assert abs(float(effort[-1]) - trap) <= 1e-3 * trap
 

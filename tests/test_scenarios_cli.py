@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import fd_pseudo_jacobian, point_mass_problem
 
 import jaxne
 from jaxne.cli import main
@@ -30,16 +31,21 @@ def test_paper_scenario_has_every_printed_value():
     assert sc.global_graph.is_strongly_connected() and not sc.global_graph.is_weight_balanced()
     assert all(g.is_connected() for g in sc.coalition_graphs)
     cert = jaxne.certify(sc.game, sc.x0, exploitability=False)
-    assert np.isclose(cert.monotonicity_margin, -14.30, atol=0.01)  # NOTES.md erratum 7
-    jaxne.assumptions.slater_margins(sc.game)
+    J = fd_pseudo_jacobian(sc.game, sc.x0)  # from cost values alone
+    margin = np.linalg.eigvalsh(0.5 * (J + J.T)).min()
+    assert np.isclose(cert.monotonicity_margin, margin, rtol=1e-6) and round(margin, 1) == -14.3  # NOTES 7
+    assert all(m > 0 for m in jaxne.assumptions.slater_margins(sc.game))
 
 
 def test_monotone_scenario_certified():
     sc = load("usv-monotone")
     ne = jaxne.solve_ne(sc.game)
     assert ne.certificate.ok(1e-8, 1e-7)
-    assert np.isclose(ne.certificate.monotonicity_margin, 0.946, atol=1e-3)
-    assert np.isclose(ne.certificate.lipschitz, 18.19, atol=0.01)
+    J = fd_pseudo_jacobian(sc.game, ne.x)
+    margin, lip = np.linalg.eigvalsh(0.5 * (J + J.T)).min(), np.linalg.norm(J, 2)
+    assert np.isclose(ne.certificate.monotonicity_margin, margin, rtol=1e-6)
+    assert np.isclose(ne.certificate.lipschitz, lip, rtol=1e-6)
+    assert (round(margin, 2), round(lip, 1)) == (0.95, 18.2)  # the values usv-monotone.toml quotes
     assert (ne.coupling_multipliers > 0).all()  # both supply lines active
 
 
@@ -101,10 +107,13 @@ def test_cli_paper_reports_failed_assumption(tmp_path, capsys):
     assert rc == 0
     out = capsys.readouterr().out
     first = out.splitlines()[1]
-    assert "Assumption 1 FAILS" in first and "-14.3" in first
     summary = json.loads((tmp_path / "summary.json").read_text())
     a1 = summary["assumptions"]["assumption_1_strong_monotonicity"]
-    assert not a1["holds"] and abs(a1["monotonicity_margin"] + 14.30) < 0.01
+    sc = load("usv-paper")
+    J = fd_pseudo_jacobian(sc.game, sc.x0)
+    margin = np.linalg.eigvalsh(0.5 * (J + J.T)).min()
+    assert "Assumption 1 FAILS" in first and f"{margin:+.4g}" in first
+    assert not a1["holds"] and np.isclose(a1["monotonicity_margin"], margin, rtol=1e-6)
     assert summary["certificate"]["reference_ne"] is None
     assert "not monotone" in summary["certificate"]["reference_ne_unavailable"]
     assert summary["final_relative_error"] is None and summary["time_to_1e-3"] is None
@@ -129,10 +138,21 @@ def test_simulate_flags_non_finite_and_divergence():
     assert tr.status == "non-finite" and tr.t_fault is not None and tr.t_fault < 1.0
     assert len(tr.fault_agents) >= 1 and "non-finite" in tr.message
     assert np.all(np.isfinite(np.asarray(tr.x)))  # nothing after the fault is returned
-    div = sc.simulate(t1=20.0, progress=False,
-                      options=jaxne.SimulationOptions(dt=1e-3, save_every=0.5, chunks=2,
-                                                      divergence_factor=1e-4))
-    assert div.status == "diverged" and "exceeded" in div.message
+
+
+def test_simulate_detects_a_real_divergence_and_passes_a_healthy_run():
+    """A concave game (every cost -||x_a||^2) drives the loop away exponentially: at the default
+    divergence factor it is flagged when ||x|| passes 1e3 (||x0|| + 1), with the growth measured
+    before; the same loop on the convex game (+||x_a||^2) is not flagged."""
+    div = point_mass_problem(-1.0).simulate(progress=False)
+    x = np.linalg.norm(np.asarray(div.x).reshape(len(div.ts), -1), axis=1)
+    bound = 1e3 * (x[0] + 1)
+    assert div.status == "diverged" and "exceeded" in div.message and x.max() <= bound
+    rate = np.polyfit(div.ts[len(x) // 2:], np.log(x[len(x) // 2:]), 1)[0]
+    assert rate > 0.1 and div.t_fault is not None and div.t_fault > div.ts[-1]
+    assert np.log(bound / x[-1]) / rate < 2 * 0.5  # flagged within two save intervals of crossing
+    ok = point_mass_problem(+1.0).simulate(progress=False, x_star=np.zeros((4, 1)))
+    assert ok.status == "ok" and float(ok.error_to(np.zeros((4, 1)))[-1]) < 1e-3
 
 
 def test_simulate_reports_max_steps():

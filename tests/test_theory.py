@@ -4,13 +4,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
+from conftest import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import jaxne
 from jaxne import Graph
 from jaxne.errors import GraphError
-from jaxne.theory import estimator_lambda, gain_bounds, tracker_matrix
+from jaxne.random_games import random_quadratic_game
+from jaxne.theory import estimator_lambda, gain_bounds
 
 
 def _hand_game():
@@ -86,23 +88,46 @@ def test_estimator_lambda_matches_explicit_xi(edges, n):
 
 
 def test_fig2c_digraph_lambda_is_negative_under_either_convention():
+    """Erratum 9 of NOTES.md from the matrices themselves: the paper's Xi (L + L^T) Xi^T built
+    explicitly (144 x 132 blocks), its smallest eigenvalue negative, -Xi L Xi^T Hurwitz."""
+    Xi = _xi(12)
     for edges in (_fig2c(), [(q, p) for p, q in _fig2c()]):
         g = Graph.from_edges(12, edges, directed=True)
         assert g.is_strongly_connected() and not g.is_weight_balanced()
+        L = np.kron(g.laplacian(), np.eye(12))
+        explicit_lam = np.linalg.eigvalsh(Xi @ (L + L.T) @ Xi.T).min()
+        explicit_hur = np.linalg.eigvals(-Xi @ L @ Xi.T).real.max()
         lam, hur = estimator_lambda(g.laplacian())
-        assert np.isclose(lam, -0.098, atol=1e-3)  # NOTES.md, erratum 9
-        assert np.isclose(hur, -0.042, atol=1e-3)
+        assert np.isclose(lam, explicit_lam, atol=1e-12) and np.isclose(hur, explicit_hur, atol=1e-12)
+        assert explicit_lam < -0.05 and explicit_hur < -0.01
+        assert round(explicit_lam, 3) == -0.098 and round(explicit_hur, 3) == -0.042  # NOTES.md
 
 
-def test_tracker_lyapunov_matches_kronecker_form():
-    L = Graph.from_edges(3, [(0, 1), (1, 2)], directed=False).laplacian()
-    small = tracker_matrix(L)
-    k = 2 * 3  # r m_i with r = 2
-    big = np.kron(small, np.eye(k))
-    assert np.linalg.eigvals(small).real.max() < 0
-    P_big = scipy.linalg.solve_continuous_lyapunov(big.T, -np.eye(big.shape[0]))
-    P_small = scipy.linalg.solve_continuous_lyapunov(small.T, -np.eye(small.shape[0]))
-    assert np.isclose(np.linalg.eigvalsh(P_big).max(), np.linalg.eigvalsh(P_small).max())
+def _lyapunov(A, Q):
+    """P with A^T P + P A = -Q, by the Kronecker-sum linear system (no Lyapunov solver)."""
+    k = A.shape[0]
+    K = np.kron(np.eye(k), A.T) + np.kron(A.T, np.eye(k))
+    return np.linalg.solve(K, -Q.reshape(-1)).reshape(k, k)
+
+
+def test_c_p_is_the_lyapunov_constant_of_the_papers_tracker_matrix():
+    """c_p from gain_bounds against M_i = [[-I - L, -L U], [U^T L, 0]] (x) I_{r m} built in full
+    from the paper's definition, its Lyapunov pair with Q = I solved as a linear system."""
+    r = 2
+    path = Graph.from_edges(3, [(0, 1), (1, 2)], directed=False)
+    pair = Graph.from_edges(2, [(0, 1)], directed=False)
+    game = random_quadratic_game(1, 5, r, 2, margin=1.0)  # coalitions of 3, 2
+    ring = Graph.from_edges(5, [(k, (k + 1) % 5) for k in range(5)], directed=True)
+    cps = gain_bounds(game, [path, pair], ring)["constants"]["c_p_per_coalition"]
+    for g, cp in zip((path, pair), cps):
+        m, L = g.n, g.laplacian()
+        U = scipy.linalg.null_space(np.ones((1, m)))
+        small = np.block([[-np.eye(m) - L, -L @ U], [U.T @ L, np.zeros((m - 1, m - 1))]])
+        M = np.kron(small, np.eye(r * m))
+        assert np.linalg.eigvals(M).real.max() < 0
+        P = _lyapunov(M, np.eye(M.shape[0]))
+        assert np.allclose(M.T @ P + P @ M, -np.eye(M.shape[0]), atol=1e-10)
+        assert np.isclose(cp, np.linalg.eigvalsh(0.5 * (P + P.T)).max(), rtol=1e-10)
 
 
 def test_bounds_refused_for_non_monotone_and_unbalanced():
@@ -111,14 +136,15 @@ def test_bounds_refused_for_non_monotone_and_unbalanced():
     bad = jaxne.CoalitionGame([[0, 1], [2, 3]], lambda x: 0.5 * h * x[:, 0] ** 2, action_dim=1)
     out = gain_bounds(bad, cg, gg)
     assert out["alpha"] is None and out["beta"] is None and out["kappa"] is None
-    assert "not strongly monotone" in out["reasons"]["alpha"] and "-2" in out["reasons"]["alpha"]
-    unbalanced = Graph.from_edges(4, [(0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (0, 3)], directed=True)
-    lam, _ = estimator_lambda(unbalanced.laplacian())
-    out = gain_bounds(_hand_game(), cg, unbalanced)
-    if lam <= 0:
-        assert out["kappa"] is None and "weight-balanced" in out["reasons"]["kappa"]
-    else:
-        assert out["kappa"] > 0
+    hbar = np.linalg.eigvalsh(np.diag([1.0, -2.0, 3.0, 4.0])).min()  # F = diag(h / m_i) x
+    assert "not strongly monotone" in out["reasons"]["alpha"] and f"{hbar:+.6g}" in out["reasons"]["alpha"]
+    # the paper's Fig. 2(c) digraph (lambda_min < 0, above) under a strongly monotone 12-agent game
+    game = random_quadratic_game(2, 12, 1, 2, margin=1.0)
+    path = Graph.from_edges(6, [(k, k + 1) for k in range(5)], directed=False)
+    out = gain_bounds(game, [path, path], Graph.from_edges(12, _fig2c(), directed=True))
+    assert out["alpha"] is not None and out["beta"] is not None
+    assert out["kappa"] is None and "weight-balanced" in out["reasons"]["kappa"]
+    assert "-0.09" in out["reasons"]["kappa"] and "converges" in out["reasons"]["kappa"]
 
 
 def test_graph_assumption_errors_name_the_graph():
@@ -136,23 +162,51 @@ def test_graph_assumption_errors_name_the_graph():
         gain_bounds(game, [Graph.from_edges(3, [(0, 1), (1, 2)], directed=False), cg[1]], gg)
 
 
-@settings(max_examples=80, deadline=None)
+def _components(n, pairs, strong):
+    """Number of (strongly) connected components by scipy.sparse.csgraph: an oracle that shares
+    no code with jaxne.graphs."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    rows = [p for p, _ in pairs]
+    cols = [q for _, q in pairs]
+    A = csr_matrix((np.ones(len(pairs)), (rows, cols)), shape=(n, n))
+    return connected_components(A, directed=strong, connection="strong" if strong else "weak")[0]
+
+
+@st.composite
+def _edges(draw, m, directed, connected=None):
+    """Connected (a random spanning tree, or a ring for arrows, plus extras) when ``connected``,
+    else (or half of the time when ``None``) any subset of the possible edges."""
+    pairs = [(p, q) for p in range(m) for q in range(m) if p != q and (directed or p < q)]
+    if connected or (connected is None and draw(st.booleans())):
+        order = draw(st.permutations(range(m)))
+        if directed:
+            base = [(order[k], order[(k + 1) % m]) for k in range(m)]
+        else:
+            base = [tuple(sorted((order[k], order[draw(st.integers(0, k - 1))]))) for k in range(1, m)]
+        extra = draw(st.lists(st.sampled_from(pairs), unique=True, max_size=3))
+        return sorted(set(base) | set(extra))
+    return draw(st.lists(st.sampled_from(pairs), unique=True))
+
+
+@settings(max_examples=examples(80, 30), deadline=None)
 @given(st.integers(2, 5), st.integers(2, 5), st.data())
 def test_graph_validation_matches_connectivity(m1, m2, data):
-    """validate_graphs raises GraphError exactly when a graph breaks Assumption 4."""
+    """validate_graphs raises GraphError exactly when a graph breaks Assumption 4 (scipy's
+    connected components decide which)."""
     from jaxne.graphs import validate_graphs
 
-    def undirected(m):
-        pairs = [(p, q) for p in range(m) for q in range(p + 1, m)]
-        return Graph.from_edges(m, data.draw(st.lists(st.sampled_from(pairs), unique=True)), directed=False)
-
     n = m1 + m2
-    arrows = [(p, q) for p in range(n) for q in range(n) if p != q]
-    gg = Graph.from_edges(n, data.draw(st.lists(st.sampled_from(arrows), unique=True)), directed=True)
-    cg = [undirected(m1), undirected(m2)]
+    every = True if data.draw(st.booleans()) else None  # all three connected half of the time
+    red, blue = data.draw(_edges(m1, False, every)), data.draw(_edges(m2, False, every))
+    arrows = data.draw(_edges(n, True, every))
+    cg = [Graph.from_edges(m1, red, directed=False), Graph.from_edges(m2, blue, directed=False)]
+    gg = Graph.from_edges(n, arrows, directed=True)
     h = jnp.arange(1.0, n + 1)
     game = jaxne.CoalitionGame([list(range(m1)), list(range(m1, n))], lambda x: h * x[:, 0] ** 2, action_dim=1)
-    good = all(g.is_connected() for g in cg) and gg.is_strongly_connected()
+    good = (_components(m1, red, False) == 1 and _components(m2, blue, False) == 1
+            and _components(n, arrows, True) == 1)
     if good:
         validate_graphs(game, cg, gg)
     else:

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -24,7 +25,7 @@ def test_matches_numpy_to_one_ulp(bound):
 _sincos = jax.jit(trig.sincos)
 
 
-@settings(deadline=None, max_examples=300)
+@settings(deadline=None, max_examples=examples(300))
 @given(st.floats(-1e8, 1e8, allow_nan=False))
 def test_pythagoras_and_numpy(x):
     s, c = (float(v) for v in _sincos(jnp.float64(x)))

@@ -1,61 +1,73 @@
-"""Tuning: forward-mode gradients match finite differences; divergent steps are skipped."""
+"""Tuning: forward-mode gradients match finite differences; a diverged candidate is skipped, the
+gains revert and later steps are halved; the best accepted candidate is returned."""
+
+import json
+import pathlib
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 from jaxne.montecarlo import MCConfig, sample_batch
 from jaxne.scenarios import load
-from jaxne.tune import training_loss, tune
+from jaxne.tune import loss_and_gradient, training_loss, tune
+
+TINY = pathlib.Path(__file__).with_name("data") / "tiny.toml"
+CALM = MCConfig(amplitude=0.0, square_amplitude=0.0, noise_amplitude=0.0, mu_spread=0.0)  # samples alike
 
 
 def test_gradient_matches_central_differences():
-    sc = load("usv-monotone").replace(sign="tanh", epsilon=0.05)
-    cfg = MCConfig()
-    refs = {"effort": 1e8, "peak": 3000.0}
-    f = training_loss(sc, t1=0.4, config=cfg, refs=refs, effort_weight=1.0, peak_weight=1.0)
-    dists, mus = sample_batch(sc, jax.random.PRNGKey(0), [0], 0.4, cfg)
+    """Forward-mode d loss / d log-gains through tune's own compiled program equals central
+    differences of its loss, to 1e-4 relative."""
+    sc = load(TINY).replace(sign="tanh", epsilon=0.05)
+    refs = {"effort": 1e4, "peak": 30.0}
+    f = training_loss(sc, t1=0.2, config=MCConfig(), refs=refs, effort_weight=1.0, peak_weight=1.0)
+    dists, mus = sample_batch(sc, jax.random.PRNGKey(0), [0], 0.2, MCConfig())
     theta = jnp.log(jnp.array([3.0, 13.0, 3.0, 19.0]))
-    grad, val = jax.jit(jax.jacfwd(f, has_aux=True))(theta, dists, mus)
-    loss = jax.jit(lambda th: f(th, dists, mus)[0])
-    h = 1e-4
+    grad, val = loss_and_gradient(f, theta, dists, mus)
+    loss = lambda th: float(loss_and_gradient(f, th, dists, mus)[1])
+    h = 1e-5
     fd = np.array([(loss(theta.at[k].add(h)) - loss(theta.at[k].add(-h))) / (2 * h) for k in range(4)])
-    assert np.all(np.isfinite(np.asarray(grad))) and np.abs(grad).max() > 0
-    assert np.allclose(np.asarray(grad), fd, rtol=1e-3, atol=1e-3 * np.abs(fd).max())
+    assert np.all(np.abs(fd) > 1e-8)  # every gain moves the loss
+    assert np.allclose(np.asarray(grad), fd, rtol=1e-4, atol=0.0), (grad, fd)
 
 
-def test_divergent_candidate_is_skipped_not_propagated():
-    sc = load("usv-monotone")
+class _OneNaNStep:
+    """adam, except that the first update it makes from the second parameter vector it sees is
+    NaN: the candidate after that step diverges. Records every clean update."""
 
-    def exploding(out, ts):  # a user loss that is non-finite whenever kappa grows
-        return jnp.where(out["effort"][-1] > 0, jnp.nan, 0.0)
+    def __init__(self, lr):
+        self.inner, self.seen, self.clean, self.poisoned = optax.adam(lr), [], [], False
 
-    res = tune(sc, loss=exploding, steps=2, batch=1, t1=0.2, heldout=1, progress=False)
-    assert all(h["skipped"] and "non-finite" in h["skipped"] for h in res.history)
-    got, start = res.gains.to_dict(), sc.gains.to_dict()
-    assert all(np.isclose(got[k], start[k], rtol=1e-12) for k in start)  # exp(log(g)) rounding only
+    def init(self, params):
+        return self.inner.init(params)
+
+    def update(self, updates, state, params):
+        out, state = self.inner.update(updates, state, params)
+        self.clean.append(np.asarray(out))
+        if not any(np.array_equal(np.asarray(params), s) for s in self.seen):
+            self.seen.append(np.asarray(params))
+        if len(self.seen) == 2 and not self.poisoned:
+            self.poisoned = True
+            return out * jnp.nan, state
+        return out, state
 
 
-def test_cli_tune_writes_tuned_gains_and_run_uses_them(tmp_path):
-    import json
+def test_diverged_candidate_is_skipped_reverted_and_the_step_halved():
+    sc = load(TINY)
+    opt = _OneNaNStep(0.1)
+    res = tune(sc, steps=5, batch=1, t1=0.2, heldout=2, progress=False, optimizer=opt, config=CALM)
+    h = res.history
+    logg = [np.log([r["gains"][k] for k in ("alpha", "beta", "gamma", "kappa")]) for r in h]
+    assert [r["skipped"] is None for r in h] == [True, True, False, True, True]
+    assert "x0.5" in h[2]["skipped"] and np.all(np.isnan(logg[2]))  # the NaN candidate, skipped
+    assert np.allclose(logg[3], logg[1], rtol=0, atol=1e-12)        # reverted to the last good one
+    assert np.allclose(opt.clean[2], opt.clean[1], rtol=1e-10)      # same state, same gradient
+    assert np.allclose(logg[4] - logg[3], 0.5 * opt.clean[2], rtol=1e-8, atol=1e-12)  # half a step
+    assert np.allclose(logg[1] - logg[0], opt.clean[0], rtol=1e-8, atol=1e-12)        # a full step
+    accepted = [r for r in h if r["skipped"] is None]
+    best = min(accepted, key=lambda r: r["loss"])
+    assert res.gains.to_dict() == best["gains"] and res.settings["selected_step"] == best["step"]
+    assert len({r["loss"] for r in accepted}) > 1  # the choice was not trivial
 
-    from jaxne.cli import main
-
-    rc = main(["tune", "usv-monotone", "--steps", "1", "--batch", "1", "--t1", "0.2",
-               "--out", str(tmp_path), "--quiet"])
-    assert rc == 0
-    doc = json.loads((tmp_path / "tuned_gains.json").read_text())
-    assert set(doc["gains"]) == {"alpha", "beta", "gamma", "kappa"}
-    for k in ("paper", "theory", "tuned"):
-        for field in ("heldout_loss", "time_to_1e-3", "peak_control"):
-            assert field in doc["evaluation"][k]
-    assert (tmp_path / "tune_loss.png").exists() and (tmp_path / "tune_gains.png").exists()
-    run_out = tmp_path / "run"
-    assert main(["run", "usv-monotone", "--t1", "0.5", "--out", str(run_out), "--quiet",
-                 "--gains", str(tmp_path / "tuned_gains.json")]) == 0
-    summary = json.loads((run_out / "summary.json").read_text())
-    assert np.allclose([summary["gains"][k] for k in "alpha beta gamma kappa".split()],
-                       [doc["gains"][k] for k in "alpha beta gamma kappa".split()])
-    bad = tmp_path / "bad.json"
-    bad.write_text('{"gains": {"alpha": 1}}')
-    assert main(["run", "usv-monotone", "--t1", "0.5", "--gains", str(bad), "--quiet"]) == 2

@@ -3,6 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -15,12 +16,26 @@ def _cost(x):
     return jnp.sum(x**2, axis=1)
 
 
-@settings(max_examples=200, deadline=None)
-@given(st.lists(st.lists(st.integers(-2, 8), max_size=4), max_size=4))
-def test_coalitions_must_partition_consecutively(groups):
+@st.composite
+def partitions(draw):
+    """A valid consecutive partition half of the time, else a random list of lists."""
+    if draw(st.booleans()):
+        sizes = draw(st.lists(st.integers(1, 3), min_size=1, max_size=4))
+        starts = np.cumsum([0] + sizes)
+        return [list(range(starts[i], starts[i + 1])) for i in range(len(sizes))]
+    return draw(st.lists(st.lists(st.integers(-2, 8), max_size=4), max_size=4))
+
+
+def _valid_partition(groups):
+    """Independent of the code under test: non-empty groups whose concatenation is 0..n-1."""
     flat = [a for g in groups for a in g]
-    valid = bool(groups) and all(groups) and flat == list(range(len(flat)))
-    if valid:
+    return bool(groups) and all(len(g) > 0 for g in groups) and flat == list(range(len(flat)))
+
+
+@settings(max_examples=examples(200, 40), deadline=None)
+@given(partitions())
+def test_coalitions_must_partition_consecutively(groups):
+    if _valid_partition(groups):
         jaxne.CoalitionGame(groups, _cost, action_dim=2)
     else:
         with pytest.raises(ValidationError, match="coalitions"):
@@ -32,19 +47,20 @@ def test_non_consecutive_coalitions_message_gives_the_fix():
         jaxne.CoalitionGame([[0, 2], [1]], _cost, action_dim=1)
 
 
-@settings(max_examples=100, deadline=None)
-@given(st.integers(1, 4), st.integers(1, 3), st.integers(0, 3), st.integers(0, 4), st.integers(1, 3),
-       st.integers(0, 3))
-def test_constraint_shapes_checked(n_a, q_a, r_a, n_b, q_b, which):
+@settings(max_examples=examples(100, 30), deadline=None)
+@given(st.booleans(), st.integers(1, 3), st.sampled_from(["n", "q", "r", "b_n", "b_q"]), st.booleans())
+def test_constraint_shapes_checked(ok, q, wrong, local):
+    """Shapes right half of the time; otherwise exactly one dimension off by one."""
     n, r = 3, 2
-    A = np.zeros((n_a, q_a, r_a)) if which != 3 else np.zeros((n, q_a, r))
-    b = np.zeros((n_b, q_b))
-    ok = A.shape == (n, q_a, r) and b.shape == (n, q_a)
-    kw = {"local_A": A, "local_b": b} if which % 2 == 0 else {"coupling_A": A, "coupling_b": b}
+    dims = {"n": n, "q": q, "r": r, "b_n": n, "b_q": q}
+    if not ok:
+        dims[wrong] += 1
+    A, b = np.zeros((dims["n"], dims["q"], dims["r"])), np.zeros((dims["b_n"], dims["b_q"]))
+    kw = {"local_A": A, "local_b": b} if local else {"coupling_A": A, "coupling_b": b}
     if ok:
         jaxne.CoalitionGame([[0, 1], [2]], _cost, action_dim=r, **kw)
     else:
-        names = "local_A|local_b" if which % 2 == 0 else "coupling_A|coupling_b"
+        names = "local_A|local_b" if local else "coupling_A|coupling_b"
         with pytest.raises(ValidationError, match=names):
             jaxne.CoalitionGame([[0, 1], [2]], _cost, action_dim=r, **kw)
 
@@ -58,7 +74,7 @@ def test_half_a_constraint_pair_and_nonfinite():
         jaxne.CoalitionGame([[0]], _cost)
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(st.sampled_from([(), (2,), (3, 1), (1, 3), (4,)]))
 def test_cost_must_return_one_value_per_agent(shape):
     def J(x):
@@ -86,7 +102,7 @@ def _box_game(lo, hi, coupling=None):
     return jaxne.CoalitionGame([[0, 1]], _cost, B, b, **kw)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.floats(-2, 2), st.floats(-2, 2), st.one_of(st.none(), st.floats(-6, 6)))
 def test_infeasible_and_slater_violations_reported(lo, hi, total):
     game = _box_game(lo, hi, total)

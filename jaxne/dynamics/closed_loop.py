@@ -49,6 +49,13 @@ _AFFINE_LIMIT = 20_000_000  # entries of the (n, m_max r, n r) Hessian kept for 
 _AFFINE_CACHE: dict[int, tuple] = {}  # per game (the game is kept alive, so ids are not reused)
 
 
+@eqx.filter_jit
+def _cost_derivatives(game, v):
+    """Every agent's cost gradient and Hessian in ``vec(x)`` at ``v``: ``(n, nr)``, ``(n, nr, nr)``."""
+    flat = lambda w: game.cost(w.reshape(game.n, game.r))
+    return jax.jacrev(flat)(v), jax.jacfwd(jax.jacrev(flat))(v)
+
+
 def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray):
     """``(H, h)`` with ``dJ_a/dx_{member j}(chi) = H[a, j] vec(chi) + h[a, j]``, or ``(None, None)``.
 
@@ -63,9 +70,9 @@ def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray
         _AFFINE_CACHE[id(game)] = (game, (None, None))
         return None, None
     zero = jnp.zeros(n * r)
-    flat = lambda v: game.cost(v.reshape(n, r))
-    h_full = np.asarray(jax.jacrev(flat)(zero)).reshape(n, n, r)  # (n, n, r)
-    H_full = np.asarray(jax.jacfwd(jax.jacrev(flat))(zero)).reshape(n, n, r, n * r)
+    h_full, H_full = _cost_derivatives(game, zero)  # one compiled call: eager autodiff is slow
+    h_full = np.asarray(h_full).reshape(n, n, r)  # (n, n, r)
+    H_full = np.asarray(H_full).reshape(n, n, r, n * r)
     rows = np.take_along_axis(H_full, idx[:, :, None, None], axis=1)  # (n, m, r, nr)
     hs = np.take_along_axis(h_full, idx[:, :, None], axis=1)  # (n, m, r)
     rows = np.where(mask[:, :, None, None], rows, 0.0).reshape(n, m * r, n * r)

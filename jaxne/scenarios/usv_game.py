@@ -26,12 +26,14 @@ from __future__ import annotations
 
 import dataclasses
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Float
 
 from ..game import CoalitionGame
 
-__all__ = ["SwarmSpec", "usv_confrontation_game"]
+__all__ = ["SwarmCost", "SwarmSpec", "USVConfrontationCost", "usv_confrontation_game"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,17 +61,42 @@ class SwarmSpec:
         return len(self.delta)
 
 
-def usv_confrontation_game(red: SwarmSpec, blue: SwarmSpec, box: tuple[float, float, float, float],
-                           *, defender_target: str = "midpoint") -> CoalitionGame:
-    """Build the confrontation game; ``box = (x_min, x_max, y_min, y_max)``."""
-    swarms = (red, blue)
-    sizes = [s.size for s in swarms]
-    starts = [0, sizes[0]]
-    n = sum(sizes)
-    mid = defender_target == "midpoint"
+class SwarmCost(eqx.Module):
+    """One swarm's cost data as arrays (weights, offsets, angles, centre) with its static layout."""
 
-    def cost(x):
+    intruder_weights: Float[Array, "n_iv 4"]
+    defender_weights: Float[Array, "n_df 5"]
+    delta: Float[Array, "m 2"]
+    attack_angles: Float[Array, " n_iv"]
+    command_centre: Float[Array, " 2"]
+    n_intruders: int = eqx.field(static=True)
+    assignments: tuple[int, ...] = eqx.field(static=True)
+
+    @classmethod
+    def from_spec(cls, sw: SwarmSpec) -> SwarmCost:
+        """The arrays of a :class:`SwarmSpec`."""
+        f = lambda a: jnp.asarray(np.asarray(a, dtype=float))
+        return cls(f(sw.intruder_weights), f(sw.defender_weights), f(sw.delta), f(sw.attack_angles),
+                   f(sw.command_centre), int(sw.n_intruders), tuple(int(k) for k in sw.assignments))
+
+    @property
+    def size(self) -> int:
+        """Number of USVs in the swarm."""
+        return int(self.delta.shape[0])
+
+
+class USVConfrontationCost(eqx.Module):
+    """``J(x) -> (n,)`` of the confrontation (module docstring), a pytree: two loads of the same
+    scenario (or scenarios that differ only in weights) share every compiled function."""
+
+    red: SwarmCost
+    blue: SwarmCost
+    midpoint: bool = eqx.field(static=True)
+
+    def __call__(self, x: Float[Array, "n 3"]) -> Float[Array, " n"]:
         p, phi = x[:, :2], x[:, 2]
+        swarms = (self.red, self.blue)
+        starts = (0, self.red.size)
         out = []
         for i, sw in enumerate(swarms):
             other = swarms[1 - i]
@@ -77,7 +104,7 @@ def usv_confrontation_game(red: SwarmSpec, blue: SwarmSpec, box: tuple[float, fl
             enemy = p[o0:o0 + other.size]
             iv = p[own0:own0 + sw.n_intruders]
             df = p[own0 + sw.n_intruders:own0 + sw.size]
-            trg_own, trg_other = jnp.asarray(sw.command_centre), jnp.asarray(other.command_centre)
+            trg_own, trg_other = sw.command_centre, other.command_centre
             for k in range(sw.size):
                 a = own0 + k
                 if k < sw.n_intruders:
@@ -89,15 +116,24 @@ def usv_confrontation_game(red: SwarmSpec, blue: SwarmSpec, box: tuple[float, fl
                 else:
                     kd = k - sw.n_intruders
                     w = sw.defender_weights[kd]
-                    tgt = o0 + int(sw.assignments[kd])
-                    aim = (p[tgt] + trg_own) / 2 if mid else (p[tgt] - trg_own) / 2
+                    tgt = o0 + sw.assignments[kd]
+                    aim = (p[tgt] + trg_own) / 2 if self.midpoint else (p[tgt] - trg_own) / 2
                     terms = (jnp.sum((p[a] - aim) ** 2),
                              jnp.sum((p[a] - p[tgt]) ** 2),
                              (phi[a] + phi[tgt]) ** 2,
                              jnp.sum((p[a] - df.mean(0) - sw.delta[k]) ** 2),
                              jnp.sum((df.mean(0) - trg_own) ** 2))
-                out.append(sum(wi * ti for wi, ti in zip(w, terms)))
+                out.append(sum(w[j] * t for j, t in enumerate(terms)))
         return jnp.stack(out)
+
+
+def usv_confrontation_game(red: SwarmSpec, blue: SwarmSpec, box: tuple[float, float, float, float],
+                           *, defender_target: str = "midpoint") -> CoalitionGame:
+    """Build the confrontation game; ``box = (x_min, x_max, y_min, y_max)``."""
+    sizes = [red.size, blue.size]
+    n = sum(sizes)
+    cost = USVConfrontationCost(SwarmCost.from_spec(red), SwarmCost.from_spec(blue),
+                                defender_target == "midpoint")
 
     x_min, x_max, y_min, y_max = box
     B = np.array([[1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0], [0, -1.0, 0]])
