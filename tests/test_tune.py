@@ -1,7 +1,6 @@
 """Tuning: forward-mode gradients match finite differences; a diverged candidate is skipped, the
 gains revert and later steps are halved; the best accepted candidate is returned."""
 
-import json
 import pathlib
 
 import jax
