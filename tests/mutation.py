@@ -125,7 +125,10 @@ def run_one(module: str, site: tuple, cache: str, timeout: float) -> dict:
         shutil.copytree(ROOT / "jaxne", pathlib.Path(tmp) / "jaxne")
         (pathlib.Path(tmp) / module).write_text(mutated)
         tests = [str(ROOT / "tests" / t) for t in COVERAGE[module]]
-        env = {**os.environ, "PYTHONPATH": tmp + os.pathsep + str(ROOT), "JAXNE_CACHE_DIR": cache}
+        # PYTHONSAFEPATH: neither `python -m pytest` nor the xdist workers (`python -c`) put the
+        # working directory (the repository, with the unmutated package) first on sys.path
+        env = {**os.environ, "PYTHONPATH": tmp + os.pathsep + str(ROOT), "JAXNE_CACHE_DIR": cache,
+               "PYTHONSAFEPATH": "1"}
         start = time.perf_counter()
         try:
             proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
