@@ -1,8 +1,9 @@
 """Regenerate the README's gallery: `jaxne run usv-monotone` at a small figure resolution.
 
 Run from the repository root:  python docs/make_gallery.py [--t1 600] [--out docs/gallery]
-It runs exactly what `jaxne run usv-monotone --out docs/gallery` runs (about 45 s on 2 cores),
-with figures saved at 60 dpi so that the committed PNGs stay small.
+It runs what `jaxne run usv-monotone` runs (about 45 s on 2 cores), writing into the folder
+given, with figures saved at 60 dpi so that the committed PNGs stay small (its trajectory.nc
+is git-ignored).
 """
 
 import argparse

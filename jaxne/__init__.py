@@ -19,6 +19,7 @@ from . import dynamics as dynamics  # noqa: E402
 from . import errors as errors  # noqa: E402
 from . import metrics as metrics  # noqa: E402
 from . import plants as plants  # noqa: E402
+from . import results as results  # noqa: E402
 from . import scenarios as scenarios  # noqa: E402
 from . import theory as theory  # noqa: E402
 from . import trig as trig  # noqa: E402
@@ -37,6 +38,7 @@ from .oracle import NEResult as NEResult  # noqa: E402
 from .oracle import solve_ne as solve_ne  # noqa: E402
 from .problem import Problem as Problem  # noqa: E402
 from .problem import Scene as Scene  # noqa: E402
+from .results import load_trajectory as load_trajectory  # noqa: E402
 from .simulate import SimulationOptions as SimulationOptions  # noqa: E402
 from .simulate import Trajectory as Trajectory  # noqa: E402
 from .simulate import simulate as simulate  # noqa: E402
@@ -63,8 +65,10 @@ __all__ = [
     "disturbances",
     "dynamics",
     "errors",
+    "load_trajectory",
     "metrics",
     "plants",
+    "results",
     "rollout",
     "scenarios",
     "simulate",

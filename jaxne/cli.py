@@ -1,5 +1,5 @@
-"""The command line: ``jaxne run SCENARIO [--t1 T] [--out DIR]``, ``jaxne montecarlo SCENARIO
---samples N [--chunk C] [--t1 T] [--out DIR] [--resume]``.
+"""The command line: ``jaxne run``, ``montecarlo``, ``tune``, ``plot`` and ``animate``
+(``jaxne VERB --help`` shows every flag with its default and an example).
 
 Errors of the project's own type print one line (``error: ...``) and exit with status 2;
 ``--debug`` shows the traceback instead.
@@ -17,17 +17,25 @@ __all__ = ["main", "use_all_cpu_cores"]
 
 
 def _run(args) -> int:
+    from .provenance import resolved_toml
     from .run import run_scenario
     from .scenarios import load
+    from .scenarios.tables import parse_overrides
 
+    overrides = parse_overrides(args.overrides)
     for name in args.scenario:
-        sc = load(name)
-        out = pathlib.Path(args.out)
-        if len(args.scenario) > 1:
-            out = out / sc.name
-        run_scenario(sc, t1=args.t1, out=out, progress=not args.quiet,
-                     gains=_read_gains(args.gains) if args.gains else None)
+        sc = load(name, overrides)
+        if args.config_only:
+            print(resolved_toml(sc) or f"# {sc.name}: built in Python, no TOML tables")
+            continue
+        out = pathlib.Path(args.out) / sc.name
+        run_scenario(sc, t1=args.t1, out=out, progress=not args.quiet, overrides=overrides,
+                     gains=_read_gains(args.gains) if args.gains else None, argv=_command(args))
     return 0
+
+
+def _command(args) -> list[str]:
+    return ["jaxne", *args.argv]
 
 
 def _montecarlo(args) -> int:
@@ -40,7 +48,7 @@ def _montecarlo(args) -> int:
     use_all_cpu_cores(args.cpu_devices)
     if args.coordinator:
         jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
-    sc = load(args.scenario)
+    sc = load(args.scenario, args.overrides)
     res = montecarlo(sc, args.samples, args.seed, chunk=args.chunk, t1=args.t1, out=args.out,
                      resume=args.resume, progress=not args.quiet)
     if res is None:
@@ -65,9 +73,10 @@ def _tune(args) -> int:
     from .files import atomic_write_json
     from .plots import tuning_figures
     from .scenarios import load
+    from .scenarios.tables import parse_overrides
     from .tune import tune
 
-    sc = load(args.scenario)
+    sc = load(args.scenario, args.overrides)
     bounds = theory.gain_bounds(sc.game, sc.coalition_graphs, sc.global_graph)
     theory_gains, theory_note = None, None
     if bounds["alpha"] is not None:
@@ -88,8 +97,11 @@ def _tune(args) -> int:
                                     "note": f"no sufficient gains: {bounds['reasons'].get('alpha')}"}
     else:
         res.evaluation["theory"]["note"] = theory_note
+    from .provenance import provenance
+
     doc = {"scenario": sc.name, "gains": res.gains.to_dict(), "evaluation": res.evaluation,
-           "settings": res.settings, "history": res.history}
+           "settings": res.settings, "history": res.history,
+           "provenance": provenance(sc, overrides=parse_overrides(args.overrides), argv=_command(args))}
     atomic_write_json(out / "tuned_gains.json", doc)
     figs = tuning_figures(res.history, out, name=sc.name)
     print("| gains | held-out loss | time to 1e-3 (s) | peak control |")
@@ -122,53 +134,91 @@ def _read_gains(path):
     return Gains(**g)
 
 
-def main(argv=None) -> int:
-    """Entry point of the ``jaxne`` command."""
-    ap = argparse.ArgumentParser(prog="jaxne", description="Distributed NE seeking in coalition "
-                                 "games of uncertain Euler-Lagrange agents.")
-    ap.add_argument("--debug", action="store_true", help="show tracebacks")
+class _Help(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Every flag's default in its help, and examples kept as written."""
+
+
+_EXAMPLES = {
+    "run": "example:\n  jaxne run usv-monotone --t1 60 --set gains.alpha=2.5 --out results",
+    "montecarlo": "example:\n  jaxne montecarlo usv-monotone --samples 64 --t1 20 --out results/mc",
+    "tune": "example:\n  jaxne tune examples/custom_game.toml --steps 10 --t1 10 --out results/tune",
+    "plot": "example:\n  jaxne plot results/usv-monotone --out redrawn",
+    "animate": "example:\n  jaxne animate results/usv-monotone --frames 60",
+}
+
+
+def _verb(sub, name: str, help: str):
+    p = sub.add_parser(name, help=help, description=help, epilog=_EXAMPLES[name], formatter_class=_Help)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--debug", action="store_true", help="show tracebacks instead of one-line errors")
+    return p
+
+
+def _scenario_flags(p, nargs=None):
+    p.add_argument("scenario", nargs=nargs, help="scenario name (usv-paper, usv-monotone) or .toml "
+                   "path (kind usv-confrontation or python)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                   help="override a scenario value by its dotted TOML key (repeatable), e.g. "
+                   "--set gains.alpha=2.5 --set simulation.dt=5e-4; checked like the file")
+
+
+def parser() -> argparse.ArgumentParser:
+    """The ``jaxne`` argument parser (every verb, flag, default and example)."""
     from . import __version__
 
+    ap = argparse.ArgumentParser(prog="jaxne", formatter_class=_Help, description="Distributed NE "
+                                 "seeking in coalition games of uncertain Euler-Lagrange agents.")
+    ap.add_argument("--debug", action="store_true", help="show tracebacks")
     ap.add_argument("--version", action="version", version=f"jaxne {__version__}")
     sub = ap.add_subparsers(dest="verb", required=True)
-    run = sub.add_parser("run", help="simulate a scenario, certify, write figures and summary.json")
-    run.add_argument("scenario", nargs="+", help="scenario name (usv-paper, usv-monotone) or .toml "
-                     "path (kind usv-confrontation or python)")
-    run.add_argument("--t1", type=float, default=None, help="horizon in seconds (default: the scenario's)")
-    run.add_argument("--out", default="results", help="output folder (default: results; one "
-                     "subfolder per scenario when several are given)")
+    run = _verb(sub, "run", "simulate a scenario, certify, write trajectory.nc, figures and summary.json")
+    _scenario_flags(run, nargs="+")
+    run.add_argument("--t1", type=float, default=None, help="horizon in seconds (None: the scenario's)")
+    run.add_argument("--out", default="results", help="output folder: each scenario's files go to "
+                     "OUT/NAME/ (NAME: the scenario's name)")
     run.add_argument("--gains", default=None, help="a tuned_gains.json (from jaxne tune) to use")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
-    run.add_argument("--debug", action="store_true", help="show tracebacks")
-    mc = sub.add_parser("montecarlo", help="batched rollouts over random disturbances and plants")
-    mc.add_argument("scenario", help="scenario name or .toml path")
+    run.add_argument("--config-only", action="store_true",
+                     help="print the resolved scenario (TOML, after extends and --set) and stop")
+    mc = _verb(sub, "montecarlo", "batched rollouts over random disturbances and plants")
+    _scenario_flags(mc)
     mc.add_argument("--samples", type=int, required=True, help="number of samples")
-    mc.add_argument("--chunk", type=int, default=64, help="samples per vmapped rollout (default 64)")
-    mc.add_argument("--t1", type=float, default=None, help="horizon in seconds")
-    mc.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    mc.add_argument("--chunk", type=int, default=64, help="samples per vmapped rollout (one file each)")
+    mc.add_argument("--t1", type=float, default=None, help="horizon in seconds (None: the scenario's)")
+    mc.add_argument("--seed", type=int, default=0, help="random seed: sample k uses fold_in(seed, k)")
     mc.add_argument("--out", default="results/montecarlo", help="output folder")
     mc.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     mc.add_argument("--coordinator", default=None,
                     help="host:port of process 0, for multi-process runs (jax.distributed)")
-    mc.add_argument("--num-processes", type=int, default=1)
-    mc.add_argument("--process-id", type=int, default=0)
+    mc.add_argument("--num-processes", type=int, default=1,
+                    help="processes in a multi-process run (each takes samples k with k mod P = id)")
+    mc.add_argument("--process-id", type=int, default=0, help="this process's id, 0 .. P-1")
     mc.add_argument("--cpu-devices", type=int, default=None,
-                    help="CPU devices to shard over (default: one per core)")
-    mc.add_argument("--quiet", action="store_true", help="no progress bar")
-    mc.add_argument("--debug", action="store_true", help="show tracebacks")
-    tu = sub.add_parser("tune", help="tune the four gains by gradient through rollouts")
-    tu.add_argument("scenario", help="scenario name or .toml path")
-    tu.add_argument("--steps", type=int, default=25, help="optimiser steps (default 25)")
-    tu.add_argument("--batch", type=int, default=4, help="random samples per step (default 4)")
+                    help="CPU devices to shard over (None: one per core)")
+    tu = _verb(sub, "tune", "tune the four gains by gradient through rollouts")
+    _scenario_flags(tu)
+    tu.add_argument("--steps", type=int, default=25, help="optimiser steps")
+    tu.add_argument("--batch", type=int, default=4, help="fresh random samples per step")
     tu.add_argument("--t1", type=float, default=30.0, help="training and evaluation horizon (s)")
     tu.add_argument("--lr", type=float, default=0.1, help="adam learning rate on log-gains")
-    tu.add_argument("--heldout", type=int, default=4,
-                    help="held-out samples each gain set is evaluated on (default 4)")
-    tu.add_argument("--seed", type=int, default=0)
+    tu.add_argument("--heldout", type=int, default=4, help="held-out samples each gain set is evaluated on")
+    tu.add_argument("--seed", type=int, default=0, help="random seed of the training samples")
     tu.add_argument("--out", default="results/tune", help="output folder")
-    tu.add_argument("--quiet", action="store_true", help="no progress bar")
-    tu.add_argument("--debug", action="store_true", help="show tracebacks")
+    pl = _verb(sub, "plot", "re-draw every figure of a jaxne run from its saved files")
+    pl.add_argument("result", help="a folder jaxne run wrote (summary.json, trajectory.nc)")
+    pl.add_argument("--out", default=None, help="where to write the figures (None: the result folder)")
+    an = _verb(sub, "animate", "write an animated GIF of a saved run (battlefield.gif or configurations.gif)")
+    an.add_argument("result", help="a folder jaxne run wrote (summary.json, trajectory.nc)")
+    an.add_argument("--out", default=None, help="where to write the GIF (None: the result folder)")
+    an.add_argument("--frames", type=int, default=60, help="number of frames (at least 20 recommended)")
+    an.add_argument("--fps", type=int, default=12, help="frames per second")
+    return ap
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``jaxne`` command."""
+    ap = parser()
     args = ap.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     import matplotlib
 
     from .errors import JaxneError
@@ -187,6 +237,18 @@ def main(argv=None) -> int:
             return _montecarlo(args)
         if args.verb == "tune":
             return _tune(args)
+        if args.verb == "plot":
+            from .replot import replot
+
+            figs = replot(args.result, args.out)
+            print(f"wrote {len(figs)} figures: " + ", ".join(figs))
+            return 0
+        if args.verb == "animate":
+            from .replot import animate
+
+            path = animate(args.result, args.out, frames=args.frames, fps=args.fps)
+            print(f"wrote {path}")
+            return 0
     except JaxneError as exc:
         return _error(str(exc), args, exc)
     return 0

@@ -5,12 +5,13 @@ An interrupted run therefore never leaves a half-written file that looks complet
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import pathlib
 import tempfile
 
-__all__ = ["atomic_write_text", "atomic_write_json", "atomic_savefig", "readable"]
+__all__ = ["atomic_path", "atomic_write_text", "atomic_write_json", "atomic_savefig", "readable"]
 
 
 def readable(tmp) -> None:
@@ -56,16 +57,24 @@ def _clean(obj):
     return obj
 
 
-def atomic_savefig(fig, path, **kw) -> None:
-    """``fig.savefig`` to a temporary file, then rename onto ``path``."""
+@contextlib.contextmanager
+def atomic_path(path):
+    """A temporary path beside ``path`` (same suffix) to write to; renamed onto ``path`` when
+    the block ends without an exception, removed otherwise."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
     os.close(fd)
     try:
-        fig.savefig(tmp, **kw)
+        yield tmp
         readable(tmp)
         os.replace(tmp, path)
     except BaseException:
         pathlib.Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def atomic_savefig(fig, path, **kw) -> None:
+    """``fig.savefig`` to a temporary file, then rename onto ``path``."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, **kw)

@@ -39,10 +39,12 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from .disturbances import Sinusoids, SquareWaves
 from .dynamics import stack_plants
 from .errors import fail
-from .files import atomic_write_json, readable
+from .files import atomic_path, atomic_write_json, readable
 from .integrate import rollout
 from .metrics import effort_rate, norm, peak_control, relative_error, time_to
 from .progress import progress_bar
+from .provenance import provenance
+from .results import montecarlo_dataset
 from .simulate import save_grid, stepping
 
 __all__ = ["MCConfig", "MCDisturbance", "MCResult", "batch_rollout", "montecarlo", "nominal_mu",
@@ -363,7 +365,11 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
     result = MCResult(ts=tsn, stats=stats, **arrays)
     if out is not None:
         _save_chunk(out / "montecarlo.npz", {"ts": tsn, **arrays}, meta_common)
+        prov = provenance(problem)
+        with atomic_path(out / "montecarlo.nc") as tmp:  # the per-sample series, for xarray
+            montecarlo_dataset(result, names=problem.game.names,
+                               attrs={"scenario": problem.name, "provenance": prov}).to_netcdf(tmp)
         atomic_write_json(out / "montecarlo_summary.json",
                           {"scenario": problem.name, **meta_common, "mc_config": dataclasses.asdict(cfg),
-                           "gains": gains.to_dict(), "stats": stats})
+                           "gains": gains.to_dict(), "stats": stats, "provenance": prov})
     return result

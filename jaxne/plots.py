@@ -21,13 +21,14 @@ from .metrics import time_to
 #: Resolution of every saved figure (dots per inch); docs/make_gallery.py lowers it.
 DPI = 110
 
-__all__ = ["battlefield", "error_plot", "finish", "montecarlo_figures", "plot_all", "tuning_figures"]
+__all__ = ["COALITION_COLOURS", "battlefield", "error_plot", "finish", "montecarlo_figures", "plot_all",
+           "tuning_figures"]
 
-_COALITION_COLOURS = ["#be1e2d", "#003366", "#316745", "#d08c00", "#6a3d9a"]
+COALITION_COLOURS = ["#be1e2d", "#003366", "#316745", "#d08c00", "#6a3d9a"]
 
 
 def _colour(game, a):
-    return _COALITION_COLOURS[int(game.coalition_index[a]) % len(_COALITION_COLOURS)]
+    return COALITION_COLOURS[int(game.coalition_index[a]) % len(COALITION_COLOURS)]
 
 
 def _team(names, i):
@@ -35,7 +36,7 @@ def _team(names, i):
 
 
 def _team_legend(ax, game, extra=(), names=None):
-    handles = [Line2D([], [], color=_COALITION_COLOURS[i % 5], label=_team(names, i))
+    handles = [Line2D([], [], color=COALITION_COLOURS[i % 5], label=_team(names, i))
                for i in range(game.num_coalitions)]
     ax.legend(handles=handles + list(extra), loc="best", fontsize=8)
 
@@ -84,13 +85,13 @@ def battlefield(traj, game, path, *, x_star=None, scene=None, title="Battlefield
         extra.append(Line2D([], [], ls="", marker="x", color="k", label="NE (oracle)"))
     if centres is not None:
         for i, c in enumerate(centres):
-            ax.plot(*c, "*", ms=15, color=_COALITION_COLOURS[i], mec="k")
+            ax.plot(*c, "*", ms=15, color=COALITION_COLOURS[i], mec="k")
         extra.append(Line2D([], [], ls="", marker="*", ms=10, color="0.5", mec="k",
                             label="command centre"))
     if supply is not None:
         for i, (line, front) in enumerate(supply):
-            ax.axvline(line, color=_COALITION_COLOURS[i], ls="--", lw=1)
-            ax.axvline(front, color=_COALITION_COLOURS[i], ls=":", lw=1)
+            ax.axvline(line, color=COALITION_COLOURS[i], ls="--", lw=1)
+            ax.axvline(front, color=COALITION_COLOURS[i], ls=":", lw=1)
         extra += [Line2D([], [], color="0.3", ls="--", label="supply line"),
                   Line2D([], [], color="0.3", ls=":", label="mean-x limit (coupling)")]
     ax.set_xlabel("x (m)" if box is not None else "x[0] (first coordinate)")
@@ -241,7 +242,7 @@ def tuning_figures(history, out, *, name="") -> list[str]:
             title=f"{name}: tuning loss")
     fig, ax = plt.subplots(figsize=(7, 4))
     styles = ("o-", "s-", "^--", "d-")  # dashed gamma: it starts on top of alpha (both 3)
-    for k, c, style in zip(("alpha", "beta", "gamma", "kappa"), _COALITION_COLOURS, styles):
+    for k, c, style in zip(("alpha", "beta", "gamma", "kappa"), COALITION_COLOURS, styles):
         ax.plot(steps, [h["gains"][k] for h in history], style, ms=3, color=c, label=k)
     ax.set_yscale("log")
     finish(fig, ax, out / "tune_gains.png", xlabel="optimiser step", ylabel="gain value",

@@ -21,8 +21,13 @@ from .certificate import certify
 from .errors import JaxneError
 from .files import atomic_write_json
 from .oracle import solve_ne
+from .provenance import Phases, provenance
 
-__all__ = ["Analysis", "analyse", "run_scenario", "summarise", "time_to", "verdict", "write"]
+__all__ = ["VERDICTS", "Analysis", "analyse", "classify", "run_scenario", "summarise", "time_to",
+           "verdict", "write"]
+
+
+TRAJECTORY_FILE = "trajectory.nc"
 
 
 def time_to(ts, err, threshold: float) -> float | None:
@@ -31,18 +36,60 @@ def time_to(ts, err, threshold: float) -> float | None:
     return None if np.isnan(v) else v
 
 
-def verdict(traj, err=None) -> str:
-    """``"diverged"``, ``"non-finite"``, ``"settled at the NE"``, ``"settled"`` or ``"oscillated"``."""
-    if traj.status != "ok":
-        return traj.status if traj.status != "max_steps" else "stopped (max_steps)"
-    x = np.asarray(traj.x).reshape(len(traj.ts), -1)
-    tail = x[int(0.8 * len(x)):]
-    spread = np.abs(tail - tail[-1]).max() / max(np.abs(x).max(), 1e-300)
-    if spread < 1e-3:
-        if err is not None and np.asarray(err)[-1] < 1e-2:
+#: the verdicts :func:`classify` returns (README "Verdicts" defines each)
+VERDICTS = ("settled at the NE", "settled", "converging", "drifting", "oscillating", "diverged",
+            "diverged (non-finite)", "stopped (max_steps)", "too short to judge")
+
+
+def classify(ts, err=None, *, x=None, xdot=None, status: str = "ok") -> str:
+    """The verdict on a run from measured quantities over its tail: the last fifth of its saved
+    points (at least 3).
+
+    With a reference NE the measure ``q(t)`` is the relative error ``err``; without one, the
+    speed ``||xdot(t)||``. In order: a solver fault gives ``"diverged"`` (or ``"diverged
+    (non-finite)"``, ``"stopped (max_steps)"``); fewer than 4 saved points, ``"too short to
+    judge"``; ``"settled at the NE"`` when ``err < 1e-2`` over the whole tail (no NE:
+    ``"settled"`` when ``x`` moved less than 1e-3 of its size over it); ``"diverged"`` when the
+    error ends above 10 and more than doubled over the tail; ``"oscillating"`` when ``q`` turns
+    (its increments change sign) at least 4 times in the tail and its envelope did not fall by
+    10 %; ``"converging"`` when ``q`` fell over the tail (by more than 0.1 %); else
+    ``"drifting"`` (flat or rising without settling).
+    """
+    if status != "ok":
+        return {"diverged": "diverged", "non-finite": "diverged (non-finite)",
+                "max_steps": "stopped (max_steps)"}.get(status, status)
+    ts = np.asarray(ts, dtype=float)
+    if len(ts) < 4:
+        return "too short to judge"
+    start = len(ts) - max(len(ts) // 5, 3)
+    if err is not None:
+        q = np.asarray(err, dtype=float)[start:]
+        if np.all(q < 1e-2):
             return "settled at the NE"
-        return "settled"
-    return "oscillated"
+        if q[-1] > 10.0 and q[-1] > 2.0 * q[0]:
+            return "diverged"
+    else:
+        xs = np.asarray(x, dtype=float).reshape(len(ts), -1)
+        tail = xs[start:]
+        if np.abs(tail - tail[-1]).max() <= 1e-3 * max(np.abs(xs).max(), 1e-300):
+            return "settled"
+        q = np.linalg.norm(np.asarray(xdot, dtype=float).reshape(len(ts), -1)[start:], axis=1)
+    d = np.diff(q)
+    d = d[np.abs(d) > 1e-12 * max(np.abs(q).max(), 1e-300)]
+    turns = int(np.sum(np.sign(d[1:]) != np.sign(d[:-1])))
+    third = max(len(q) // 3, 1)
+    fell = q[-third:].max() < 0.9 * q[:third].max()  # the envelope, first vs last third
+    if turns >= 4 and not fell:
+        return "oscillating"
+    if q[-1] < (1 - 1e-3) * q[0]:
+        return "converging"
+    return "drifting"
+
+
+def verdict(traj, err=None) -> str:
+    """:func:`classify` of a :class:`jaxne.simulate.Trajectory` (``err``: its relative error to
+    the reference NE, ``None`` when there is none)."""
+    return classify(traj.ts, err, x=traj.x, xdot=traj.states.xdot, status=traj.status)
 
 
 def _assumption_lines(assump, bounds, gains) -> list[str]:
@@ -171,43 +218,66 @@ def summarise(problem, traj, analysis: Analysis, *, gains=None, wall: float | No
                        "final_estimates_minus_eta": float(np.abs(
                            np.asarray(traj.estimates[-1]) - np.asarray(traj.eta[-1])[None]).max())},
         "jax_backend": jax.default_backend(),
+        "scene": None if problem.scene is None else {
+            f.name: getattr(problem.scene, f.name) for f in dataclasses.fields(problem.scene)},
     }
 
 
-def write(out, problem, traj, analysis: Analysis, summary: dict) -> list[str]:
-    """Write the figures and ``summary.json`` (with the figure names) into ``out``."""
+def write(out, problem, traj, analysis: Analysis, summary: dict, *,
+          phases: Phases | None = None) -> list[str]:
+    """Write ``trajectory.nc`` (:func:`jaxne.results.save_trajectory`, with the summary's
+    provenance), the figures and ``summary.json`` (with the file names) into ``out``."""
     from .plots import plot_all
 
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    summary["figures"] = plot_all(traj, problem.game, out, x_star=analysis.x_star,
-                                  scene=problem.scene, name=problem.name)
+    phases = phases or Phases()
+    with phases("trajectory file"):
+        traj.save(out / TRAJECTORY_FILE, problem.game, x_star=analysis.x_star,
+                  attrs={"scenario": problem.name, "provenance": summary.get("provenance")})
+    summary["trajectory_file"] = TRAJECTORY_FILE
+    with phases("figures"):
+        summary["figures"] = plot_all(traj, problem.game, out, x_star=analysis.x_star,
+                                      scene=problem.scene, name=problem.name)
+    if "provenance" in summary:
+        summary["provenance"].update(phases.to_dict())
     atomic_write_json(out / "summary.json", summary)
     return summary["figures"]
 
 
 def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
-                 progress: bool = True, echo=print) -> dict:
+                 progress: bool = True, echo=print, overrides=None, argv=None) -> dict:
     """Run one problem end to end (:func:`analyse`, simulate, :func:`summarise`, :func:`write`).
+
+    ``overrides`` (the ``--set`` values the problem was loaded with) and ``argv`` (the command
+    line) go into the summary's ``provenance`` with the wall time of each phase.
 
     **Returns:** the summary dict (also written to ``out/summary.json``).
     """
     gains = gains or problem.gains
-    analysis = analyse(problem, gains)
+    phases = Phases()
+    with phases("oracle and assumption checks"):
+        analysis = analyse(problem, gains)
     echo(f"== {problem.name}: assumption checks ==")
     for line in analysis.lines:
         echo("  " + line)
     start = time.perf_counter()
-    traj = problem.simulate(t1=t1, gains=gains, x_star=analysis.x_star, progress=progress)
+    with phases.compiling("simulation", "compilation"):
+        traj = problem.simulate(t1=t1, gains=gains, x_star=analysis.x_star, progress=progress)
     wall = time.perf_counter() - start
-    summary = summarise(problem, traj, analysis, gains=gains, wall=wall)
+    with phases("summary"):
+        summary = summarise(problem, traj, analysis, gains=gains, wall=wall)
     if t1 is not None:
         summary["simulation"]["t1"] = float(t1)
-    write(out, problem, traj, analysis, summary)
-    echo(f"== {problem.name}: the run {summary['verdict']} ({traj.message}); simulated "
+    summary["provenance"] = provenance(problem, overrides=overrides, argv=argv)
+    write(out, problem, traj, analysis, summary, phases=phases)
+    echo(f"== {problem.name}: {summary['verdict']} ({traj.message}); simulated "
          f"{summary['simulated_time_s']:.4g} s in {wall:.1f} s wall ==")
     if analysis.x_star is not None:
         echo(f"  final relative error to the NE {summary['final_relative_error']:.3e}; time to "
              f"1e-2: {summary['time_to_1e-2']}; time to 1e-3: {summary['time_to_1e-3']}")
-    echo(f"  wrote {pathlib.Path(out) / 'summary.json'} and {len(summary['figures'])} figures")
+    for w in summary["warnings"][len(analysis.warnings):]:  # what the run itself found
+        echo("  warning: " + w)
+    echo(f"  wrote {pathlib.Path(out) / 'summary.json'}, {TRAJECTORY_FILE} and "
+         f"{len(summary['figures'])} figures")
     return summary

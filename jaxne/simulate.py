@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .dynamics import ClosedLoop, Gains, LoopOptions, LoopState
+from .dynamics import ClosedLoop, Gains, LoopOptions, LoopOutputs, LoopState
 from .errors import fail
 from .integrate import Substepped, rollout
 from .metrics import norm, relative_error
@@ -100,8 +100,9 @@ class Trajectory(eqx.Module):
     t_fault: float | None
     fault_agents: tuple[int, ...]
     wall_time: float
-    loop: ClosedLoop
+    loop: ClosedLoop | None
     gains: Gains
+    saved_outputs: LoopOutputs | None = None
 
     @property
     def x(self) -> Float[Array, "T n r"]:
@@ -143,9 +144,18 @@ class Trajectory(eqx.Module):
         return relative_error(self.states.x, x_star)
 
     def controls(self) -> tuple[Float[Array, "T n r"], Float[Array, "T n r"]]:
-        """``(u(t), e(t))`` re-evaluated at the saved states (EL coordinates)."""
+        """``(u(t), e(t))`` re-evaluated at the saved states (EL coordinates); a trajectory read
+        from a file (:func:`jaxne.load_trajectory`) returns the saved ones."""
+        if self.saved_outputs is not None:
+            return self.saved_outputs.u, self.saved_outputs.e
         out = _outputs(self.loop, jnp.asarray(self.ts), self.states, self.gains)
         return out.u, out.e
+
+    def save(self, path, game, *, x_star=None, attrs: dict | None = None):
+        """Write this trajectory of ``game`` to a netCDF file (:func:`jaxne.results.save_trajectory`)."""
+        from .results import save_trajectory
+
+        return save_trajectory(self, path, game, x_star=x_star, attrs=attrs)
 
 
 @eqx.filter_jit

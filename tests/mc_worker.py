@@ -23,14 +23,11 @@ def main():
     from jaxne.scenarios import load
 
     sc = load(TINY)
-    if mode == "sharded":
+    if mode == "sharded":  # 8 samples in one chunk over 4 devices; the parent compares
         assert len(jax.devices()) == 4, jax.devices()
         a = montecarlo(sc, 8, 3, chunk=8, t1=0.3, progress=False)
-        # one device, chunks of 2: the batch test_montecarlo.py compiles (a cached program)
-        b = montecarlo(sc, 8, 3, chunk=2, t1=0.3, progress=False, devices=jax.devices()[:1])
-        diff = max(float(np.nanmax(np.abs(getattr(a, f).astype(float) - getattr(b, f).astype(float))))
-                   for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite"))
-        print(json.dumps({"devices": len(jax.devices()), "diff": diff}))
+        np.savez(out, **{f: getattr(a, f) for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")})
+        print(json.dumps({"devices": len(jax.devices())}))
     elif mode == "distributed":
         res = montecarlo(sc, 4, 5, chunk=1, t1=0.3, out=out, progress=False)
         print(json.dumps({"process": jax.process_index(), "count": jax.process_count(),

@@ -53,6 +53,15 @@ def test_exploitability_matches_closed_form_unconstrained():
         cols = game.coalition_columns(i)
         expect += 0.5 * F[cols] @ np.linalg.solve(Jac[np.ix_(cols, cols)], F[cols])
     assert np.isclose(cert.exploitability, expect, rtol=1e-8)
+    # relative to sum_i max(|J_i|, ||grad_i J_i|| ||x_i||, lambda_max(H_ii) ||x_i||^2) (the
+    # documented scale), with H from finite differences of the costs
+    H = fd_pseudo_jacobian(game, x)
+    J = np.asarray(game.coalition_costs(jnp.asarray(x)))
+    xv = x.reshape(-1)
+    scale = sum(max(abs(J[i]), np.linalg.norm(F[c]) * np.linalg.norm(xv[c]),
+                    max(np.linalg.eigvalsh(0.5 * (H[np.ix_(c, c)] + H[np.ix_(c, c)].T)).max(), 0) * xv[c] @ xv[c])
+                for i, c in enumerate(game.coalition_columns(k) for k in range(3)))
+    assert np.isclose(cert.relative_exploitability, expect / scale, rtol=1e-6)
 
 
 def test_estimated_multipliers_certify_the_oracle_point():
@@ -81,3 +90,31 @@ def test_report_and_json():
         assert key in d
     text = str(cert)
     assert "stationarity" in text and "exploitability" in text and "strongly monotone" in text
+
+
+def test_exploitability_of_a_non_quadratic_game_matches_scipy_best_responses():
+    """Smooth convex, non-quadratic costs on boxes: each coalition's exploitability equals
+    J_i(x) - min over its own box of J_i, the minimum found by scipy's L-BFGS-B."""
+    from scipy.optimize import minimize
+
+    def J(x):
+        own = jnp.sum(jnp.exp(0.7 * x) + 0.2 * x**4, axis=1)
+        return own + 0.3 * x[:, 0] * jnp.roll(x[:, 1], 1) - jnp.array([1.0, -0.5, 0.8, 0.2])
+    B = np.broadcast_to(np.vstack([np.eye(2), -np.eye(2)]), (4, 4, 2))
+    game = jaxne.CoalitionGame([[0, 1], [2, 3]], J, B, 1.5 * np.ones((4, 4)))
+    assert not game.is_quadratic()
+    x = np.random.default_rng(3).uniform(-1, 1, size=(4, 2))
+    cert = jaxne.certify(game, x)
+    for i in range(2):
+        cols = game.coalition_columns(i)
+
+        def Ji(z, i=i, cols=cols):
+            full = x.reshape(-1).copy()
+            full[cols] = z
+            return float(game.coalition_costs(jnp.asarray(full.reshape(4, 2)))[i])
+
+        best = minimize(Ji, x.reshape(-1)[cols], method="L-BFGS-B", bounds=[(-1.5, 1.5)] * len(cols),
+                        options={"ftol": 1e-15, "gtol": 1e-12})
+        expect = Ji(x.reshape(-1)[cols]) - best.fun
+        assert expect > 1e-3  # x is not a best response
+        assert np.isclose(cert.exploitability_per_coalition[i], expect, rtol=1e-6, atol=1e-10), (i, expect)

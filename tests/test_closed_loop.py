@@ -3,6 +3,7 @@
 import jax
 import numpy as np
 import pytest
+from conftest import point_mass_problem
 
 import jaxne
 from jaxne.baseline import NumpyClosedLoop, NumpyUSV, quadratic_model
@@ -132,3 +133,14 @@ def test_usv_monotone_reaches_the_oracles_ne():
     traj = sc.simulate(t1=500.0, x_star=ne.x, progress=False)
     err = np.asarray(traj.error_to(ne.x))
     assert traj.status == "ok" and err[traj.ts >= 450.0].max() < 1e-3
+
+
+def test_a_game_without_constraints_reaches_its_ne():
+    """No local and no coupling constraints (q = p = 0: empty multiplier blocks): four point
+    masses with costs ||x_a||^2 reach the NE x* = 0."""
+    problem = point_mass_problem(1.0, t1=20.0)
+    assert problem.game.q == 0 and problem.game.p == 0
+    traj = problem.simulate(progress=False)
+    assert traj.status == "ok" and traj.states.omega.shape[-1] == 0 and traj.states.lam.shape[-1] == 0
+    err = np.asarray(traj.error_to(np.zeros((4, 1))))
+    assert err[-1] < 1e-3 and err[-1] < err[len(err) // 2] < err[0]

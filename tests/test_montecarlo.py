@@ -37,10 +37,13 @@ def test_sample_inputs_bounded_and_reproducible():
     d1, mu1 = sample_inputs(jax.random.PRNGKey(1), 5, 12, 3, sc.plants.mu, 10.0, cfg)
     d2, mu2 = sample_inputs(jax.random.PRNGKey(1), 5, 12, 3, sc.plants.mu, 10.0, cfg)
     d3, _ = sample_inputs(jax.random.PRNGKey(1), 6, 12, 3, sc.plants.mu, 10.0, cfg)
+    import equinox as eqx
+
     ts = np.linspace(0, 10, 201)
-    vals = np.stack([np.asarray(d1(t)) for t in ts])
-    assert np.array_equal(vals, np.stack([np.asarray(d2(t)) for t in ts]))
-    assert not np.allclose(vals, np.stack([np.asarray(d3(t)) for t in ts]))  # another sample
+    curve = eqx.filter_jit(lambda d, t: jax.vmap(d)(t))  # d(t) at every t, one compilation
+    vals = np.asarray(curve(d1, ts))
+    assert np.array_equal(vals, np.asarray(curve(d2, ts)))
+    assert not np.allclose(vals, np.asarray(curve(d3, ts)))  # another sample
     assert np.abs(vals).max() <= cfg.bound() + 1e-12
     assert len(np.unique(np.sign(np.diff(vals[:, 0, 0])))) > 1  # it varies
     for k, v in sc.plants.mu.items():
@@ -60,12 +63,19 @@ def test_results_do_not_depend_on_the_chunking():
     assert np.abs(runs[0].error[0] - runs[0].error[1]).max() > 1e-6  # the samples differ
 
 
-def test_sharded_equals_unsharded():
-    proc = subprocess.run([sys.executable, WORKER, "sharded", "-"], capture_output=True, text=True,
+def test_sharded_equals_unsharded(tmp_path):
+    """8 samples sharded over 4 CPU devices (a fresh process) equal the same samples computed
+    here on one device in chunks of 2."""
+    path = tmp_path / "sharded.npz"
+    proc = subprocess.run([sys.executable, WORKER, "sharded", str(path)], capture_output=True, text=True,
                           env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=4"), timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert out["devices"] == 4 and out["diff"] <= 1e-10
+    assert json.loads(proc.stdout.strip().splitlines()[-1])["devices"] == 4
+    one = montecarlo(load(TINY), 8, 3, chunk=2, t1=0.3, progress=False)
+    with np.load(path) as z:
+        for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite"):
+            a, b = z[f].astype(float), getattr(one, f).astype(float)
+            assert a.shape == b.shape and np.nanmax(np.abs(a - b)) <= 1e-10, f
 
 
 def _files_equal(a: pathlib.Path, b: pathlib.Path):
@@ -182,6 +192,13 @@ def test_cli_montecarlo_writes_statistics_and_figures(tmp_path):
     assert st["never_below_1e-3_share"] == never and ts[-1] == 0.3
     for f in ("mc_fan_chart.png", "mc_histograms.png"):
         assert (tmp_path / f).stat().st_size > 1000
+    import xarray as xr  # the per-sample series as netCDF, with a sample dimension
+
+    with xr.open_dataset(tmp_path / "montecarlo.nc") as ds:
+        assert ds["error"].dims == ("sample", "time") and ds["d_hat"].dims == ("sample", "agent")
+        assert np.array_equal(ds["error"].values, err) and np.array_equal(ds["time"].values, ts)
+    summary = json.loads((tmp_path / "montecarlo_summary.json").read_text())
+    assert summary["provenance"]["jaxne_version"] == jaxne.__version__
 
 
 @pytest.mark.slow

@@ -37,6 +37,9 @@ def test_quadratic_games_certified_and_match_independent_solver(seed, n, r, N, p
     scale = max(1.0, np.abs(res.x).max())
     assert np.abs(res.x - x_ind).max() <= 1e-6 * scale
     assert np.allclose(res.coupling_multipliers.reshape(-1), lam_ind, atol=1e-6 * max(1, lam_ind.max()))
+    warm = jaxne.solve_ne(game, x0=x_ind + 0.01)  # a warm start: the same NE, in fewer steps
+    assert np.abs(warm.x - res.x).max() <= 1e-8 * max(1.0, np.abs(res.x).max())
+    assert warm.iterations <= res.iterations
 
 
 def test_some_coupling_constraints_active_across_cases():

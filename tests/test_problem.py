@@ -69,7 +69,7 @@ def test_every_verb_runs_on_a_user_problem(tmp_path):
     """jaxne run, montecarlo and tune on examples/custom_game.toml at tiny sizes."""
     run = tmp_path / "run"
     assert main(["run", str(CUSTOM), "--t1", "1", "--out", str(run), "--quiet"]) == 0
-    summary = json.loads((run / "summary.json").read_text())
+    summary = json.loads((run / "custom-game" / "summary.json").read_text())
     assert summary["scenario"] == "custom-game" and summary["status"] == "ok"
     assert summary["final_relative_error"] < 1.0 and "battlefield.png" in summary["figures"]
     mc = tmp_path / "mc"
@@ -89,7 +89,7 @@ def test_every_verb_runs_on_a_user_problem(tmp_path):
     again = tmp_path / "again"  # the tuned gains file drives a run
     assert main(["run", str(CUSTOM), "--t1", "1", "--out", str(again), "--quiet",
                  "--gains", str(tu / "tuned_gains.json")]) == 0
-    used = json.loads((again / "summary.json").read_text())["gains"]
+    used = json.loads((again / "custom-game" / "summary.json").read_text())["gains"]
     assert {k: used[k] for k in GAIN_NAMES} == doc["gains"]
     bad = tmp_path / "bad.json"
     bad.write_text('{"gains": {"alpha": 1}}')

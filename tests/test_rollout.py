@@ -128,6 +128,8 @@ def test_substepped_equals_plain_fixed_steps():
     sub = jaxne.rollout(LOOP, Y0, jaxne.Gains(), t1=1.0, dt=0.5, saveat=diffrax.SaveAt(ts=ts),
                         solver=jaxne.Substepped(diffrax.Heun(), 500))
     assert np.abs(np.asarray(plain.ys.x) - np.asarray(sub.ys.x)).max() < 1e-9
+    # fixed steps: max_steps is the step count plus a margin, not diffrax's generic bound
+    assert 1000 < int(plain.stats["max_steps"]) <= 1000 + 17 and 2 < int(sub.stats["max_steps"]) <= 2 + 17
     with pytest.raises(TypeError, match="Heun"):
         jaxne.Substepped(diffrax.Tsit5(), 3)
 
@@ -168,3 +170,10 @@ def test_loop_options_are_checked_once_and_name_the_field():
     y = jaxne.ClosedLoop(PROBLEM.game, USV3DOF(), PROBLEM.coalition_graphs, PROBLEM.global_graph,
                          options=lo).initial_state(PROBLEM.x0)
     assert np.array_equal(np.asarray(y.mu_hat), np.ones((4, 10)))
+
+
+def test_simulate_refuses_an_unknown_keyword_by_name():
+    """The first release's keyword form: a misspelt loop option is named, nothing runs."""
+    with pytest.raises(jaxne.errors.ValidationError, match="sgn: unknown keyword argument"):
+        jaxne.simulate(PROBLEM.game, PROBLEM.plants, PROBLEM.coalition_graphs, PROBLEM.global_graph,
+                       PROBLEM.x0, 1.0, sgn="tanh")

@@ -5,6 +5,7 @@ import pathlib
 import subprocess
 import sys
 
+import jax
 import numpy as np
 import pytest
 from conftest import fd_pseudo_jacobian, point_mass_problem
@@ -12,7 +13,7 @@ from conftest import fd_pseudo_jacobian, point_mass_problem
 import jaxne
 from jaxne.cli import main
 from jaxne.errors import ValidationError
-from jaxne.scenarios import load
+from jaxne.scenarios import load, loads
 
 EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
 
@@ -87,24 +88,54 @@ def test_loader_rejects_malformed_toml_and_unknown_names(tmp_path):
         load("no-such-scenario")
 
 
-def test_cli_run_writes_summary_and_figures(tmp_path):
-    rc = main(["run", "usv-monotone", "--t1", "1.0", "--out", str(tmp_path), "--quiet"])
+def test_cli_run_writes_summary_trajectory_and_figures_and_replots_them(tmp_path):
+    """jaxne run usv-monotone --set gains.alpha=2.5: summary.json with provenance, a
+    trajectory.nc that xarray reads (its last state is the summary's), figures that jaxne plot
+    re-draws from the saved files, and a GIF of at least 20 frames from jaxne animate."""
+    import xarray as xr
+    from PIL import Image
+
+    rc = main(["run", "usv-monotone", "--t1", "2.0", "--out", str(tmp_path), "--quiet",
+               "--set", "gains.alpha=2.5"])
     assert rc == 0
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    out = tmp_path / "usv-monotone"  # OUT/NAME
+    summary = json.loads((out / "summary.json").read_text())
     for key in ("final_relative_error", "time_to_1e-2", "time_to_1e-3", "certificate",
-                "assumptions", "warnings", "gains", "simulation", "wall_time_s"):
+                "assumptions", "warnings", "gains", "simulation", "wall_time_s", "provenance"):
         assert key in summary
     assert summary["certificate"]["reference_ne"]["kkt_residual"] < 1e-8
     assert summary["simulation"]["cost_scale"] == 0.03
-    for f in ("battlefield.png", "headings.png", "local_multipliers.png",
-              "coupling_multipliers.png", "error.png"):
-        assert (tmp_path / f).stat().st_size > 1000
-    assert not list(tmp_path.glob(".*tmp"))  # atomic writes leave no temporaries
+    assert summary["verdict"] == "converging"  # error 0.95 after 2 s, falling: not "settled"
+    prov = summary["provenance"]
+    assert prov["jaxne_version"] == jaxne.__version__ and prov["jax_version"] == jax.__version__
+    assert "--set gains.alpha=2.5" in prov["command"] and prov["overrides"] == {"gains.alpha": 2.5}
+    assert summary["gains"]["alpha"] == 2.5 and loads(prov["resolved_scenario"]).gains.alpha == 2.5
+    assert {"oracle and assumption checks", "compilation", "simulation", "figures"} <= \
+        set(prov["wall_time_s_per_phase"])
+    with xr.open_dataset(out / "trajectory.nc") as ds:
+        assert ds["x"].dims == ("time", "agent", "coord") and list(ds["coord"].values) == ["x", "y", "psi"]
+        assert np.array_equal(ds["x"].isel(time=-1).values, np.asarray(summary["final_state"]))
+        assert ds["x"].attrs["units"] and ds["u"].attrs["long_name"]
+        assert list(ds["agent"].values) == list(load("usv-monotone").game.names) and ds["coalition"].values.max() == 1
+        assert abs(float(ds["error"][-1]) - summary["final_relative_error"]) < 1e-12
+    for f in summary["figures"]:
+        assert (out / f).stat().st_size > 1000
+    assert set(summary["figures"]) >= {"battlefield.png", "headings.png", "local_multipliers.png",
+                                       "coupling_multipliers.png", "error.png"}
+    assert not list(out.glob(".*tmp")) and not list(out.glob(".*.nc"))  # no temporaries left
+    redrawn = tmp_path / "redrawn"
+    assert main(["plot", str(out), "--out", str(redrawn)]) == 0
+    assert sorted(p.name for p in redrawn.glob("*.png")) == sorted(summary["figures"])
+    assert main(["animate", str(out), "--frames", "24", "--out", str(redrawn)]) == 0
+    with Image.open(redrawn / "battlefield.gif") as gif:
+        assert gif.n_frames >= 20
+    assert main(["plot", str(tmp_path)]) == 2  # no saved run there: a one-line error
 
 
 def test_cli_paper_reports_failed_assumption(tmp_path, capsys):
     rc = main(["run", "usv-paper", "--t1", "1.0", "--out", str(tmp_path), "--quiet"])
     assert rc == 0
+    tmp_path = tmp_path / "usv-paper"
     out = capsys.readouterr().out
     first = out.splitlines()[1]
     summary = json.loads((tmp_path / "summary.json").read_text())

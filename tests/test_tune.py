@@ -7,7 +7,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+import pytest
 
+import jaxne
 from jaxne.montecarlo import MCConfig, sample_batch
 from jaxne.scenarios import load
 from jaxne.tune import loss_and_gradient, training_loss, tune
@@ -69,4 +71,30 @@ def test_diverged_candidate_is_skipped_reverted_and_the_step_halved():
     best = min(accepted, key=lambda r: r["loss"])
     assert res.gains.to_dict() == best["gains"] and res.settings["selected_step"] == best["step"]
     assert len({r["loss"] for r in accepted}) > 1  # the choice was not trivial
+    lo, hi = res.settings["heldout_sample_indices"]  # held out: two samples, never trained on
+    assert hi - lo == 2 and lo >= 5 * 1
 
+
+
+def test_default_loss_is_the_documented_formula():
+    """(1/t1) int (t/t1) err^2 dt + w_e E(t1)/E_ref + w_p relu(peak/peak_ref - 1)^2, by hand."""
+    from jaxne.tune import DefaultLoss, default_loss
+
+    ts = np.linspace(0.0, 2.0, 201)
+    out = {"error": jnp.asarray(np.exp(-ts)), "effort": jnp.asarray(3.0 * ts), "peak_u": jnp.asarray(45.0)}
+    refs = {"effort": 4.0, "peak": 30.0}
+    track = np.sum(np.diff(ts) * 0.5 * ((ts * np.exp(-2 * ts))[1:] + (ts * np.exp(-2 * ts))[:-1])) / 2.0 / 2.0
+    expect = track + 0.1 * 6.0 / 4.0 + 10.0 * (45.0 / 30.0 - 1.0) ** 2
+    assert np.isclose(float(default_loss(out, jnp.asarray(ts), 2.0, refs, 0.1, 10.0)), expect, rtol=1e-12)
+    module = DefaultLoss(2.0, jnp.asarray(4.0), jnp.asarray(30.0), jnp.asarray(0.1), jnp.asarray(10.0))
+    assert np.isclose(float(module(out, jnp.asarray(ts))), expect, rtol=1e-12)
+    under = dict(out, peak_u=jnp.asarray(29.0))  # below the reference peak: no peak penalty
+    assert np.isclose(float(default_loss(under, jnp.asarray(ts), 2.0, refs, 0.1, 10.0)),
+                      track + 0.1 * 6.0 / 4.0, rtol=1e-12)
+
+
+@pytest.mark.parametrize("kw, field", [({"learning_rate": 0.0}, "learning_rate"), ({"steps": -1}, "steps"),
+                                       ({"batch": 0}, "batch"), ({"t1": 0.0}, "t1")])
+def test_tune_refuses_bad_settings_naming_the_field(kw, field):
+    with pytest.raises(jaxne.errors.ValidationError, match=field):
+        tune(load(TINY), **kw)

@@ -65,6 +65,12 @@ def test_constraint_shapes_checked(ok, q, wrong, local):
             jaxne.CoalitionGame([[0, 1], [2]], _cost, action_dim=r, **kw)
 
 
+def test_shape_errors_state_the_expected_shape():
+    with pytest.raises(ValidationError, match=r"local_b: expected shape \(3, 4\) to match local_A \(3, 4, 2\), "
+                       r"got \(3, 5\)"):
+        jaxne.CoalitionGame([[0, 1], [2]], _cost, np.zeros((3, 4, 2)), np.zeros((3, 5)))
+
+
 def test_half_a_constraint_pair_and_nonfinite():
     with pytest.raises(ValidationError, match="local_b.*without its partner"):
         jaxne.CoalitionGame([[0]], _cost, local_b=np.ones((1, 1)), action_dim=1)

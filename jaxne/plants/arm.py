@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import jax.numpy as jnp
 
 from ..trig import cos, sin
@@ -25,6 +27,8 @@ def arm_parameters(m1=1.0, m2=0.8, l1=0.5, lc1=0.25, lc2=0.2, I1=0.02, I2=0.015,
 
 class TwoLinkArm(ELPlant):
     """Planar two-link arm, ``x = (q1, q2)`` joint angles; gravity acts along ``-y``."""
+
+    COORDINATES: ClassVar[tuple[str, ...]] = ("q1", "q2")  # names of x's entries (result files)
 
     def __init__(self, mu: dict | None = None):
         mu = arm_parameters() if mu is None else mu

@@ -29,6 +29,8 @@ sine and cosine come from :func:`jaxne.trig.sincos` (vectorised in float64).
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import equinox as eqx
 import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
@@ -82,6 +84,8 @@ class USV3DOF(ELPlant):
     **Arguments:** ``mu`` (a dict with the ten names of :data:`USV_PARAM_NAMES`, default
     :data:`TABLE_I`), and the known ``mass`` (23.8 kg), ``x_g`` (0.046 m), ``I_z`` (1.76).
     """
+
+    COORDINATES: ClassVar[tuple[str, ...]] = ("x", "y", "psi")  # names of x's entries (result files)
 
     mass: float = eqx.field(static=True, default=23.8)
     x_g: float = eqx.field(static=True, default=0.046)

@@ -23,7 +23,7 @@ from ..errors import fail
 from ..problem import Problem
 from .python_kind import build_python
 from .settings import read_gains, read_simulation
-from .tables import Table, extend, parse, read_tables, scenario_dirs
+from .tables import Table, apply_overrides, extend, parse, parse_overrides, read_tables, scenario_dirs
 from .usv_game import SwarmSpec as SwarmSpec
 from .usv_game import usv_confrontation_game as usv_confrontation_game
 
@@ -35,9 +35,18 @@ Scenario = Problem
 KINDS = ("usv-confrontation", "python")
 
 
-def load(name_or_path) -> Problem:
-    """Load and validate a scenario by name (``"usv-paper"``, ``"usv-monotone"``) or path."""
+def load(name_or_path, overrides=None) -> Problem:
+    """Load and validate a scenario by name (``"usv-paper"``, ``"usv-monotone"``) or path.
+
+    ``overrides``: ``{dotted key: value}`` (or ``["key=value", ...]``, the CLI's ``--set``)
+    set over the resolved tables before validation, e.g. ``{"gains.alpha": 2.5}``; the
+    problem's ``config`` then holds them, and errors name the field as for the file.
+    """
     data, path = read_tables(name_or_path)
+    if overrides:
+        if not isinstance(overrides, dict):
+            overrides = parse_overrides(overrides)
+        data = apply_overrides(data, overrides)
     return from_dict(data, default_name=path.stem, folder=path.parent, path=path)
 
 

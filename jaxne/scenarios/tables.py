@@ -18,7 +18,8 @@ import numpy as np
 
 from ..errors import ValidationError, fail
 
-__all__ = ["Table", "convert", "merge", "parse", "read_tables", "scenario_dirs"]
+__all__ = ["Table", "apply_overrides", "convert", "merge", "parse", "parse_overrides", "read_tables",
+           "scenario_dirs"]
 
 
 def scenario_dirs() -> list[pathlib.Path]:
@@ -104,6 +105,46 @@ def merge(base: dict, over: dict) -> dict:
     out = dict(base)
     for k, v in over.items():
         out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def parse_overrides(items) -> dict:
+    """``["gains.alpha=2.5", "simulation.dt=5e-4"]`` (the CLI's ``--set``) as ``{dotted key:
+    value}``; a value is read as a TOML value (``2.5``, ``"heun"``, ``[1, 2]``, ``true``), else
+    kept as the string it is."""
+    out = {}
+    for item in items or ():
+        key, sep, text = str(item).partition("=")
+        key = key.strip()
+        if not sep or not key or any(not part for part in key.split(".")):
+            fail("--set", f"bad override {item!r}", "write KEY=VALUE with a dotted TOML key, "
+                 "e.g. --set gains.alpha=2.5")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        out[key] = value
+    return out
+
+
+def apply_overrides(data: dict, overrides: dict) -> dict:
+    """``data`` with each ``{dotted key: value}`` of ``overrides`` set (tables created as
+    needed); the result is validated like the file itself."""
+    out = merge(data, {})
+    for key, value in (overrides or {}).items():
+        parts = key.split(".")
+        table = out
+        for depth, part in enumerate(parts[:-1]):
+            nxt = table.get(part)
+            if nxt is None:
+                nxt = table[part] = {}
+            elif not isinstance(nxt, dict):
+                fail(".".join(parts[:depth + 1]), f"is a value ({nxt!r}), not a table",
+                     f"set {'.'.join(parts[:depth + 1])}=VALUE instead of {key}")
+            else:
+                nxt = table[part] = dict(nxt)
+            table = nxt
+        table[parts[-1]] = value
     return out
 
 

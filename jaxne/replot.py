@@ -1,0 +1,135 @@
+"""Figures and animations from a saved run (``jaxne plot``, ``jaxne animate``): no simulation,
+no scenario file, only what ``jaxne run`` wrote (``summary.json`` and ``trajectory.nc``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+
+import numpy as np
+
+from .errors import fail
+from .files import atomic_path
+from .problem import Scene
+from .results import load_trajectory
+
+__all__ = ["SavedGame", "animate", "load_result", "replot"]
+
+
+@dataclasses.dataclass(frozen=True)
+class SavedGame:
+    """What the figures need of a game, read from a trajectory file: agent names, coalitions
+    and the numbers of local and coupling constraints."""
+
+    names: tuple
+    coalition_index: np.ndarray
+    num_coalitions: int
+    n: int
+    r: int
+    q: int
+    p: int
+
+
+def load_result(folder):
+    """``(trajectory, game, x_star, scene, name)`` of a folder ``jaxne run`` wrote."""
+    import xarray as xr
+
+    folder = pathlib.Path(folder)
+    summary_path, traj_path = folder / "summary.json", folder / "trajectory.nc"
+    for p in (summary_path, traj_path):
+        if not p.is_file():
+            fail("result", f"{folder} has no {p.name}", "pass a folder written by jaxne run "
+                 "(jaxne run SCENARIO --out DIR writes DIR/summary.json and DIR/trajectory.nc)")
+    summary = json.loads(summary_path.read_text())
+    traj = load_trajectory(traj_path)
+    with xr.open_dataset(traj_path) as ds:
+        coalition = np.asarray(ds["coalition"].values, dtype=int)
+        game = SavedGame(names=tuple(str(v) for v in ds["agent"].values), coalition_index=coalition,
+                         num_coalitions=int(coalition.max()) + 1, n=ds.sizes["agent"],
+                         r=ds.sizes["coord"], q=ds.sizes.get("local", 0), p=ds.sizes.get("coupling", 0))
+        x_star = np.asarray(ds["x_star"].values) if "x_star" in ds else None
+    scene = Scene(**{k: _tuples(v) for k, v in summary.get("scene", {}).items()}) \
+        if summary.get("scene") else None
+    return traj, game, x_star, scene, summary.get("scenario", folder.name)
+
+
+def _tuples(v):
+    return tuple(_tuples(u) for u in v) if isinstance(v, list) else v
+
+
+def replot(folder, out=None) -> list[str]:
+    """Re-draw every figure of a saved run into ``out`` (default: the run's folder)."""
+    from .plots import plot_all
+
+    traj, game, x_star, scene, name = load_result(folder)
+    return plot_all(traj, game, pathlib.Path(out or folder), x_star=x_star, scene=scene, name=name)
+
+
+def animate(folder, out=None, *, frames: int = 60, fps: int = 12) -> pathlib.Path:
+    """An animated GIF of a saved run (matplotlib's pillow writer: no ffmpeg).
+
+    Agents move in the plane of their first two coordinates (``battlefield.gif`` when the
+    scene has a box, the USV case; else ``configurations.gif``), with their trails, the NE
+    (crosses) and the time stamp on every frame; one-coordinate agents are drawn as points
+    over their index. The ``frames`` frames are evenly spaced in time; between saved times the
+    positions are interpolated linearly (the trails pass through the saved points).
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    from .plots import COALITION_COLOURS
+
+    if not (isinstance(frames, int) and frames >= 2):
+        fail("--frames", f"invalid value {frames!r}", "pass an integer of at least 2")
+    if not (isinstance(fps, int) and fps >= 1):
+        fail("--fps", f"invalid value {fps!r}", "pass a positive integer")
+    traj, game, x_star, scene, name = load_result(folder)
+    ts, x = np.asarray(traj.ts), np.asarray(traj.x)
+    times = np.linspace(ts[0], ts[-1], frames)
+    colours = [COALITION_COLOURS[int(c) % len(COALITION_COLOURS)] for c in game.coalition_index]
+    planar = game.r >= 2
+    pts = x[..., :2] if planar else np.stack([np.broadcast_to(np.arange(game.n), x.shape[:2]), x[..., 0]], -1)
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    lo, hi = pts.reshape(-1, 2).min(axis=0), pts.reshape(-1, 2).max(axis=0)
+    pad = 0.05 * np.maximum(hi - lo, 1e-9)
+    ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
+    ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
+    if scene is not None and scene.box is not None:
+        x0, x1, y0, y1 = scene.box
+        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="0.4"))
+    if x_star is not None:
+        xs = np.asarray(x_star)
+        ax.plot(xs[:, 0] if planar else np.arange(game.n), xs[:, 1] if planar else xs[:, 0],
+                "x", color="k", ms=7, mew=1.5, label="NE (oracle)")
+        ax.legend(loc="upper right", fontsize=8)
+    trails = [ax.plot([], [], color=c, lw=0.9, alpha=0.7)[0] for c in colours]
+    dots = ax.scatter(pts[0, :, 0], pts[0, :, 1], c=colours, s=18, zorder=3)
+    stamp = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=10)
+    if planar:
+        ax.set_xlabel("x (m)" if scene is not None and scene.box is not None else "x[0]")
+        ax.set_ylabel("y (m)" if scene is not None and scene.box is not None else "x[1]")
+    else:
+        ax.set_xlabel("agent")
+        ax.set_ylabel("x")
+    ax.set_title(f"{name}: the agents' configurations")
+
+    flat = pts.reshape(len(ts), -1)
+
+    def draw(k):
+        t = times[k]
+        now = np.array([np.interp(t, ts, flat[:, j]) for j in range(flat.shape[1])]).reshape(-1, 2)
+        i = int(np.searchsorted(ts, t, side="right"))
+        for a, line in enumerate(trails):
+            line.set_data(np.append(pts[:i, a, 0], now[a, 0]), np.append(pts[:i, a, 1], now[a, 1]))
+        dots.set_offsets(now)
+        stamp.set_text(f"t = {t:.3g} s")
+        return [*trails, dots, stamp]
+
+    anim = FuncAnimation(fig, draw, frames=len(times), blit=False)
+    stem = "battlefield" if scene is not None and scene.box is not None else "configurations"
+    path = pathlib.Path(out or folder) / f"{stem}.gif"
+    with atomic_path(path) as tmp:
+        anim.save(tmp, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path

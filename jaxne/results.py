@@ -1,0 +1,151 @@
+"""Results that outlast the process: trajectories and Monte Carlo series as netCDF files.
+
+A run's trajectory is an :class:`xarray.Dataset` with named dimensions (``time``, ``agent``,
+``coord``, ``local``, ``coupling``, ``member``, ``other``, ``parameter``), one variable per
+:class:`jaxne.LoopState` field plus the controls ``u``, the tracking errors ``e`` and (when the
+reference NE is known) the relative error ``error`` to it, each with ``long_name`` and
+``units``; agent names and coalitions are coordinates. Written as netCDF
+(:meth:`xarray.Dataset.to_netcdf`: netCDF4 when the ``netCDF4`` package is installed, netCDF3
+through scipy otherwise), so ``xarray.open_dataset(path)`` reads it with no jaxne installed,
+and so does any netCDF tool (ncdump, Panoply, MATLAB, R). The run's provenance is in the
+attributes (JSON text). Why netCDF: self-describing named dimensions and units, a standard
+that outlives this package, lazy reading of long runs; ``.npz`` has none of these.
+
+:func:`load_trajectory` reads a file back as a :class:`jaxne.simulate.Trajectory` (its
+``loop`` is ``None``; ``controls()`` returns the saved ones), enough to re-draw every figure.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import numpy as np
+
+from .dynamics import LoopOutputs, LoopState
+
+__all__ = ["load_trajectory", "montecarlo_dataset", "save_trajectory", "trajectory_dataset"]
+
+#: LoopState field -> (dimensions after time, long name, units)
+_FIELDS = {
+    "x": (("agent", "coord"), "configuration x (EL coordinates)", "plant units"),
+    "xdot": (("agent", "coord"), "velocity dx/dt", "plant units / s"),
+    "mu_hat": (("agent", "parameter"), "parameter estimate mu_hat (EL_controller b)", "plant units"),
+    "d_hat": (("agent",), "disturbance-bound estimate d_hat (EL_controller c)", "plant units"),
+    "eta": (("agent", "coord"), "auxiliary NE-seeking state eta (AuxSys)", "plant units"),
+    "theta": (("agent", "coord"), "auxiliary velocity theta (AuxSys)", "plant units / s"),
+    "omega": (("agent", "local"), "local-constraint multiplier omega (LagMulti)", "cost units"),
+    "lam": (("agent", "coupling"), "coupling multiplier lambda (LagMulti)", "cost units"),
+    "rho": (("agent", "coupling"), "coupling consensus state rho (LagMulti)", "cost units"),
+    "xi": (("agent", "member", "coord"), "coalition gradient tracker xi (GradTrack)", "cost units"),
+    "zeta": (("agent", "member", "coord"), "gradient tracking state zeta (GradTrack)", "cost units"),
+    "s": (("agent", "other", "coord"), "estimate s_ij of agent j's action (EstAct)", "plant units"),
+}
+
+
+def _coords(game, r: int, plant) -> dict:
+    names = list(game.names) if game.names else [f"agent {a}" for a in range(game.n)]
+    labels = getattr(type(plant), "COORDINATES", None) if plant is not None else None
+    coords = {"agent": names, "coalition": ("agent", np.asarray(game.coalition_index, dtype=np.int32)),
+              "coord": list(labels) if labels and len(labels) == r else [f"x{k}" for k in range(r)],
+              "other": names}
+    return coords
+
+
+def trajectory_dataset(traj, game, *, x_star=None, attrs: dict | None = None):
+    """The :class:`xarray.Dataset` of a :class:`jaxne.simulate.Trajectory` of ``game``
+    (``x_star``: the reference NE, adds ``error`` and ``x_star``; ``attrs``: JSON-ready
+    metadata, stored as JSON text)."""
+    import xarray as xr
+
+    ts = np.asarray(traj.ts, dtype=float)
+    n, r = game.n, game.r
+    plant = None if traj.loop is None else traj.loop.plant
+    data = {}
+    for name, (dims, long_name, units) in _FIELDS.items():
+        v = np.asarray(getattr(traj.states, name), dtype=float)
+        data[name] = (("time",) + dims, v, {"long_name": long_name, "units": units})
+    u, e = traj.controls()
+    data["u"] = (("time", "agent", "coord"), np.asarray(u, dtype=float),
+                 {"long_name": "control input u (EL_controller a)", "units": "plant units"})
+    data["e"] = (("time", "agent", "coord"), np.asarray(e, dtype=float),
+                 {"long_name": "tracking error e = xdot - theta + (x - eta)", "units": "plant units / s"})
+    if x_star is not None:
+        xs = np.asarray(x_star, dtype=float).reshape(n, r)
+        data["x_star"] = (("agent", "coord"), xs, {"long_name": "reference NE x* (oracle)",
+                                                   "units": "plant units"})
+        data["error"] = (("time",), np.asarray(traj.error_to(xs), dtype=float),
+                         {"long_name": "relative error ||x - x*|| / ||x(0) - x*||", "units": "1"})
+    meta = {"status": traj.status, "message": traj.message, "wall_time_s": float(traj.wall_time),
+            "t_fault": "" if traj.t_fault is None else float(traj.t_fault),
+            "fault_agents": json.dumps(list(traj.fault_agents)),
+            "gains": json.dumps(traj.gains.to_dict()),
+            "jaxne": json.dumps(attrs or {}, default=str)}
+    ds = xr.Dataset(data, coords={"time": ("time", ts, {"units": "s", "long_name": "time"}),
+                                  **_coords(game, r, plant)}, attrs=meta)
+    return ds
+
+
+def save_trajectory(traj, path, game, *, x_star=None, attrs: dict | None = None) -> pathlib.Path:
+    """Write :func:`trajectory_dataset` to ``path`` (netCDF), atomically (temporary name, then
+    rename): an interrupted write leaves no half file."""
+    from .files import atomic_path
+
+    path = pathlib.Path(path)
+    ds = trajectory_dataset(traj, game, x_star=x_star, attrs=attrs)
+    with atomic_path(path) as tmp:
+        ds.to_netcdf(tmp)
+    return path
+
+
+def load_trajectory(path):
+    """Read a trajectory file back as a :class:`jaxne.simulate.Trajectory`.
+
+    The loop is not stored (``loop`` is ``None``): ``controls()`` returns the saved ``u`` and
+    ``e``. ``attrs`` of the file (provenance) are in ``jaxne.load_trajectory(p).gains``' file;
+    read them with ``xarray.open_dataset(p).attrs``.
+    """
+    import xarray as xr
+
+    from .dynamics import Gains
+    from .simulate import Trajectory
+
+    with xr.open_dataset(path) as ds:
+        ds = ds.load()
+    states = LoopState(**{name: np.asarray(ds[name].values) for name in _FIELDS})
+    a = ds.attrs
+    t_fault = a.get("t_fault", "")
+    return Trajectory(ts=np.asarray(ds["time"].values), states=states, status=str(a["status"]),
+                      message=str(a["message"]), t_fault=None if t_fault == "" else float(t_fault),
+                      fault_agents=tuple(json.loads(a.get("fault_agents", "[]"))),
+                      wall_time=float(a.get("wall_time_s", 0.0)), loop=None,
+                      gains=Gains(**json.loads(a["gains"])),
+                      saved_outputs=LoopOutputs(u=np.asarray(ds["u"].values), e=np.asarray(ds["e"].values)))
+
+
+def montecarlo_dataset(result, *, names=None, attrs: dict | None = None):
+    """The per-sample series of a :class:`jaxne.montecarlo.MCResult` as a Dataset with a
+    ``sample`` dimension (``error`` and ``effort`` over ``time``; ``peak_u``, ``finite``;
+    ``d_hat`` and ``mu_error`` per agent at ``t1``)."""
+    import xarray as xr
+
+    n = np.asarray(result.d_hat).shape[1]
+    data = {
+        "error": (("sample", "time"), np.asarray(result.error, dtype=float),
+                  {"long_name": "relative error ||x - x*|| / ||x(0) - x*||", "units": "1"}),
+        "effort": (("sample", "time"), np.asarray(result.effort, dtype=float),
+                   {"long_name": "integrated control effort int sum ||u||^2 dt", "units": "plant units^2 s"}),
+        "peak_u": (("sample",), np.asarray(result.peak_u, dtype=float),
+                   {"long_name": "peak ||u_a|| over agents and saved times", "units": "plant units"}),
+        "finite": (("sample",), np.asarray(result.finite, dtype=np.int8),
+                   {"long_name": "1 when every output is finite and the solve succeeded", "units": "1"}),
+        "d_hat": (("sample", "agent"), np.asarray(result.d_hat, dtype=float),
+                  {"long_name": "final disturbance-bound estimate d_hat", "units": "plant units"}),
+        "mu_error": (("sample", "agent"), np.asarray(result.mu_error, dtype=float),
+                     {"long_name": "final ||mu_hat - mu||", "units": "plant units"}),
+    }
+    agents = list(names) if names else [f"agent {a}" for a in range(n)]
+    return xr.Dataset(data, coords={"time": ("time", np.asarray(result.ts, dtype=float), {"units": "s"}),
+                                    "sample": np.arange(len(result.error)), "agent": agents},
+                      attrs={"stats": json.dumps(result.stats),
+                             "jaxne": json.dumps(attrs or {}, default=str)})

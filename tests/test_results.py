@@ -1,0 +1,87 @@
+"""Results that last: trajectory files read back exactly, --set and --config-only, verdicts."""
+
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+import jaxne
+from jaxne.cli import main
+from jaxne.run import VERDICTS, classify
+from jaxne.scenarios import load, loads
+
+TINY = pathlib.Path(__file__).with_name("data") / "tiny.toml"
+
+
+def test_saved_trajectory_reads_back_exactly(tmp_path):
+    """Trajectory.save then jaxne.load_trajectory: every LoopState field, the controls and the
+    status come back bit for bit; xarray alone reads the same numbers."""
+    import xarray as xr
+
+    pr = load(TINY)
+    traj = pr.simulate(t1=0.5, progress=False)
+    x_star = jaxne.solve_ne(pr.game).x
+    path = traj.save(tmp_path / "t.nc", pr.game, x_star=x_star, attrs={"note": "test"})
+    back = jaxne.load_trajectory(path)
+    for name in ("x", "xdot", "mu_hat", "d_hat", "eta", "theta", "omega", "lam", "rho", "xi", "zeta", "s"):
+        assert np.array_equal(np.asarray(getattr(back.states, name)), np.asarray(getattr(traj.states, name))), name
+    assert np.array_equal(back.ts, traj.ts) and back.status == traj.status and back.message == traj.message
+    for a, b in zip(back.controls(), traj.controls()):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    assert back.gains.to_dict() == traj.gains.to_dict()
+    with xr.open_dataset(path) as ds:
+        assert ds["s"].dims == ("time", "agent", "other", "coord")
+        assert np.allclose(ds["error"].values, np.asarray(traj.error_to(x_star)), rtol=0, atol=0)
+        assert json.loads(ds.attrs["jaxne"]) == {"note": "test"}
+
+
+def test_set_overrides_and_config_only(capsys):
+    """--set takes dotted TOML keys with TOML values and is checked like the file;
+    --config-only prints the resolved scenario, which loads back to the same tables."""
+    assert main(["run", "usv-monotone", "--config-only", "--set", "gains.alpha=2.5",
+                 "--set", "simulation.dt=5e-4"]) == 0
+    text = capsys.readouterr().out
+    again = loads(text)
+    assert again.gains.alpha == 2.5 and again.options.dt == 5e-4
+    assert again.config == load("usv-monotone", {"gains.alpha": 2.5, "simulation.dt": 5e-4}).config
+    for bad, field in (("gains.alfa=1", "gains.alfa"), ("gains.alpha=-1", "gains.alpha"),
+                       ("nonsense", "--set"), ("gains.alpha.x=1", "gains.alpha")):
+        assert main(["run", "usv-monotone", "--config-only", "--set", bad]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and field in err and "Fix:" in err, err
+
+
+def _curve(ts, kind):
+    return {"settled": 1e-3 + 0 * ts, "converging": np.exp(-0.05 * ts),
+            "oscillating": 0.5 + 0.2 * np.sin(3.0 * ts), "flat": 0.4 + 0 * ts,
+            "rising": 0.4 + 0.01 * ts, "exploding": np.exp(0.5 * ts)}[kind]
+
+
+@pytest.mark.parametrize("kind, verdict", [("settled", "settled at the NE"), ("converging", "converging"),
+                                           ("oscillating", "oscillating"), ("flat", "drifting"),
+                                           ("rising", "drifting"), ("exploding", "diverged")])
+def test_each_verdict_from_the_error(kind, verdict):
+    ts = np.linspace(0.0, 20.0, 201)
+    assert classify(ts, _curve(ts, kind)) == verdict
+    assert verdict in VERDICTS
+
+
+def test_verdicts_without_a_reference_ne_use_the_motion():
+    ts = np.linspace(0.0, 10.0, 101)
+    still = np.ones((101, 2, 2))
+    assert classify(ts, x=still, xdot=0 * still) == "settled"
+    slowing = np.exp(-0.2 * ts)[:, None, None] * np.ones((1, 2, 2))
+    assert classify(ts, x=np.cumsum(slowing, axis=0), xdot=slowing) == "converging"
+    drift = np.ones((101, 2, 2))
+    assert classify(ts, x=ts[:, None, None] * drift, xdot=drift) == "drifting"
+    wave = np.sin(4 * ts)[:, None, None] * drift
+    assert classify(ts, x=wave, xdot=4 * np.cos(4 * ts)[:, None, None] * drift) == "oscillating"
+
+
+def test_faults_and_short_runs_are_never_settled():
+    ts = np.linspace(0.0, 1.0, 11)
+    assert classify(ts, 1e-4 + 0 * ts, status="diverged") == "diverged"
+    assert classify(ts, 1e-4 + 0 * ts, status="non-finite") == "diverged (non-finite)"
+    assert classify(ts, 1e-4 + 0 * ts, status="max_steps") == "stopped (max_steps)"
+    assert classify(ts[:3], np.ones(3)) == "too short to judge"  # what --t1 1e-9 gives
