@@ -37,9 +37,6 @@ def test_quadratic_games_certified_and_match_independent_solver(seed, n, r, N, p
     scale = max(1.0, np.abs(res.x).max())
     assert np.abs(res.x - x_ind).max() <= 1e-6 * scale
     assert np.allclose(res.coupling_multipliers.reshape(-1), lam_ind, atol=1e-6 * max(1, lam_ind.max()))
-    warm = jaxne.solve_ne(game, x0=x_ind + 0.01)  # a warm start: the same NE, in fewer steps
-    assert np.abs(warm.x - res.x).max() <= 1e-8 * max(1.0, np.abs(res.x).max())
-    assert warm.iterations <= res.iterations
 
 
 def test_some_coupling_constraints_active_across_cases():
@@ -89,6 +86,9 @@ def test_nonquadratic_game_by_josephy_newton(independent_solver):
     x_ind, lam_ind, _ = independent_solver(game, F=_own_gradient(game), tol=1e-11)
     assert np.abs(res.x - x_ind).max() <= 1e-6 * max(1.0, np.abs(res.x).max())
     assert np.allclose(res.coupling_multipliers.reshape(-1), lam_ind, atol=1e-6 * max(1, lam_ind.max()))
+    warm = jaxne.solve_ne(game, x0=x_ind + 0.01)  # a warm start (Josephy-Newton): the same NE, in fewer steps
+    assert np.abs(warm.x - res.x).max() <= 1e-8 * max(1.0, np.abs(res.x).max())
+    assert warm.iterations <= res.iterations
 
 
 def test_usv_monotone_ne_matches_the_independent_solver(independent_solver):

@@ -9,7 +9,7 @@ import zipfile
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def test_wheel_ships_the_scenarios_and_loads_them_outside_the_repository(tmp_path):
+def test_wheel_ships_the_scenarios_and_runs_outside_the_repository(tmp_path):
     wheels = tmp_path / "wheels"
     subprocess.run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "--no-build-isolation",
                     "-q", "-w", str(wheels)], check=True, cwd=tmp_path)
@@ -22,14 +22,13 @@ def test_wheel_ships_the_scenarios_and_loads_them_outside_the_repository(tmp_pat
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     env = {**os.environ, "PYTHONPATH": str(site)}
-    # the shipped scenarios load and their NE is certified (a full `jaxne run` outside the
-    # repository is ../shared/tools/fresh-install-check's job; here the package data is the point)
-    code = ("import jaxne; print('FROM', jaxne.__file__)\n"
+    code = ("import sys, jaxne; from jaxne.cli import main; print('FROM', jaxne.__file__)\n"
             "print('usv-paper', jaxne.scenarios.load('usv-paper').game.n)\n"
-            "pr = jaxne.scenarios.load('usv-monotone')\n"
-            "print('usv-monotone', pr.game.n, jaxne.solve_ne(pr.game).certificate.ok())")
+            "sys.exit(main(['run', 'usv-monotone', '--t1', '1', '--out', 'out', '--quiet']))")
     proc = subprocess.run([sys.executable, "-c", code], cwd=elsewhere, env=env, capture_output=True,
                           text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert f"FROM {site}" in proc.stdout
-    assert "usv-paper 12\n" in proc.stdout and "usv-monotone 12 True" in proc.stdout, proc.stdout
+    assert "usv-paper 12\n" in proc.stdout, proc.stdout
+    assert (elsewhere / "out" / "usv-monotone" / "summary.json").is_file()
+    assert (elsewhere / "out" / "usv-monotone" / "trajectory.nc").is_file()

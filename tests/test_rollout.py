@@ -77,18 +77,17 @@ def test_vmap_over_initial_states_plants_and_disturbances():
 
 def _loss(log_gains, adjoint):
     g = jaxne.Gains(*jnp.exp(log_gains))
-    short = dict(t1=0.5, dt=0.25, solver=jaxne.Substepped(diffrax.Heun(), 250))  # Heun, dt = 1e-3
-    x = jaxne.rollout(LOOP, Y0, g, adjoint=adjoint, **short).ys.x[-1]
+    x = jaxne.rollout(LOOP, Y0, g, adjoint=adjoint, **FIXED).ys.x[-1]  # 2 s of Heun, dt = 1e-3
     return jnp.sum((x - X_STAR) ** 2)
 
 
 _THETA = jnp.log(jnp.array([3.0, 13.0, 3.0, 19.0]))
-#: jax.jacfwd of the 0.5-s loss (ForwardMode adjoint), the loss itself as auxiliary output
+#: jax.jacfwd of the 2-s loss (ForwardMode adjoint), the loss itself as auxiliary output
 _FORWARD = jax.jit(jax.jacfwd(lambda t: (_loss(t, diffrax.ForwardMode()),) * 2, has_aux=True))
 
 
 def test_jacfwd_matches_central_differences():
-    """d loss / d log-gains of a 0.5-s smooth-sign rollout by forward mode (jax.jacfwd with
+    """d loss / d log-gains of a 2-s smooth-sign rollout by forward mode (jax.jacfwd with
     diffrax.ForwardMode) agrees with central differences to 1e-4 relative (the differences
     use the same program's primal values: one compilation)."""
     fwd = np.asarray(_FORWARD(_THETA)[0])
