@@ -1,6 +1,6 @@
 """Regenerate the README's gallery: `jaxne run usv-monotone` at a small figure resolution.
 
-Run from the repository root:  python docs/make_gallery.py [--t1 600] [--out docs/gallery]
+Run from the repository root:  python docs/make_gallery.py [--t1 600] [--out docs/gallery] [--readme]
 It runs what `jaxne run usv-monotone` runs (about 45 s on 2 cores), writing into the folder
 given, with figures saved at 60 dpi so that the committed PNGs stay small (its trajectory.nc
 is git-ignored).
@@ -14,11 +14,36 @@ from jaxne import plots
 from jaxne.run import run_scenario
 
 
-def main(out: pathlib.Path, t1=None, dpi: int = 60):
+README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+START, END = "<!-- gallery-numbers -->", "<!-- /gallery-numbers -->"
+
+
+def _short(v: float) -> str:
+    return f"{v:.2g}" if v >= 1e-3 else f"{v:.1e}".replace("e-0", "e-")
+
+
+def sentence(summary: dict) -> str:
+    """The README's sentence on the gallery run, from its summary.json (tests check they agree)."""
+    return (f"relative error 1e-2 at t = {summary['time_to_1e-2']:.0f} s, 1e-3 at t = "
+            f"{summary['time_to_1e-3']:.0f} s (and below it to the end), "
+            f"{_short(summary['final_relative_error'])} at t = {summary['simulated_time_s']:.0f} s, in "
+            f"{summary['wall_time_s']:.0f} s of wall time")
+
+
+def write_readme(summary: dict, readme: pathlib.Path = README) -> None:
+    """Put :func:`sentence` between the README's gallery-numbers markers."""
+    text = readme.read_text()
+    a, b = text.index(START) + len(START), text.index(END)
+    readme.write_text(text[:a] + sentence(summary) + text[b:])
+
+
+def main(out: pathlib.Path, t1=None, dpi: int = 60, readme: bool = False):
     plots.DPI = dpi
     summary = run_scenario(jaxne.scenarios.load("usv-monotone"), t1=t1, out=out)
     sizes = {f: (out / f).stat().st_size for f in summary["figures"]}
     print("gallery:", {f: f"{b / 1024:.0f} KiB" for f, b in sizes.items()})
+    if readme:
+        write_readme(summary)
     return summary
 
 
@@ -26,5 +51,6 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=pathlib.Path, default=pathlib.Path("docs/gallery"))
     ap.add_argument("--t1", type=float, default=None)
+    ap.add_argument("--readme", action="store_true", help="write the run's numbers into README.md")
     args = ap.parse_args()
-    main(args.out, args.t1)
+    main(args.out, args.t1, readme=args.readme)

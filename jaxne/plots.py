@@ -54,6 +54,29 @@ def finish(fig, ax, path, *, xlabel, ylabel, title, legend=True):
     plt.close(fig)
 
 
+def _spread_labels(points, ax, *, near: float = 0.03, step: float = 7.0):
+    """Offsets (points) for one label per point so that labels of points closer than ``near``
+    of the plot's span do not sit on one another: each such neighbour moves one ``step`` up."""
+    pts = np.asarray(points, dtype=float)
+    span = max(float(np.ptp(pts[:, 0])), float(np.ptp(pts[:, 1])), 1e-12)
+    offsets, placed = [], []
+    for p in pts:
+        k = sum(1 for q in placed if np.hypot(*(p - q)) < near * span)
+        offsets.append((3.0, 3.0 + step * k))
+        placed.append(p)
+    return offsets
+
+
+def _readable_log(ax, values) -> None:
+    """A log y axis over less than a decade has no labelled major tick: label the minor ones."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v) & (v > 0)]
+    if len(v) and v.max() / v.min() < 10.0:
+        ax.yaxis.set_major_formatter(FormatStrFormatter("%.3g"))
+        ax.yaxis.set_minor_formatter(FormatStrFormatter("%.3g"))
+        ax.tick_params(axis="y", which="minor", labelsize=7)
+
+
 def _name(game, a):
     return game.names[a] if game.names else f"agent {a}"
 
@@ -71,14 +94,24 @@ def battlefield(traj, game, path, *, x_star=None, scene=None, title="Battlefield
         x0, x1, y0, y1 = box
         ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="-", lw=1.2,
                                    ec="0.4"))
+    roles = None if scene is None else getattr(scene, "roles", None)
+    marker = {"intruder": "^", "defender": "s"}
+    ends = _spread_labels(pos[-1], ax)
     for a in range(game.n):
         c = _colour(game, a)
+        m = marker.get(roles[a], "D") if roles else "s"
         ax.plot(pos[:, a, 0], pos[:, a, 1], color=c, lw=1.1, alpha=0.85)
-        ax.plot(*pos[0, a], "o", color=c, ms=5, mfc="white")
-        ax.plot(*pos[-1, a], "s", color=c, ms=5)
-        ax.annotate(_name(game, a), pos[-1, a], fontsize=6, xytext=(3, 3), textcoords="offset points")
-    extra = [Line2D([], [], ls="", marker="o", mfc="white", mec="k", label="start"),
-             Line2D([], [], ls="", marker="s", color="k", label="end")]
+        ax.plot(*pos[0, a], m if roles else "o", color=c, ms=5, mfc="white")
+        ax.plot(*pos[-1, a], m, color=c, ms=6 if roles else 5)
+        ax.annotate(_name(game, a), pos[-1, a], fontsize=6, xytext=ends[a], textcoords="offset points")
+    if roles:
+        extra = [Line2D([], [], ls="", marker=marker.get(r, "D"), color="k", label=f"{r} (end)")
+                 for r in dict.fromkeys(roles)]
+        extra.append(Line2D([], [], ls="", marker=marker.get(roles[0], "D"), mfc="white", mec="k",
+                            label="start (hollow)"))
+    else:
+        extra = [Line2D([], [], ls="", marker="o", mfc="white", mec="k", label="start"),
+                 Line2D([], [], ls="", marker="s", color="k", label="end")]
     if x_star is not None:
         xs = np.asarray(x_star)
         ax.plot(xs[:, 0], xs[:, 1], "x", color="k", ms=7, mew=1.5)
@@ -93,7 +126,7 @@ def battlefield(traj, game, path, *, x_star=None, scene=None, title="Battlefield
             ax.axvline(line, color=COALITION_COLOURS[i], ls="--", lw=1)
             ax.axvline(front, color=COALITION_COLOURS[i], ls=":", lw=1)
         extra += [Line2D([], [], color="0.3", ls="--", label="supply line"),
-                  Line2D([], [], color="0.3", ls=":", label="mean-x limit (coupling)")]
+                  Line2D([], [], color="0.3", ls=":", label="limit on the swarm's mean x (coupling)")]
     ax.set_xlabel("x (m)" if box is not None else "x[0] (first coordinate)")
     ax.set_ylabel("y (m)" if box is not None else "x[1] (second coordinate)")
     ax.set_title(title)
@@ -129,6 +162,7 @@ def error_plot(ts, err, path, *, title, ylabel, levels=(1e-2, 1e-3)):
     """One curve on a log axis, with the ``levels`` (default 1e-2 and 1e-3) marked."""
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.semilogy(ts, np.maximum(np.asarray(err), 1e-16), color="k", lw=1.2)
+    _readable_log(ax, np.maximum(np.asarray(err), 1e-16))
     for y in levels:
         ax.axhline(y, color="0.5", ls=":", lw=1)
         ax.annotate(f"{y:g}", (ts[-1], y), fontsize=8, ha="right", xytext=(0, 2),
@@ -136,10 +170,13 @@ def error_plot(ts, err, path, *, title, ylabel, levels=(1e-2, 1e-3)):
     finish(fig, ax, path, xlabel="time (s)", ylabel=ylabel, title=title, legend=False)
 
 
-def plot_all(traj, game, out, *, x_star=None, scene=None, name="") -> list[str]:
+def plot_all(traj, game, out, *, x_star=None, scene=None, name="", cost_scale: float = 1.0) -> list[str]:
     """Write every figure of a run to ``out`` and return their file names.
 
     ``scene`` (:class:`jaxne.problem.Scene`) adds the box, centres, lines and coalition names.
+    The multipliers are drawn in the paper's units: the loop's ``omega`` and ``lambda`` divided
+    by ``cost_scale`` (every cost is scaled by it, so are its multipliers; ``summary.json``
+    reports them the same way), as the axis says.
     """
     out = pathlib.Path(out)
     ts = np.asarray(traj.ts)
@@ -154,13 +191,15 @@ def plot_all(traj, game, out, *, x_star=None, scene=None, name="") -> list[str]:
                      ylabel="heading phi (deg)", title=f"{name}: heading angles", names=names)
         files.append("headings.png")
     if game.q:
-        _time_series(ts, traj.local_multipliers, game, out / "local_multipliers.png",
-                     ylabel="omega_ij (force units)",
+        per = "" if cost_scale == 1.0 else f" / c, c = cost_scale = {cost_scale:g} (the paper's units)"
+        _time_series(ts, np.asarray(traj.local_multipliers) / cost_scale, game, out / "local_multipliers.png",
+                     ylabel="omega_ij" + per,
                      title=f"{name}: multipliers of the local (box) constraints", names=names)
         files.append("local_multipliers.png")
     if game.p:
-        _time_series(ts, traj.coupling_multipliers, game, out / "coupling_multipliers.png",
-                     ylabel="P+(lambda_ij)",
+        per = "" if cost_scale == 1.0 else f" / c, c = cost_scale = {cost_scale:g} (the paper's units)"
+        _time_series(ts, np.asarray(traj.coupling_multipliers) / cost_scale, game,
+                     out / "coupling_multipliers.png", ylabel="P+(lambda_ij)" + per,
                      title=f"{name}: multipliers of the coupling (supply-line) constraints",
                      names=names)
         files.append("coupling_multipliers.png")
@@ -190,6 +229,8 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
         ax.fill_between(ts, q[1], q[3], color="#003366", alpha=0.3, label="25-75 %")
         ax.plot(ts, q[2], color="#003366", lw=1.5, label="median")
     ax.set_yscale("log")
+    if len(e):
+        _readable_log(ax, e)
     for y in (1e-2, 1e-3):
         ax.axhline(y, color="0.5", ls=":", lw=1)
     finish(fig, ax, out / "mc_fan_chart.png", xlabel="time (s)",
@@ -218,6 +259,7 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
                     va="center", transform=ax.transAxes, fontsize=8)
         ax.set_title(title, fontsize=9)
         ax.set_ylabel("samples", fontsize=8)
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts are whole numbers
     fig.suptitle(f"{name}: Monte Carlo over {len(err)} disturbance and plant samples")
     fig.tight_layout()
     atomic_savefig(fig, out / "mc_histograms.png", dpi=DPI)

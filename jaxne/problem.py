@@ -37,7 +37,9 @@ class Scene(eqx.Module):
       the mean-x limit its coupling constraint sets);
     - ``coalition_names``: one name per coalition for legends (default ``coalition 1``, ...);
     - ``heading``: the index of the coordinate of ``x`` that is a heading angle in radians
-      (the USV's 2), drawn in ``headings.png``; ``None``: no heading figure.
+      (the USV's 2), drawn in ``headings.png``; ``None``: no heading figure;
+    - ``roles``: one role name per agent (the USV's ``"intruder"`` / ``"defender"``), drawn with
+      a marker of its own and named in the legend; ``None``: no roles.
     """
 
     box: tuple | None = None
@@ -45,6 +47,7 @@ class Scene(eqx.Module):
     lines: tuple | None = None
     coalition_names: tuple | None = None
     heading: int | None = None
+    roles: tuple | None = None
 
 
 class Problem(eqx.Module):

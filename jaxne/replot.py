@@ -32,7 +32,7 @@ class SavedGame:
 
 
 def load_result(folder):
-    """``(trajectory, game, x_star, scene, name)`` of a folder ``jaxne run`` wrote."""
+    """``(trajectory, game, x_star, scene, name, cost_scale)`` of a folder ``jaxne run`` wrote."""
     import xarray as xr
 
     folder = pathlib.Path(folder)
@@ -51,7 +51,8 @@ def load_result(folder):
         x_star = np.asarray(ds["x_star"].values) if "x_star" in ds else None
     scene = Scene(**{k: _tuples(v) for k, v in summary.get("scene", {}).items()}) \
         if summary.get("scene") else None
-    return traj, game, x_star, scene, summary.get("scenario", folder.name)
+    return traj, game, x_star, scene, summary.get("scenario", folder.name), \
+        float((summary.get("simulation") or {}).get("cost_scale", 1.0))
 
 
 def _tuples(v):
@@ -62,8 +63,9 @@ def replot(folder, out=None) -> list[str]:
     """Re-draw every figure of a saved run into ``out`` (default: the run's folder)."""
     from .plots import plot_all
 
-    traj, game, x_star, scene, name = load_result(folder)
-    return plot_all(traj, game, pathlib.Path(out or folder), x_star=x_star, scene=scene, name=name)
+    traj, game, x_star, scene, name, cost_scale = load_result(folder)
+    return plot_all(traj, game, pathlib.Path(out or folder), x_star=x_star, scene=scene, name=name,
+                    cost_scale=cost_scale)
 
 
 def animate(folder, out=None, *, frames: int = 60, fps: int = 12) -> pathlib.Path:
@@ -84,7 +86,7 @@ def animate(folder, out=None, *, frames: int = 60, fps: int = 12) -> pathlib.Pat
         fail("--frames", f"invalid value {frames!r}", "pass an integer of at least 2")
     if not (isinstance(fps, int) and fps >= 1):
         fail("--fps", f"invalid value {fps!r}", "pass a positive integer")
-    traj, game, x_star, scene, name = load_result(folder)
+    traj, game, x_star, scene, name, _ = load_result(folder)
     ts, x = np.asarray(traj.ts), np.asarray(traj.x)
     times = np.linspace(ts[0], ts[-1], frames)
     colours = [COALITION_COLOURS[int(c) % len(COALITION_COLOURS)] for c in game.coalition_index]

@@ -238,7 +238,8 @@ def write(out, problem, traj, analysis: Analysis, summary: dict, *,
     summary["trajectory_file"] = TRAJECTORY_FILE
     with phases("figures"):
         summary["figures"] = plot_all(traj, problem.game, out, x_star=analysis.x_star,
-                                      scene=problem.scene, name=problem.name)
+                                      scene=problem.scene, name=problem.name,
+                                      cost_scale=float(problem.loop.cost_scale))
     if "provenance" in summary:
         summary["provenance"].update(phases.to_dict())
     atomic_write_json(out / "summary.json", summary)

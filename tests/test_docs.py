@@ -43,3 +43,44 @@ def test_readme_game_snippets_run():
     assert ne.certificate.ok(1e-8, 1e-7)
     assert traj.status == "ok" and float(traj.error_to(ne.x)[-1]) < 1e-2
     assert grad.shape == (4,) and np.all(np.isfinite(grad)) and np.abs(grad).max() > 0
+
+
+def test_readme_quotes_the_scenarios_computed_margins():
+    """The Assumption 1 margins and the Lipschitz constant the README quotes are what
+    jaxne.certify computes for the shipped scenarios, to the digits quoted."""
+    import pathlib
+    import re
+
+    import jaxne
+
+    text = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    paper = jaxne.scenarios.load("usv-paper")
+    cert = jaxne.certify(paper.game, paper.x0, exploitability=False)
+    assert f"margin lambda_min(sym dF/dx) = {cert.monotonicity_margin:.3g};" in text
+    assert f"margin {cert.monotonicity_margin:.3g}`" in text
+    mono = jaxne.scenarios.load("usv-monotone")
+    ne = jaxne.solve_ne(mono.game)
+    cert = jaxne.certify(mono.game, ne.x, exploitability=False)
+    m = re.search(r"margin \+([0-9.]+), Lipschitz ([0-9.]+)\.", text)
+    assert m and m.group(1) == f"{cert.monotonicity_margin:.3g}" and m.group(2) == f"{cert.lipschitz:.4g}"
+    # the digraph numbers of Fig. 2(c), from Theorem 1's bound computation
+    reason = jaxne.theory.gain_bounds(mono.game, mono.coalition_graphs, mono.global_graph)["reasons"]["kappa"]
+    lam, eig = (float(v) for v in re.findall(r"= (-[0-9.]+)", reason)[:2])  # same digraph as usv-paper
+    assert f"`lambda_min(Xi (L + L^T) Xi^T) = {lam:.2g}`" in text and f"`-Xi L Xi^T` = {eig:.2g})" in text
+
+
+def test_readme_gallery_numbers_are_the_gallery_runs():
+    """The usv-monotone timings the README quotes are written by docs/make_gallery.py --readme
+    from the gallery's summary.json, not typed: they agree with that file."""
+    import importlib.util
+    import json
+    import pathlib
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("make_gallery", root / "docs" / "make_gallery.py")
+    gallery = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gallery)
+    summary = json.loads((root / "docs" / "gallery" / "summary.json").read_text())
+    text = (root / "README.md").read_text()
+    assert f"{gallery.START}{gallery.sentence(summary)}{gallery.END}" in text
+    assert summary["verdict"] == "settled at the NE" and summary["time_to_1e-3"] < summary["simulated_time_s"]

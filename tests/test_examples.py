@@ -23,9 +23,22 @@ def test_examples_are_short_and_documented(name):
     assert len(text.splitlines()) <= 80 and text.startswith('"""') and "Run:" in text
 
 
+def _readme_number(pattern: str) -> float:
+    """The number a README sentence quotes (``pattern`` has one group)."""
+    import re
+
+    text = (EXAMPLES.parent / "README.md").read_text()
+    found = re.findall(pattern, text)
+    assert len(found) == 1, (pattern, found)
+    return float(found[0])
+
+
 def test_custom_game_reaches_the_certified_ne(tmp_path):
-    err = _load("custom_game").main(tmp_path, 60.0)  # measured: 2.1e-3 at 60 s
+    err = _load("custom_game").main(tmp_path, 60.0)
     assert err[-1] < 1e-2 and (tmp_path / "error.png").exists()
+    # the README's examples table quotes this run's final error: to 5 % (two digits)
+    quoted = _readme_number(r"relative error ([0-9.e-]+) after 60 s")
+    assert abs(err[-1] - quoted) <= 0.05 * quoted, (err[-1], quoted)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["ne"]["certificate"]["kkt_residual"] <= 1e-8
 
@@ -33,6 +46,8 @@ def test_custom_game_reaches_the_certified_ne(tmp_path):
 def test_custom_plant_reaches_the_ne(tmp_path):
     err = _load("custom_plant").main(30.0, tmp_path)
     assert err[-1] < 1e-3 and (tmp_path / "error.png").exists()
+    quoted = _readme_number(r"reach a random game's NE \(([0-9.e-]+) after 30 s\)")
+    assert abs(err[-1] - quoted) <= 0.05 * quoted, (err[-1], quoted)
 
 
 def test_usv_confrontation(tmp_path):

@@ -14,14 +14,18 @@ from jaxne.scenarios import load, loads
 TINY = pathlib.Path(__file__).with_name("data") / "tiny.toml"
 
 
-def test_saved_trajectory_reads_back_exactly(tmp_path):
+@pytest.fixture(scope="module")
+def tiny_run():
+    pr = load(TINY)
+    return pr, pr.simulate(t1=0.5, progress=False), jaxne.solve_ne(pr.game).x
+
+
+def test_saved_trajectory_reads_back_exactly(tmp_path, tiny_run):
     """Trajectory.save then jaxne.load_trajectory: every LoopState field, the controls and the
     status come back bit for bit; xarray alone reads the same numbers."""
     import xarray as xr
 
-    pr = load(TINY)
-    traj = pr.simulate(t1=0.5, progress=False)
-    x_star = jaxne.solve_ne(pr.game).x
+    pr, traj, x_star = tiny_run
     path = traj.save(tmp_path / "t.nc", pr.game, x_star=x_star, attrs={"note": "test"})
     back = jaxne.load_trajectory(path)
     for name in ("x", "xdot", "mu_hat", "d_hat", "eta", "theta", "omega", "lam", "rho", "xi", "zeta", "s"):
@@ -85,3 +89,42 @@ def test_faults_and_short_runs_are_never_settled():
     assert classify(ts, 1e-4 + 0 * ts, status="non-finite") == "diverged (non-finite)"
     assert classify(ts, 1e-4 + 0 * ts, status="max_steps") == "stopped (max_steps)"
     assert classify(ts[:3], np.ones(3)) == "too short to judge"  # what --t1 1e-9 gives
+
+
+def test_figures_say_what_they_show(tmp_path, tiny_run, monkeypatch):
+    """Roles in the battlefield's legend, labels of coincident agents apart, the coupling limit
+    named as a limit on the mean, multipliers divided by cost_scale (said on the axis), and
+    whole-number counts on the Monte Carlo histograms."""
+    import jaxne.plots as plots
+    from jaxne.montecarlo import MCResult, statistics
+
+    figures = {}
+    monkeypatch.setattr(plots, "atomic_savefig", lambda fig, path, **kw: figures.__setitem__(path.name, fig))
+    pr, traj, x_star = tiny_run
+    scene = jaxne.Scene(box=(-5.0, 5.0, -5.0, 5.0), lines=((-4.0, -3.0), (4.0, 3.0)),
+                        roles=("intruder", "defender", "intruder", "defender"))
+    import equinox as eqx
+
+    same = np.array(traj.states.x)
+    same[:, 1] = same[:, 0]  # agents 0 and 1 end at one point
+    twin = eqx.tree_at(lambda t: t.states.x, traj, same)
+    plots.plot_all(twin, pr.game, tmp_path, x_star=x_star, scene=scene, name="t", cost_scale=0.03)
+    ax = figures["battlefield.png"].axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert {"intruder (end)", "defender (end)", "start (hollow)"} <= set(labels)
+    assert any("limit on the swarm's mean x" in t for t in labels)
+    names = {a.get_text(): a for a in ax.texts}
+    assert names["agent 0"].xyann != names["agent 1"].xyann  # not on one another
+    m = figures["local_multipliers.png"].axes[0]
+    assert "cost_scale = 0.03" in m.get_ylabel()
+    top = max(float(np.max(line.get_ydata())) for line in m.get_lines() if len(line.get_ydata()) == len(traj.ts))
+    assert np.isclose(top, float(np.max(np.asarray(traj.states.omega))) / 0.03)
+    ts = np.linspace(0, 1, 11)
+    err = np.exp(-np.outer(np.linspace(1, 2, 7), ts))
+    res = MCResult(ts=ts, error=err, effort=err, peak_u=np.ones(7), d_hat=np.ones((7, 4)),
+                   mu_error=np.ones((7, 4)), finite=np.ones(7, bool),
+                   stats=statistics(ts, err, err, np.ones(7), np.ones((7, 4)), np.ones((7, 4)), np.ones(7, bool)))
+    plots.montecarlo_figures(res, tmp_path, name="t")
+    for hist in figures["mc_histograms.png"].axes:
+        ticks = hist.get_yticks()
+        assert np.allclose(ticks, np.round(ticks)), ticks

@@ -140,10 +140,12 @@ def build_usv(top) -> dict:
     else:
         fail("disturbance.kind", f"unknown kind {kind!r}", "use 'paper', 'none', 'sinusoid' or 'square'")
     dt.done()
+    roles = tuple(role for sw, x_sw in ((red, x_red), (blue, x_blue))
+                  for role in ("intruder",) * sw.n_intruders + ("defender",) * (len(x_sw) - sw.n_intruders))
     scene = Scene(box=box, centres=(tuple(map(float, red.command_centre)),
                                     tuple(map(float, blue.command_centre))),
                   lines=((line_r, line_r + float(np.mean(red.g_tilde))),
                          (line_b, line_b - float(np.mean(blue.g_tilde)))),
-                  coalition_names=("red", "blue"), heading=2)
+                  coalition_names=("red", "blue"), heading=2, roles=roles)
     return dict(game=game, plants=plant, coalition_graphs=cg, global_graph=gg,
                 x0=np.concatenate([x_red, x_blue]), disturbance=dist, scene=scene)
