@@ -13,7 +13,6 @@ import jaxne
 from jaxne import plots
 from jaxne.run import run_scenario
 
-
 README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
 START, END = "<!-- gallery-numbers -->", "<!-- /gallery-numbers -->"
 
