@@ -30,10 +30,11 @@ def sentence(summary: dict) -> str:
 
 
 def write_readme(summary: dict, readme: pathlib.Path = README) -> None:
-    """Put :func:`sentence` between the README's gallery-numbers markers."""
-    text = readme.read_text()
-    a, b = text.index(START) + len(START), text.index(END)
-    readme.write_text(text[:a] + sentence(summary) + text[b:])
+    """Put :func:`sentence` between every pair of the README's gallery-numbers markers."""
+    parts = readme.read_text().split(START)
+    for k in range(1, len(parts)):
+        parts[k] = sentence(summary) + parts[k][parts[k].index(END):]
+    readme.write_text(START.join(parts))
 
 
 def main(out: pathlib.Path, t1=None, dpi: int = 60, readme: bool = False):

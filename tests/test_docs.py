@@ -82,5 +82,5 @@ def test_readme_gallery_numbers_are_the_gallery_runs():
     spec.loader.exec_module(gallery)
     summary = json.loads((root / "docs" / "gallery" / "summary.json").read_text())
     text = (root / "README.md").read_text()
-    assert f"{gallery.START}{gallery.sentence(summary)}{gallery.END}" in text
+    assert text.count(f"{gallery.START}{gallery.sentence(summary)}{gallery.END}") == text.count(gallery.START) == 2
     assert summary["verdict"] == "settled at the NE" and summary["time_to_1e-3"] < summary["simulated_time_s"]

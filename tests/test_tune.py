@@ -32,6 +32,17 @@ def test_gradient_matches_central_differences():
     fd = np.array([(loss(theta.at[k].add(h)) - loss(theta.at[k].add(-h))) / (2 * h) for k in range(4)])
     assert np.all(np.abs(fd) > 1e-8)  # every gain moves the loss
     assert np.allclose(np.asarray(grad), fd, rtol=1e-4, atol=0.0), (grad, fd)
+    # other references and weights: the same compiled program (nothing compiles)
+    compiles = []
+    listener = lambda event, duration, **kw: compiles.append(event) if "backend_compile" in event else None
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        g = training_loss(sc, t1=0.2, config=MCConfig(), refs={"effort": 2e4, "peak": 10.0},
+                          effort_weight=0.5, peak_weight=3.0)
+        other = loss_and_gradient(g, theta, dists, mus)
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    assert not compiles and float(other[1]) != float(val)
 
 
 class _OneNaNStep:
