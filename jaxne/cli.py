@@ -8,6 +8,7 @@ Errors of the project's own type print one line (``error: ...``) and exit with s
 from __future__ import annotations
 
 import argparse
+import math
 import pathlib
 import sys
 
@@ -17,12 +18,19 @@ __all__ = ["main", "use_all_cpu_cores"]
 
 
 def _run(args) -> int:
+    from .errors import fail
     from .provenance import resolved_toml
+    from .replot import out_folder
     from .run import run_scenario
     from .scenarios import load
     from .scenarios.tables import parse_overrides
 
     overrides = parse_overrides(args.overrides)
+    if args.config_only and len(args.scenario) > 1:
+        fail("--config-only", f"{len(args.scenario)} scenarios given", "pass one scenario: each "
+             "prints as one TOML document")
+    if not args.config_only:
+        out_folder(args.out)
     for name in args.scenario:
         sc = load(name, overrides)
         if args.config_only:
@@ -181,7 +189,7 @@ def parser() -> argparse.ArgumentParser:
                      help="print the resolved scenario (TOML, after extends and --set) and stop")
     mc = _verb(sub, "montecarlo", "batched rollouts over random disturbances and plants")
     _scenario_flags(mc)
-    mc.add_argument("--samples", type=int, required=True, help="number of samples")
+    mc.add_argument("--samples", type=int, required=True, default=argparse.SUPPRESS, help="number of samples")
     mc.add_argument("--chunk", type=int, default=64, help="samples per vmapped rollout (one file each)")
     mc.add_argument("--t1", type=float, default=None, help="horizon in seconds (None: the scenario's)")
     mc.add_argument("--seed", type=int, default=0, help="random seed: sample k uses fold_in(seed, k)")
@@ -209,8 +217,9 @@ def parser() -> argparse.ArgumentParser:
     an = _verb(sub, "animate", "write an animated GIF of a saved run (battlefield.gif or configurations.gif)")
     an.add_argument("result", help="a folder jaxne run wrote (summary.json, trajectory.nc)")
     an.add_argument("--out", default=None, help="where to write the GIF (None: the result folder)")
-    an.add_argument("--frames", type=int, default=60, help="number of frames (at least 20 recommended)")
-    an.add_argument("--fps", type=int, default=12, help="frames per second")
+    an.add_argument("--frames", type=int, default=60,
+                    help="number of frames, 2 to 2000, evenly spaced in time")
+    an.add_argument("--fps", type=int, default=12, help="frames per second, 1 to 100")
     return ap
 
 
@@ -229,8 +238,8 @@ def main(argv=None) -> int:
 
     try:
         if args.verb == "run":
-            if args.t1 is not None and not args.t1 > 0:
-                raise SystemExit(_error("--t1: must be a positive number of seconds, got "
+            if args.t1 is not None and not (args.t1 > 0 and math.isfinite(args.t1)):
+                raise SystemExit(_error("--t1: must be a finite positive number of seconds, got "
                                         f"{args.t1}. Fix: pass --t1 T with T > 0", args))
             return _run(args)
         if args.verb == "montecarlo":
@@ -241,7 +250,7 @@ def main(argv=None) -> int:
             from .replot import replot
 
             figs = replot(args.result, args.out)
-            print(f"wrote {len(figs)} figures: " + ", ".join(figs))
+            print(f"wrote {len(figs)} figures to {args.out or args.result}: " + ", ".join(figs))
             return 0
         if args.verb == "animate":
             from .replot import animate

@@ -95,12 +95,20 @@ def git_commit() -> str | None:
 
 
 def resolved_toml(problem) -> str | None:
-    """The problem's resolved scenario tables as TOML text (``None`` when not from TOML)."""
+    """The problem's resolved scenario tables as TOML text (``None`` when not from TOML); a
+    ``python`` kind's ``build`` path is made absolute."""
     import tomli_w
 
     if not problem.config:
         return None
-    return tomli_w.dumps(_plain(problem.config))
+    config = _plain(problem.config)
+    meta, src = config.get("scenario", {}), problem.source or {}
+    if meta.get("kind") == "python" and src.get("file") and ":" in str(meta.get("build", "")):
+        # the build file relative to the scenario file: made absolute, so that the text loads
+        # from anywhere (jaxne.scenarios.loads)
+        file, fn = str(meta["build"]).rsplit(":", 1)
+        meta["build"] = f"{(pathlib.Path(src['file']).parent / file).resolve()}:{fn}"
+    return tomli_w.dumps(config)
 
 
 def _plain(obj):

@@ -14,7 +14,22 @@ from .files import atomic_path
 from .problem import Scene
 from .results import load_trajectory
 
-__all__ = ["SavedGame", "animate", "load_result", "replot"]
+__all__ = ["MAX_FRAMES", "SavedGame", "animate", "load_result", "out_folder", "replot"]
+
+#: the most frames :func:`animate` draws (a GIF of 2000 frames is already tens of MB)
+MAX_FRAMES = 2000
+
+
+def out_folder(path, flag: str = "--out") -> pathlib.Path:
+    """``path`` as an output folder, created if need be, or a one-line error naming ``flag``."""
+    path = pathlib.Path(path)
+    if path.exists() and not path.is_dir():
+        fail(flag, f"{path} is a file, not a folder", "pass a folder (it is created if missing)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        fail(flag, f"cannot create {path} ({exc.strerror})", "pass a folder you can write to")
+    return path
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,12 +51,19 @@ def load_result(folder):
     import xarray as xr
 
     folder = pathlib.Path(folder)
+    how = "pass a folder written by jaxne run (jaxne run SCENARIO --out DIR writes DIR/NAME/)"
+    if not folder.exists():
+        fail("result", f"{folder} does not exist", how)
+    if not folder.is_dir():
+        fail("result", f"{folder} is a file, not a folder", how)
     summary_path, traj_path = folder / "summary.json", folder / "trajectory.nc"
     for p in (summary_path, traj_path):
         if not p.is_file():
-            fail("result", f"{folder} has no {p.name}", "pass a folder written by jaxne run "
-                 "(jaxne run SCENARIO --out DIR writes DIR/summary.json and DIR/trajectory.nc)")
-    summary = json.loads(summary_path.read_text())
+            fail("result", f"{folder} has no {p.name}", how)
+    try:
+        summary = json.loads(summary_path.read_text())
+    except (OSError, ValueError) as exc:
+        fail("result", f"{summary_path} is not readable JSON ({exc})", "re-run jaxne run to write it again")
     traj = load_trajectory(traj_path)
     with xr.open_dataset(traj_path) as ds:
         coalition = np.asarray(ds["coalition"].values, dtype=int)
@@ -64,7 +86,7 @@ def replot(folder, out=None) -> list[str]:
     from .plots import plot_all
 
     traj, game, x_star, scene, name, cost_scale = load_result(folder)
-    return plot_all(traj, game, pathlib.Path(out or folder), x_star=x_star, scene=scene, name=name,
+    return plot_all(traj, game, out_folder(out or folder), x_star=x_star, scene=scene, name=name,
                     cost_scale=cost_scale)
 
 
@@ -82,11 +104,13 @@ def animate(folder, out=None, *, frames: int = 60, fps: int = 12) -> pathlib.Pat
 
     from .plots import COALITION_COLOURS
 
-    if not (isinstance(frames, int) and frames >= 2):
-        fail("--frames", f"invalid value {frames!r}", "pass an integer of at least 2")
-    if not (isinstance(fps, int) and fps >= 1):
-        fail("--fps", f"invalid value {fps!r}", "pass a positive integer")
+    if not (isinstance(frames, int) and 2 <= frames <= MAX_FRAMES):
+        fail("--frames", f"invalid value {frames!r}", f"pass an integer from 2 to {MAX_FRAMES}")
+    if not (isinstance(fps, int) and 1 <= fps <= 100):
+        fail("--fps", f"invalid value {fps!r}", "pass an integer from 1 to 100 (GIF frame times are "
+             "whole hundredths of a second)")
     traj, game, x_star, scene, name, _ = load_result(folder)
+    target = out_folder(out or folder)
     ts, x = np.asarray(traj.ts), np.asarray(traj.x)
     times = np.linspace(ts[0], ts[-1], frames)
     colours = [COALITION_COLOURS[int(c) % len(COALITION_COLOURS)] for c in game.coalition_index]
@@ -130,7 +154,7 @@ def animate(folder, out=None, *, frames: int = 60, fps: int = 12) -> pathlib.Pat
 
     anim = FuncAnimation(fig, draw, frames=len(times), blit=False)
     stem = "battlefield" if scene is not None and scene.box is not None else "configurations"
-    path = pathlib.Path(out or folder) / f"{stem}.gif"
+    path = target / f"{stem}.gif"
     with atomic_path(path) as tmp:
         anim.save(tmp, writer=PillowWriter(fps=fps))
     plt.close(fig)

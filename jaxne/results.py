@@ -23,6 +23,7 @@ import pathlib
 import numpy as np
 
 from .dynamics import LoopOutputs, LoopState
+from .errors import fail
 
 __all__ = ["load_trajectory", "montecarlo_dataset", "save_trajectory", "trajectory_dataset"]
 
@@ -102,25 +103,34 @@ def load_trajectory(path):
     """Read a trajectory file back as a :class:`jaxne.simulate.Trajectory`.
 
     The loop is not stored (``loop`` is ``None``): ``controls()`` returns the saved ``u`` and
-    ``e``. ``attrs`` of the file (provenance) are in ``jaxne.load_trajectory(p).gains``' file;
-    read them with ``xarray.open_dataset(p).attrs``.
+    ``e``. The file's provenance is in its attributes: ``xarray.open_dataset(p).attrs``.
+    Raises :class:`jaxne.errors.ValidationError` for a missing, damaged or foreign file.
     """
     import xarray as xr
 
     from .dynamics import Gains
     from .simulate import Trajectory
 
-    with xr.open_dataset(path) as ds:
-        ds = ds.load()
-    states = LoopState(**{name: np.asarray(ds[name].values) for name in _FIELDS})
-    a = ds.attrs
+    fix = "pass a trajectory.nc written by jaxne run (or Trajectory.save); re-run to make a new one"
+    if not pathlib.Path(path).is_file():
+        fail("trajectory", f"no file {path}", fix)
+    try:
+        with xr.open_dataset(path) as ds:
+            ds = ds.load()
+        states = LoopState(**{name: np.asarray(ds[name].values) for name in _FIELDS})
+        a = ds.attrs
+        saved = LoopOutputs(u=np.asarray(ds["u"].values), e=np.asarray(ds["e"].values))
+        gains = Gains(**json.loads(a["gains"]))
+        status, message = str(a["status"]), str(a["message"])
+    except Exception as exc:  # noqa: BLE001 - any reader failure means the same to the user
+        fail("trajectory", f"{path} is not a readable jaxne trajectory ({type(exc).__name__}: "
+             f"{str(exc)[:200]})", fix)
     t_fault = a.get("t_fault", "")
-    return Trajectory(ts=np.asarray(ds["time"].values), states=states, status=str(a["status"]),
-                      message=str(a["message"]), t_fault=None if t_fault == "" else float(t_fault),
+    return Trajectory(ts=np.asarray(ds["time"].values), states=states, status=status, message=message,
+                      t_fault=None if t_fault == "" else float(t_fault),
                       fault_agents=tuple(json.loads(a.get("fault_agents", "[]"))),
-                      wall_time=float(a.get("wall_time_s", 0.0)), loop=None,
-                      gains=Gains(**json.loads(a["gains"])),
-                      saved_outputs=LoopOutputs(u=np.asarray(ds["u"].values), e=np.asarray(ds["e"].values)))
+                      wall_time=float(a.get("wall_time_s", 0.0)), loop=None, gains=gains,
+                      saved_outputs=saved)
 
 
 def montecarlo_dataset(result, *, names=None, attrs: dict | None = None):

@@ -271,6 +271,7 @@ def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
     if t1 is not None:
         summary["simulation"]["t1"] = float(t1)
     summary["provenance"] = provenance(problem, overrides=overrides, argv=argv)
+    summary["provenance"]["t1_override"] = None if t1 is None else float(t1)  # --t1, else the problem's
     write(out, problem, traj, analysis, summary, phases=phases)
     echo(f"== {problem.name}: {summary['verdict']} ({traj.message}); simulated "
          f"{summary['simulated_time_s']:.4g} s in {wall:.1f} s wall ==")

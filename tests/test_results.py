@@ -49,6 +49,8 @@ def test_set_overrides_and_config_only(capsys):
     again = loads(text)
     assert again.gains.alpha == 2.5 and again.options.dt == 5e-4
     assert again.config == load("usv-monotone", {"gains.alpha": 2.5, "simulation.dt": 5e-4}).config
+    assert main(["run", str(TINY), "--config-only"]) == 0  # a python kind: its build path made absolute
+    assert loads(capsys.readouterr().out).game.n == load(TINY).game.n
     for bad, field in (("gains.alfa=1", "gains.alfa"), ("gains.alpha=-1", "gains.alpha"),
                        ("nonsense", "--set"), ("gains.alpha.x=1", "gains.alpha")):
         assert main(["run", "usv-monotone", "--config-only", "--set", bad]) == 2
@@ -128,3 +130,41 @@ def test_figures_say_what_they_show(tmp_path, tiny_run, monkeypatch):
     for hist in figures["mc_histograms.png"].axes:
         ticks = hist.get_yticks()
         assert np.allclose(ticks, np.round(ticks)), ticks
+
+
+def test_damaged_or_missing_results_give_one_line_errors(tmp_path, tiny_run, capsys):
+    """plot / animate / load_trajectory on what is not a saved run: a one-line error naming the
+    problem (exit 2), never a traceback; --frames and --fps bounded; --out must be a folder."""
+    pr, traj, x_star = tiny_run
+    run = tmp_path / "run"
+    run.mkdir()
+    good = traj.save(run / "trajectory.nc", pr.game, x_star=x_star)
+    (run / "summary.json").write_text(json.dumps({"scenario": "tiny"}))
+    cut = tmp_path / "cut.nc"
+    cut.write_bytes(good.read_bytes()[:12000])
+    for bad in (cut, run / "summary.json", tmp_path / "none.nc"):
+        with pytest.raises(jaxne.errors.ValidationError, match="trajectory"):
+            jaxne.load_trajectory(bad)
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "summary.json").write_text('{"scenario": ')
+    (broken / "trajectory.nc").write_bytes(good.read_bytes())
+    cases = [(["plot", str(run / "summary.json")], "is a file, not a folder"),
+             (["plot", str(tmp_path / "nope")], "does not exist"),
+             (["plot", str(broken)], "not readable JSON"),
+             (["animate", str(run), "--frames", "100000"], "--frames"),
+             (["animate", str(run), "--fps", "0"], "--fps"),
+             (["plot", str(run), "--out", str(run / "summary.json")], "--out: .* is a file"),
+             (["run", str(TINY), "--out", str(run / "summary.json")], "--out: .* is a file"),
+             (["run", str(TINY), "usv-monotone", "--config-only"], "--config-only")]
+    (tmp_path / "trunc").mkdir()
+    (tmp_path / "trunc" / "summary.json").write_text("{}")
+    (tmp_path / "trunc" / "trajectory.nc").write_bytes(cut.read_bytes())
+    cases.append((["plot", str(tmp_path / "trunc")], "not a readable jaxne trajectory"))
+    import re
+
+    for argv, match in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and re.search(match, err) and "Fix:" in err, (argv, err)
+    assert main(["plot", str(run), "--out", str(tmp_path / "figs")]) == 0  # the minimal run re-plots

@@ -56,7 +56,8 @@ class Gains(eqx.Module):
             arr = np.asarray(v)
             if arr.dtype == object or not np.issubdtype(arr.dtype, np.number) or not (
                     np.all(np.isfinite(arr)) and np.all(arr > 0)):
-                fail(f"gains.{k}", f"must be a finite positive number, got {v!r}",
+                shown = arr.tolist() if arr.dtype != object else v
+                fail(f"gains.{k}", f"must be a finite positive number, got {shown!r}",
                      f"pass {k} > 0 (the paper uses alpha=3, beta=13, gamma=3, kappa=19)")
 
     def to_dict(self) -> dict:

@@ -34,7 +34,7 @@ class Table:
     def __init__(self, data, path: str):
         if not isinstance(data, dict):
             fail(path, f"expected a table, got {type(data).__name__}", f"write [{path}] as a table")
-        self.data, self.path, self.used = data, path, set()
+        self.data, self.path, self.used, self.asked = data, path, set(), set()
 
     def name(self, key: str) -> str:
         """The dotted name of ``key`` in this table (``simulation.dt``)."""
@@ -42,6 +42,7 @@ class Table:
 
     def get(self, key, kind, default=dataclasses.MISSING):
         """The value of ``key`` converted to ``kind`` (float, int, str, ("array", shape))."""
+        self.asked.add(key)
         if key not in self.data:
             if default is dataclasses.MISSING:
                 fail(self.name(key), "is missing", f"add {key} = ... to [{self.path}]")
@@ -51,6 +52,7 @@ class Table:
 
     def table(self, key, required=True) -> Table:
         """The sub-table ``key`` (an empty one when absent and not ``required``)."""
+        self.asked.add(key)
         if key not in self.data:
             if required:
                 fail(self.name(key), "table is missing", f"add a [{self.name(key)}] table")
@@ -64,7 +66,7 @@ class Table:
         if extra:
             fail(self.name(extra[0]), "unknown key",
                  f"remove it or check the spelling; [{self.path or 'top level'}] accepts "
-                 f"{sorted(self.used)}")
+                 f"{sorted(self.asked)}")
 
 
 def convert(value, kind, name):
@@ -121,7 +123,7 @@ def parse_overrides(items) -> dict:
                  "e.g. --set gains.alpha=2.5")
         try:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
-        except tomllib.TOMLDecodeError:
+        except (tomllib.TOMLDecodeError, ValueError):  # ValueError: e.g. a 5000-digit integer
             value = text.strip()
         out[key] = value
     return out
