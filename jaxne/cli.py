@@ -29,8 +29,9 @@ def _run(args) -> int:
     if args.config_only and len(args.scenario) > 1:
         fail("--config-only", f"{len(args.scenario)} scenarios given", "pass one scenario: each "
              "prints as one TOML document")
+    gains = _read_gains(args.gains) if args.gains else None
     if not args.config_only:
-        out_folder(args.out)
+        out_folder(args.out, create=False)  # before any work; written at the end
     for name in args.scenario:
         sc = load(name, overrides)
         if args.config_only:
@@ -38,7 +39,7 @@ def _run(args) -> int:
             continue
         out = pathlib.Path(args.out) / sc.name
         run_scenario(sc, t1=args.t1, out=out, progress=not args.quiet, overrides=overrides,
-                     gains=_read_gains(args.gains) if args.gains else None, argv=_command(args))
+                     gains=gains, argv=_command(args))
     return 0
 
 

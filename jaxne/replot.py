@@ -20,11 +20,20 @@ __all__ = ["MAX_FRAMES", "SavedGame", "animate", "load_result", "out_folder", "r
 MAX_FRAMES = 2000
 
 
-def out_folder(path, flag: str = "--out") -> pathlib.Path:
-    """``path`` as an output folder, created if need be, or a one-line error naming ``flag``."""
+def out_folder(path, flag: str = "--out", *, create: bool = True) -> pathlib.Path:
+    """``path`` as an output folder (created when ``create``; else only checked that it can be),
+    or a one-line error naming ``flag``."""
+    import os
+
     path = pathlib.Path(path)
     if path.exists() and not path.is_dir():
         fail(flag, f"{path} is a file, not a folder", "pass a folder (it is created if missing)")
+    if not create:
+        base = next((q for q in (path, *path.parents) if q.exists()), pathlib.Path("."))
+        if not (base.is_dir() and os.access(base, os.W_OK | os.X_OK)):
+            fail(flag, f"cannot create {path} ({base} is not a writable folder)",
+                 "pass a folder you can write to")
+        return path
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -228,9 +228,9 @@ def write(out, problem, traj, analysis: Analysis, summary: dict, *,
     """Write ``trajectory.nc`` (:func:`jaxne.results.save_trajectory`, with the summary's
     provenance), the figures and ``summary.json`` (with the file names) into ``out``."""
     from .plots import plot_all
+    from .replot import out_folder
 
-    out = pathlib.Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = out_folder(out)
     phases = phases or Phases()
     with phases("trajectory file"):
         traj.save(out / TRAJECTORY_FILE, problem.game, x_star=analysis.x_star,
