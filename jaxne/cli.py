@@ -19,8 +19,8 @@ __all__ = ["main", "use_all_cpu_cores"]
 
 def _run(args) -> int:
     from .errors import fail
+    from .files import output_folder
     from .provenance import resolved_toml
-    from .replot import out_folder
     from .run import run_scenario
     from .scenarios import load
     from .scenarios.tables import parse_overrides
@@ -31,7 +31,7 @@ def _run(args) -> int:
              "prints as one TOML document")
     gains = _read_gains(args.gains) if args.gains else None
     if not args.config_only:
-        out_folder(args.out, create=False)  # before any work; written at the end
+        output_folder(args.out, create=False)  # before any work; written at the end
     for name in args.scenario:
         sc = load(name, overrides)
         if args.config_only:

@@ -11,7 +11,10 @@ import os
 import pathlib
 import tempfile
 
-__all__ = ["atomic_path", "atomic_write_text", "atomic_write_json", "atomic_savefig", "readable"]
+from .errors import fail
+
+__all__ = ["atomic_path", "atomic_write_text", "atomic_write_json", "atomic_savefig", "json_ready",
+           "output_folder", "readable"]
 
 
 def readable(tmp) -> None:
@@ -40,20 +43,21 @@ def atomic_write_text(path, text: str) -> None:
 
 def atomic_write_json(path, obj) -> None:
     """Write ``obj`` as indented JSON to ``path`` atomically (non-finite floats become null)."""
-    atomic_write_text(path, json.dumps(_clean(obj), indent=2) + "\n")
+    atomic_write_text(path, json.dumps(json_ready(obj), indent=2) + "\n")
 
 
-def _clean(obj):
+def json_ready(obj):
+    """``obj`` with arrays and numpy scalars as lists and floats, non-finite floats as ``None``."""
     if isinstance(obj, float):
         return obj if obj == obj and abs(obj) != float("inf") else None
     if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
+        return {str(k): json_ready(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
+        return [json_ready(v) for v in obj]
     if hasattr(obj, "tolist"):
-        return _clean(obj.tolist())
+        return json_ready(obj.tolist())
     if hasattr(obj, "item"):
-        return _clean(obj.item())
+        return json_ready(obj.item())
     return obj
 
 
@@ -78,3 +82,22 @@ def atomic_savefig(fig, path, **kw) -> None:
     """``fig.savefig`` to a temporary file, then rename onto ``path``."""
     with atomic_path(path) as tmp:
         fig.savefig(tmp, **kw)
+
+
+def output_folder(path, flag: str = "--out", *, create: bool = True) -> pathlib.Path:
+    """``path`` as an output folder (created when ``create``; else only checked that it can be),
+    or a one-line error naming ``flag``."""
+    path = pathlib.Path(path)
+    if path.exists() and not path.is_dir():
+        fail(flag, f"{path} is a file, not a folder", "pass a folder (it is created if missing)")
+    if not create:
+        base = next((q for q in (path, *path.parents) if q.exists()), pathlib.Path("."))
+        if not (base.is_dir() and os.access(base, os.W_OK | os.X_OK)):
+            fail(flag, f"cannot create {path} ({base} is not a writable folder)",
+                 "pass a folder you can write to")
+        return path
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        fail(flag, f"cannot create {path} ({exc.strerror})", "pass a folder you can write to")
+    return path

@@ -17,6 +17,8 @@ import subprocess
 import sys
 import time
 
+from .files import json_ready
+
 __all__ = ["Phases", "git_commit", "provenance", "resolved_toml"]
 
 _LIBRARIES = ("jax", "jaxlib", "diffrax", "equinox", "optax", "cvxpy", "clarabel", "numpy", "scipy",
@@ -101,7 +103,7 @@ def resolved_toml(problem) -> str | None:
 
     if not problem.config:
         return None
-    config = _plain(problem.config)
+    config = json_ready(problem.config)
     meta, src = config.get("scenario", {}), problem.source or {}
     if meta.get("kind") == "python" and src.get("file") and ":" in str(meta.get("build", "")):
         # the build file relative to the scenario file: made absolute, so that the text loads
@@ -109,16 +111,6 @@ def resolved_toml(problem) -> str | None:
         file, fn = str(meta["build"]).rsplit(":", 1)
         meta["build"] = f"{(pathlib.Path(src['file']).parent / file).resolve()}:{fn}"
     return tomli_w.dumps(config)
-
-
-def _plain(obj):
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if hasattr(obj, "tolist"):
-        return obj.tolist()
-    return obj
 
 
 def provenance(problem, *, phases: Phases | None = None, overrides=None, argv=None) -> dict:

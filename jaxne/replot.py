@@ -10,35 +10,14 @@ import pathlib
 import numpy as np
 
 from .errors import fail
-from .files import atomic_path
+from .files import atomic_path, output_folder
 from .problem import Scene
 from .results import load_trajectory
 
-__all__ = ["MAX_FRAMES", "SavedGame", "animate", "load_result", "out_folder", "replot"]
+__all__ = ["MAX_FRAMES", "SavedGame", "animate", "load_result", "replot"]
 
 #: the most frames :func:`animate` draws (a GIF of 2000 frames is already tens of MB)
 MAX_FRAMES = 2000
-
-
-def out_folder(path, flag: str = "--out", *, create: bool = True) -> pathlib.Path:
-    """``path`` as an output folder (created when ``create``; else only checked that it can be),
-    or a one-line error naming ``flag``."""
-    import os
-
-    path = pathlib.Path(path)
-    if path.exists() and not path.is_dir():
-        fail(flag, f"{path} is a file, not a folder", "pass a folder (it is created if missing)")
-    if not create:
-        base = next((q for q in (path, *path.parents) if q.exists()), pathlib.Path("."))
-        if not (base.is_dir() and os.access(base, os.W_OK | os.X_OK)):
-            fail(flag, f"cannot create {path} ({base} is not a writable folder)",
-                 "pass a folder you can write to")
-        return path
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        fail(flag, f"cannot create {path} ({exc.strerror})", "pass a folder you can write to")
-    return path
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,7 +74,7 @@ def replot(folder, out=None) -> list[str]:
     from .plots import plot_all
 
     traj, game, x_star, scene, name, cost_scale = load_result(folder)
-    return plot_all(traj, game, out_folder(out or folder), x_star=x_star, scene=scene, name=name,
+    return plot_all(traj, game, output_folder(out or folder), x_star=x_star, scene=scene, name=name,
                     cost_scale=cost_scale)
 
 
@@ -119,7 +98,7 @@ def animate(folder, out=None, *, frames: int = 60, fps: int = 12) -> pathlib.Pat
         fail("--fps", f"invalid value {fps!r}", "pass an integer from 1 to 100 (GIF frame times are "
              "whole hundredths of a second)")
     traj, game, x_star, scene, name, _ = load_result(folder)
-    target = out_folder(out or folder)
+    target = output_folder(out or folder)
     ts, x = np.asarray(traj.ts), np.asarray(traj.x)
     times = np.linspace(ts[0], ts[-1], frames)
     colours = [COALITION_COLOURS[int(c) % len(COALITION_COLOURS)] for c in game.coalition_index]

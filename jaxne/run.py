@@ -227,10 +227,10 @@ def write(out, problem, traj, analysis: Analysis, summary: dict, *,
           phases: Phases | None = None) -> list[str]:
     """Write ``trajectory.nc`` (:func:`jaxne.results.save_trajectory`, with the summary's
     provenance), the figures and ``summary.json`` (with the file names) into ``out``."""
+    from .files import output_folder
     from .plots import plot_all
-    from .replot import out_folder
 
-    out = out_folder(out)
+    out = output_folder(out)
     phases = phases or Phases()
     with phases("trajectory file"):
         traj.save(out / TRAJECTORY_FILE, problem.game, x_star=analysis.x_star,
