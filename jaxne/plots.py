@@ -67,11 +67,11 @@ def _spread_labels(points, ax, *, near: float = 0.03, step: float = 7.0):
     return offsets
 
 
-def _readable_log(ax, values) -> None:
-    """A log y axis over less than a decade has no labelled major tick: label the minor ones."""
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v) & (v > 0)]
-    if len(v) and v.max() / v.min() < 10.0:
+def _readable_log(ax) -> None:
+    """A log y axis whose limits span less than a decade has no labelled major tick: label the
+    minor ones (call it once everything is drawn, reference lines included)."""
+    lo, hi = ax.get_ylim()
+    if lo > 0 and hi / lo < 10.0:
         ax.yaxis.set_major_formatter(FormatStrFormatter("%.3g"))
         ax.yaxis.set_minor_formatter(FormatStrFormatter("%.3g"))
         ax.tick_params(axis="y", which="minor", labelsize=7)
@@ -162,11 +162,11 @@ def error_plot(ts, err, path, *, title, ylabel, levels=(1e-2, 1e-3)):
     """One curve on a log axis, with the ``levels`` (default 1e-2 and 1e-3) marked."""
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.semilogy(ts, np.maximum(np.asarray(err), 1e-16), color="k", lw=1.2)
-    _readable_log(ax, np.maximum(np.asarray(err), 1e-16))
     for y in levels:
         ax.axhline(y, color="0.5", ls=":", lw=1)
         ax.annotate(f"{y:g}", (ts[-1], y), fontsize=8, ha="right", xytext=(0, 2),
                     textcoords="offset points")
+    _readable_log(ax)
     finish(fig, ax, path, xlabel="time (s)", ylabel=ylabel, title=title, legend=False)
 
 
@@ -229,10 +229,9 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
         ax.fill_between(ts, q[1], q[3], color="#003366", alpha=0.3, label="25-75 %")
         ax.plot(ts, q[2], color="#003366", lw=1.5, label="median")
     ax.set_yscale("log")
-    if len(e):
-        _readable_log(ax, e)
     for y in (1e-2, 1e-3):
         ax.axhline(y, color="0.5", ls=":", lw=1)
+    _readable_log(ax)
     finish(fig, ax, out / "mc_fan_chart.png", xlabel="time (s)",
             ylabel="||x(t) - x*|| / ||x(0) - x*||",
             title=f"{name}: relative error over {len(err)} samples ({int((~ok).sum())} non-finite)")

@@ -130,6 +130,13 @@ def test_figures_say_what_they_show(tmp_path, tiny_run, monkeypatch):
     for hist in figures["mc_histograms.png"].axes:
         ticks = hist.get_yticks()
         assert np.allclose(ticks, np.round(ticks)), ticks
+    from matplotlib.ticker import FormatStrFormatter  # minor labels only where the axis spans < a decade
+
+    flat = 1.0 - 0.02 * ts
+    plots.error_plot(ts, flat, tmp_path / "narrow.png", title="", ylabel="", levels=())
+    plots.error_plot(ts, flat, tmp_path / "wide.png", title="", ylabel="")  # 1e-2, 1e-3 drawn too
+    assert isinstance(figures["narrow.png"].axes[0].yaxis.get_minor_formatter(), FormatStrFormatter)
+    assert not isinstance(figures["wide.png"].axes[0].yaxis.get_minor_formatter(), FormatStrFormatter)
 
 
 def test_damaged_or_missing_results_give_one_line_errors(tmp_path, tiny_run, capsys):
