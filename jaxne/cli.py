@@ -75,54 +75,17 @@ def _montecarlo(args) -> int:
 
 
 def _tune(args) -> int:
-    import pathlib as pl
-
-    from . import theory
-    from .dynamics import Gains
-    from .files import atomic_write_json
-    from .plots import tuning_figures
+    from .provenance import provenance
     from .scenarios import load
     from .scenarios.tables import parse_overrides
-    from .tune import tune
+    from .tune.report import tune_and_report
 
     sc = load(args.scenario, args.overrides)
-    bounds = theory.gain_bounds(sc.game, sc.coalition_graphs, sc.global_graph)
-    theory_gains, theory_note = None, None
-    if bounds["alpha"] is not None:
-        g = sc.gains.to_dict()
-        vals = {k: (1.01 * bounds[k] if bounds.get(k) else g[k]) for k in ("alpha", "beta", "kappa")}
-        vals["gamma"] = max(g["gamma"], 1.01 * bounds["gamma"])
-        theory_gains = Gains(**vals)
-        missing = [k for k in ("alpha", "beta", "kappa") if not bounds.get(k)]
-        theory_note = ("1.01 x Theorem 1's sufficient bounds" + (f"; no bound for {missing}, the "
-                       f"scenario's value is kept ({bounds['reasons']})" if missing else ""))
-    res = tune(sc, steps=args.steps, batch=args.batch, key=args.seed, t1=args.t1,
-               learning_rate=args.lr, heldout=args.heldout, progress=not args.quiet,
-               theory_gains=theory_gains)
-    out = pl.Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    if theory_gains is None:
-        res.evaluation["theory"] = {"heldout_loss": None, "time_to_1e-3": None, "peak_control": None,
-                                    "note": f"no sufficient gains: {bounds['reasons'].get('alpha')}"}
-    else:
-        res.evaluation["theory"]["note"] = theory_note
-    from .provenance import provenance
-
-    doc = {"scenario": sc.name, "gains": res.gains.to_dict(), "evaluation": res.evaluation,
-           "settings": res.settings, "history": res.history,
-           "provenance": provenance(sc, overrides=parse_overrides(args.overrides), argv=_command(args))}
-    atomic_write_json(out / "tuned_gains.json", doc)
-    figs = tuning_figures(res.history, out, name=sc.name)
-    print("| gains | held-out loss | time to 1e-3 (s) | peak control |")
-    print("|---|---|---|---|")
-    for k in ("paper", "theory", "tuned"):
-        ev = res.evaluation[k]
-        none = "diverged" if ev.get("finite") is False else "n/a"
-        fmt = lambda v, none=none: none if v is None else f"{v:.4g}"
-        print(f"| {k} | {fmt(ev.get('heldout_loss'))} | {fmt(ev.get('time_to_1e-3'))} | "
-              f"{fmt(ev.get('peak_control'))} |")
-    print(f"tuned gains: {res.gains.to_dict()}")
-    print(f"wrote {out / 'tuned_gains.json'}, " + ", ".join(figs))
+    prov = provenance(sc, overrides=parse_overrides(args.overrides), argv=_command(args))
+    tune_and_report(sc, args.out, steps=args.steps, batch=args.batch, t1=args.t1, lr=args.lr,
+                    heldout=args.heldout, seed=args.seed, gains=args.gains,
+                    peak_limit=args.peak_limit, with_sensitivity=args.sensitivity,
+                    pareto_k=args.pareto, progress=not args.quiet, provenance=prov)
     return 0
 
 
@@ -137,9 +100,10 @@ def _read_gains(path):
     except (OSError, ValueError) as exc:
         fail("--gains", f"cannot read {path} ({exc})", "pass a tuned_gains.json written by jaxne tune")
     g = doc.get("gains", doc) if isinstance(doc, dict) else None
-    if not isinstance(g, dict) or set(g) != {"alpha", "beta", "gamma", "kappa"}:
-        fail("--gains", f"{path} has no gains table with alpha, beta, gamma, kappa",
-             "pass a tuned_gains.json written by jaxne tune")
+    need, allowed = {"alpha", "beta", "gamma", "kappa"}, {"alpha", "beta", "gamma", "kappa", "sigma"}
+    if not isinstance(g, dict) or not need <= set(g) or not set(g) <= allowed:
+        fail("--gains", f"{path} has no gains table with alpha, beta, gamma, kappa (and optionally "
+             "sigma)", "pass a tuned_gains.json written by jaxne tune")
     return Gains(**g)
 
 
@@ -150,7 +114,9 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpF
 _EXAMPLES = {
     "run": "example:\n  jaxne run usv-monotone --t1 60 --set gains.alpha=2.5 --out results",
     "montecarlo": "example:\n  jaxne montecarlo usv-monotone --samples 64 --t1 20 --out results/mc",
-    "tune": "example:\n  jaxne tune examples/custom_game.toml --steps 10 --t1 10 --out results/tune",
+    "tune": "examples:\n  jaxne tune examples/custom_game.toml --steps 10 --t1 10 --out results/tune\n"
+            "  jaxne tune usv-monotone --sensitivity --steps 0 --t1 10\n"
+            "  jaxne tune examples/sparse-arms.toml --t1 60 --gains alpha,sigma --peak-limit 50",
     "plot": "example:\n  jaxne plot results/usv-monotone --out redrawn",
     "animate": "example:\n  jaxne animate results/usv-monotone --frames 60",
 }
@@ -203,7 +169,7 @@ def parser() -> argparse.ArgumentParser:
     mc.add_argument("--process-id", type=int, default=0, help="this process's id, 0 .. P-1")
     mc.add_argument("--cpu-devices", type=int, default=None,
                     help="CPU devices to shard over (None: one per core)")
-    tu = _verb(sub, "tune", "tune the four gains by gradient through rollouts")
+    tu = _verb(sub, "tune", "tune the gains by gradient through rollouts, within a peak-control limit")
     _scenario_flags(tu)
     tu.add_argument("--steps", type=int, default=25, help="optimiser steps")
     tu.add_argument("--batch", type=int, default=4, help="fresh random samples per step")
@@ -212,6 +178,17 @@ def parser() -> argparse.ArgumentParser:
     tu.add_argument("--heldout", type=int, default=4, help="held-out samples each gain set is evaluated on")
     tu.add_argument("--seed", type=int, default=0, help="random seed of the training samples")
     tu.add_argument("--out", default="results/tune", help="output folder")
+    tu.add_argument("--gains", default="alpha,beta,gamma,kappa,sigma",
+                    help="which gains to tune, comma-separated (the others keep the scenario's)")
+    tu.add_argument("--peak-limit", type=float, default=None, metavar="U",
+                    help="largest peak control allowed on every held-out sample (None: the "
+                    "scenario gains' own held-out peak)")
+    tu.add_argument("--sensitivity", action="store_true",
+                    help="first write d(loss)/d(log p) for every gain and loop parameter "
+                    "(sensitivity.json, sensitivity.png)")
+    tu.add_argument("--pareto", type=int, default=None, metavar="K",
+                    help="also tune under K limits from 0.5x to 3x the scenario gains' peak "
+                    "(pareto.json, pareto.png; K full tuning runs)")
     pl = _verb(sub, "plot", "re-draw every figure of a jaxne run from its saved files")
     pl.add_argument("result", help="a folder jaxne run wrote (summary.json, trajectory.nc)")
     pl.add_argument("--out", default=None, help="where to write the figures (None: the result folder)")

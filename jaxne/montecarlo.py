@@ -104,9 +104,14 @@ def nominal_mu(problem) -> dict:
     return stack_plants(problem.plants, problem.game.n).mu
 
 
-def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, cfg: MCConfig):
+def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, cfg: MCConfig,
+                  valid=None):
     """The random inputs of sample ``index``: ``(MCDisturbance, mu)`` with ``mu`` like ``nominal_mu``
-    (each parameter broadcast to ``(n,)`` and perturbed per agent)."""
+    (each parameter broadcast to ``(n,)`` and perturbed per agent).
+
+    ``valid(mu) -> (n,) bool`` (the plant's :meth:`jaxne.plants.ELPlant.parameters_valid`):
+    an agent whose perturbed parameters are not physical has its perturbation halved until
+    they are (at most 20 times; the nominal parameters are valid), deterministically."""
     k = jax.random.fold_in(key, index)
     ks = jax.random.split(k, 8)
     m = cfg.components
@@ -123,14 +128,24 @@ def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, 
                            cfg.noise_interval)
     names = sorted(nominal_mu)
     deltas = jax.random.uniform(km, (len(names), n), minval=-cfg.mu_spread, maxval=cfg.mu_spread)
-    mu = {name: jnp.broadcast_to(nominal_mu[name], (n,)) * (1 + deltas[i]) for i, name in enumerate(names)}
+    make = lambda dl: {name: jnp.broadcast_to(nominal_mu[name], (n,)) * (1 + dl[i])
+                       for i, name in enumerate(names)}
+    mu = make(deltas)
+    if valid is not None:
+        for _ in range(20):
+            ok = jnp.asarray(valid(mu))
+            if bool(jnp.all(ok)):
+                break
+            deltas = jnp.where(ok[None, :], deltas, 0.5 * deltas)
+            mu = make(deltas)
     return MCDisturbance(sin, sq, noise), mu
 
 
 def sample_batch(problem, key, indices, t1: float, cfg: MCConfig):
     """:func:`sample_inputs` for every index, stacked on a leading sample axis."""
     mu = nominal_mu(problem)
-    pairs = [sample_inputs(key, int(i), problem.game.n, problem.game.r, mu, t1, cfg)
+    valid = stack_plants(problem.plants, problem.game.n).parameters_valid
+    pairs = [sample_inputs(key, int(i), problem.game.n, problem.game.r, mu, t1, cfg, valid)
              for i in indices]
     return (jax.tree.map(lambda *a: jnp.stack(a), *[p[0] for p in pairs]),
             jax.tree.map(lambda *a: jnp.stack(a), *[p[1] for p in pairs]))
@@ -301,7 +316,7 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
     if problem.options.solver == "tsit5" and problem.sign == "exact":
         fail("simulation.solver", "adaptive steps collapse on the exact sgn (see jaxne.rollout)",
              "use solver = 'heun' with sign = 'exact', or sign = 'tanh'")
-    cfg = config or MCConfig()
+    cfg = config or problem.sampling or MCConfig()
     gains = gains or problem.gains
     options = problem.options
     ts = jnp.asarray(save_grid(t1, float(options.save_every)))

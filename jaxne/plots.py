@@ -266,26 +266,8 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
     return ["mc_fan_chart.png", "mc_histograms.png"]
 
 
-def tuning_figures(history, out, *, name="") -> list[str]:
-    """The training loss over the steps, and each gain over the steps (log axis)."""
-    out = pathlib.Path(out)
-    steps = [h["step"] for h in history]
-    loss = [h["loss"] if np.isfinite(h["loss"]) else np.nan for h in history]
-    skipped = [h["step"] for h in history if h.get("skipped")]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(steps, loss, "o-", color="#003366", ms=3, label="minibatch loss (smooth sign)")
-    for s in skipped:
-        ax.axvline(s, color="#be1e2d", ls=":", lw=1)
-    if skipped:
-        ax.plot([], [], color="#be1e2d", ls=":", label="skipped (non-finite)")
-    ax.set_yscale("log")
-    finish(fig, ax, out / "tune_loss.png", xlabel="optimiser step", ylabel="loss (unitless)",
-            title=f"{name}: tuning loss")
-    fig, ax = plt.subplots(figsize=(7, 4))
-    styles = ("o-", "s-", "^--", "d-")  # dashed gamma: it starts on top of alpha (both 3)
-    for k, c, style in zip(("alpha", "beta", "gamma", "kappa"), COALITION_COLOURS, styles):
-        ax.plot(steps, [h["gains"][k] for h in history], style, ms=3, color=c, label=k)
-    ax.set_yscale("log")
-    finish(fig, ax, out / "tune_gains.png", xlabel="optimiser step", ylabel="gain value",
-            title=f"{name}: gains during tuning (before each step)")
-    return ["tune_loss.png", "tune_gains.png"]
+def tuning_figures(history, out, *, name="", peak_limit=None) -> list[str]:
+    """The tuning figures (kept here for old imports): :func:`jaxne.tune.figures.tuning_figures`."""
+    from .tune.figures import tuning_figures as figures
+
+    return figures(history, out, name=name, peak_limit=peak_limit)

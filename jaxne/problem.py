@@ -61,7 +61,9 @@ class Problem(eqx.Module):
     default Heun at ``dt = 1e-3`` for the exact sgn, Tsit5 for tanh),
     ``disturbance`` (``d(t) -> (n, r)``, default none), ``name``, ``description``, ``t1``
     (default horizon, s), ``scene`` (:class:`Scene`, for figures), ``config`` (the resolved
-    scenario tables when loaded from TOML, for reports), ``source`` (where it came from).
+    scenario tables when loaded from TOML, for reports), ``source`` (where it came from),
+    ``sampling`` (a :class:`jaxne.montecarlo.MCConfig`: how Monte Carlo and tuning draw this
+    problem's random disturbances and plants; ``None``: the defaults).
 
     Checked when built: types, ``x0``'s shape, ``t1 > 0``, the graphs (Assumption 4).
     """
@@ -81,6 +83,7 @@ class Problem(eqx.Module):
     scene: Scene = eqx.field(default_factory=Scene)
     config: dict | None = None
     source: dict | None = None
+    sampling: object = None
 
     def __post_init__(self):
         if self.options is None:  # the solver that suits the sign: Heun for sgn, Tsit5 for tanh

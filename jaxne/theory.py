@@ -22,6 +22,12 @@ Two facts the paper does not say are checked here (NOTES.md, erratum 9):
 - With ``h <= 0`` (a game that is not strongly monotone, as the printed USV example) none of
   the alpha, beta, kappa bounds exists.
 
+The consensus gain ``sigma`` (:class:`jaxne.Gains`, jaxne's extension of (LagMulti)) is **not
+covered**: the proof is written for ``sigma = 1``, and these bounds say nothing about a loop
+with ``sigma != 1`` unless you extend the proof (Step 1's Lyapunov function weighs the coupling
+multipliers' consensus error with the Laplacian, which ``sigma`` rescales). The gains
+:func:`sufficient_gains` returns have ``sigma = 1``.
+
 Choice of ``l``: the proof uses one ``l`` both for ``F`` (ch5_vvv2) and for the tracker
 inputs ``H = Gamma`` (ch5_vvv4: each ``dJ_ij/dx_ik``, undivided by ``m_i``), so the bounds use
 ``l = max(l_F, l_Gamma)``; both constants are returned, and ``with_ell_F`` repeats the bounds
@@ -182,6 +188,7 @@ def sufficient_gains(bounds: dict, gains, factor: float = 1.01):
     g = gains.to_dict()
     vals = {k: (factor * bounds[k] if bounds.get(k) else g[k]) for k in ("alpha", "beta", "kappa")}
     vals["gamma"] = max(g["gamma"], factor * bounds["gamma"])
+    vals["sigma"] = 1.0  # Theorem 1 is proved for the printed (LagMulti) only
     missing = [k for k in ("alpha", "beta", "kappa") if not bounds.get(k)]
     note = f"{factor:g} x Theorem 1's sufficient bounds" + (
         f"; no bound for {missing}, the given value is kept ({bounds['reasons']})" if missing else "")

@@ -144,3 +144,39 @@ def test_a_game_without_constraints_reaches_its_ne():
     assert traj.status == "ok" and traj.states.omega.shape[-1] == 0 and traj.states.lam.shape[-1] == 0
     err = np.asarray(traj.error_to(np.zeros((4, 1))))
     assert err[-1] < 1e-3 and err[-1] < err[len(err) // 2] < err[0]
+
+
+def test_sigma_one_is_the_printed_lagmulti_bit_for_bit_and_sigma_scales_the_consensus():
+    """(LagMulti) with jaxne's consensus gain: sigma = 1 gives exactly the printed
+    ``-lambda + P+(lambda) + G eta - g - L rho - L P+(lambda)`` and ``rho' = L P+(lambda)``
+    (the same floating-point operations: equal bits), and sigma multiplies both Laplacian
+    terms; the closed loop passes Gains.sigma to it."""
+    import jax.numpy as jnp
+
+    from jaxne.dynamics import coupling_multiplier_consensus
+
+    rng = np.random.default_rng(3)
+    n, p, r = 6, 2, 3
+    graph = jaxne.Graph.disjoint_union([jaxne.Graph.from_edges(3, [(0, 1), (1, 2)], directed=False)] * 2)
+    eta, G = rng.normal(size=(n, r)), rng.normal(size=(n, p, r))
+    lam, rho, g = rng.normal(size=(n, p)), rng.normal(size=(n, p)), rng.normal(size=(n, p))
+    pl = jax.nn.relu(lam)
+    printed = (-lam + pl + jnp.einsum("apr,ar->ap", G, eta) - g - graph.laplacian_apply(rho)
+               - graph.laplacian_apply(pl))
+    dlam, drho = coupling_multiplier_consensus(eta, lam, rho, G, g, graph, 1.0)
+    assert np.array_equal(np.asarray(dlam), np.asarray(printed))
+    assert np.array_equal(np.asarray(drho), np.asarray(graph.laplacian_apply(pl)))
+    d5, r5 = coupling_multiplier_consensus(eta, lam, rho, G, g, graph, 5.0)
+    lap = np.asarray(graph.laplacian_apply(rho) + graph.laplacian_apply(pl))
+    assert np.allclose(np.asarray(d5) - np.asarray(dlam), -4.0 * lap, rtol=1e-12, atol=1e-12)
+    assert np.allclose(np.asarray(r5), 5.0 * np.asarray(drho), rtol=1e-12)
+    # in the assembled field: Gains() (sigma 1) equals the paper's loop; sigma moves only lam, rho
+    game, cg, gg, ne = _setup()
+    loop = ClosedLoop(game, USV3DOF(), cg, gg)
+    y = loop.initial_state(np.asarray(ne.x) + 1.0)
+    y = jax.tree.map(lambda a: a + 0.1 * rng.normal(size=np.shape(a)), y)
+    base, one, five = loop(0.0, y, Gains()), loop(0.0, y, Gains(sigma=1.0)), loop(0.0, y, Gains(sigma=5.0))
+    for k in ("x", "xdot", "eta", "theta", "omega", "lam", "rho", "xi", "zeta", "s", "mu_hat", "d_hat"):
+        assert np.array_equal(np.asarray(getattr(base, k)), np.asarray(getattr(one, k))), k
+        same = np.array_equal(np.asarray(getattr(base, k)), np.asarray(getattr(five, k)))
+        assert same == (k not in ("lam", "rho")), k

@@ -11,5 +11,8 @@ from .multipliers import coupling_multiplier_consensus as coupling_multiplier_co
 from .multipliers import local_multiplier_flow as local_multiplier_flow
 from .options import LoopOptions as LoopOptions
 from .state import GAIN_NAMES as GAIN_NAMES
+from .state import LOOP_FACTOR_NAMES as LOOP_FACTOR_NAMES
+from .state import PAPER_GAIN_NAMES as PAPER_GAIN_NAMES
+from .state import FactoredGains as FactoredGains
 from .state import Gains as Gains
 from .state import LoopState as LoopState

@@ -241,15 +241,16 @@ class ClosedLoop(eqx.Module):
                  "check the plant parameters (for the USV: erratum 1 makes M symmetric)")
 
     # ------------------------------------------------------------ the field
-    def tracker_inputs(self, estimates, *, exact_autodiff: bool = False):
-        """``dJ_ij(chi_ij)/dx_ik`` on the padded member axis, times ``cost_scale``.
+    def tracker_inputs(self, estimates, *, exact_autodiff: bool = False, factor=None):
+        """``dJ_ij(chi_ij)/dx_ik`` on the padded member axis, times ``cost_scale`` (times a
+        traced ``factor`` when given, :class:`jaxne.dynamics.FactoredGains`).
 
         For quadratic games of moderate size the gradients are affine in the estimates and
         are read off a precomputed Hessian (one batched matrix-vector product); otherwise, or
         with ``exact_autodiff=True``, by autodiff of the costs at every agent's estimate.
         """
         n, r = self.game.n, self.game.r
-        c = self.options.cost_scale
+        c = self.options.cost_scale if factor is None else self.options.cost_scale * factor
         if self.quad_H is not None and not exact_autodiff:
             g = jnp.einsum("akl,al->ak", self.quad_H, estimates.reshape(n, n * r)) + self.quad_h
             g = g.reshape(n, self.m_max, r)
@@ -262,21 +263,23 @@ class ClosedLoop(eqx.Module):
         """``(dy/dt, outputs)`` at ``(t, y)`` in one evaluation: every block of the paper."""
         o = self.options
         S = y.estimates()
-        grad_in = self.tracker_inputs(S)
+        grad_in = self.tracker_inputs(S, factor=gains.loop_factor("cost_scale"))
         xi_own = jnp.take_along_axis(y.xi, self.own_slot[:, None, None], axis=1)[:, 0]
         deta, dtheta = jax.vmap(ne_seeking_auxiliary, in_axes=(0,) * 8 + (None,))(
             y.eta, y.theta, xi_own, y.lam, y.omega, self.B, self.b, self.G, gains.alpha)
         domega = local_multiplier_flow(y.eta, y.theta, y.omega, self.B, self.b)
         dlam, drho = coupling_multiplier_consensus(y.eta, y.lam, y.rho, self.G, self.g,
-                                                   self.coalition_graph)
+                                                   self.coalition_graph, gains.sigma)
         dxi, dzeta = track_coalition_gradient(y.xi, y.zeta, grad_in, self.coalition_graph,
                                               gains.beta)
         ds = estimate_actions(S, self.global_graph, gains.kappa)
-        sign = _sign(o.sign, o.epsilon)
+        f_eps, f_ad = gains.loop_factor("epsilon"), gains.loop_factor("adaptation_gain")
+        sign = _sign(o.sign, o.epsilon if f_eps is None else o.epsilon * f_eps)
+        adaptation = o.adaptation_gain if f_ad is None else o.adaptation_gain * f_ad
 
         def agent(plant, x, xd, eta, theta, dth, mu_hat, d_hat, d):
             u, dmu, dd, e = adaptive_el_controller(plant, x, xd, eta, theta, dth, mu_hat, d_hat,
-                                                   gains.gamma, sign, o.adaptation_gain)
+                                                   gains.gamma, sign, adaptation)
             return plant.acceleration(x, xd, u, d), u, dmu, dd, e
 
         d = self.disturbance(t)

@@ -19,16 +19,20 @@ def local_multiplier_flow(eta: Float[Array, "n r"], theta: Float[Array, "n r"],
 
 def coupling_multiplier_consensus(eta: Float[Array, "n r"], lam: Float[Array, "n p"],
                                   rho: Float[Array, "n p"], G: Float[Array, "n p r"],
-                                  g: Float[Array, "n p"], coalition_graph):
+                                  g: Float[Array, "n p"], coalition_graph, sigma=1.0):
     """(LagMulti) second and third lines, over each coalition's graph ``G_i``:
 
-    ``lambda' = -lambda + P_+(lambda) + G eta - g - L rho - L P_+(lambda)``,
-    ``rho' = L P_+(lambda)``, with ``L`` the coalition Laplacian applied by segment sums
+    ``lambda' = -lambda + P_+(lambda) + G eta - g - sigma L rho - sigma L P_+(lambda)``,
+    ``rho' = sigma L P_+(lambda)``, with ``L`` the coalition Laplacian applied by segment sums
     (``coalition_graph`` is the disjoint union of the ``G_i``). ``sum_j rho_ij`` is invariant.
+
+    ``sigma`` is jaxne's consensus gain (:class:`jaxne.Gains`, not in the paper): 1 is the
+    printed law, bit for bit (each product by 1.0 is exact and the sums keep their order).
 
     **Returns:** ``(lambda', rho')``.
     """
     pl = jax.nn.relu(lam)
     L_pl = coalition_graph.laplacian_apply(pl)
     Geta = jax.numpy.einsum("apr,ar->ap", G, eta)
-    return -lam + pl + Geta - g - coalition_graph.laplacian_apply(rho) - L_pl, L_pl
+    L_pl = sigma * L_pl
+    return -lam + pl + Geta - g - sigma * coalition_graph.laplacian_apply(rho) - L_pl, L_pl

@@ -10,10 +10,14 @@ from jaxtyping import Array, Float
 
 from ..errors import fail
 
-__all__ = ["GAIN_NAMES", "Gains", "LoopState"]
+__all__ = ["GAIN_NAMES", "PAPER_GAIN_NAMES", "LOOP_FACTOR_NAMES", "Gains", "FactoredGains", "LoopState"]
 
-#: The gains in the order of :class:`Gains`'s fields.
-GAIN_NAMES = ("alpha", "beta", "gamma", "kappa")
+#: The gains in the order of :class:`Gains`'s fields: the paper's four, then ``sigma``.
+GAIN_NAMES = ("alpha", "beta", "gamma", "kappa", "sigma")
+#: The paper's four gains (``sigma`` is jaxne's extension; 1 is the paper).
+PAPER_GAIN_NAMES = GAIN_NAMES[:4]
+#: The loop options :class:`FactoredGains` scales by traced factors (for sensitivities).
+LOOP_FACTOR_NAMES = ("cost_scale", "epsilon", "adaptation_gain")
 
 
 def _as_gain(v):
@@ -29,22 +33,41 @@ def _as_gain(v):
 
 
 class Gains(eqx.Module):
-    """The algorithm's four gains, a differentiable pytree (paper: gamma=3, alpha=3, beta=13, kappa=19).
+    """The algorithm's gains, a differentiable pytree (paper: gamma=3, alpha=3, beta=13, kappa=19).
 
     - ``alpha``: auxiliary damping (AuxSys);
     - ``beta``: gradient tracking (TrackGrad);
     - ``gamma``: the EL controller's feedback gain (EL_controller), Theorem 1 needs > 1/4;
-    - ``kappa``: action estimation (EstAct).
+    - ``kappa``: action estimation (EstAct);
+    - ``sigma``: **jaxne's extension, not in the paper**: the consensus gain on the coalition
+      Laplacian terms of the coupling multipliers (LagMulti),
+      ``lambda' = ... - sigma (L rho + L P_+(lambda))``, ``rho' = sigma L P_+(lambda)``.
+      ``sigma = 1`` (the default) is the paper's loop bit for bit. On sparse coalition graphs
+      this consensus is what sets the pace (README, "Tuning the gains"); Theorem 1's proof
+      covers only ``sigma = 1`` (:mod:`jaxne.theory`).
+
+    Gains given as arrays (one entry per batch member, to ``vmap`` over) get a ``sigma`` of the
+    same shape when it is not given.
     """
 
     alpha: Float[Array, "*batch"]
     beta: Float[Array, "*batch"]
     gamma: Float[Array, "*batch"]
     kappa: Float[Array, "*batch"]
+    sigma: Float[Array, "*batch"]
 
-    def __init__(self, alpha=3.0, beta=13.0, gamma=3.0, kappa=19.0):
+    def __init__(self, alpha=3.0, beta=13.0, gamma=3.0, kappa=19.0, sigma=None):
         self.alpha, self.beta = _as_gain(alpha), _as_gain(beta)
         self.gamma, self.kappa = _as_gain(gamma), _as_gain(kappa)
+        if sigma is None:
+            shapes = [jnp.shape(v) for v in (self.alpha, self.beta, self.gamma, self.kappa)
+                      if hasattr(v, "shape")]
+            try:
+                shape = jnp.broadcast_shapes(*shapes) if shapes else ()
+            except ValueError:
+                shape = ()
+            sigma = jnp.ones(shape) if shape else 1.0
+        self.sigma = _as_gain(sigma)
 
     def __check_init__(self):
         """Every concrete gain (a scalar, or an array of them to vmap over) finite and > 0;
@@ -58,11 +81,44 @@ class Gains(eqx.Module):
                     np.all(np.isfinite(arr)) and np.all(arr > 0)):
                 shown = arr.tolist() if arr.dtype != object else v
                 fail(f"gains.{k}", f"must be a finite positive number, got {shown!r}",
-                     f"pass {k} > 0 (the paper uses alpha=3, beta=13, gamma=3, kappa=19)")
+                     f"pass {k} > 0 (the paper uses alpha=3, beta=13, gamma=3, kappa=19; sigma=1)")
+
+    def loop_factor(self, name: str):
+        """The traced factor on loop option ``name`` (:class:`FactoredGains`), or ``None``."""
+        return None
 
     def to_dict(self) -> dict:
-        """``{"alpha": ..., "beta": ..., "gamma": ..., "kappa": ...}`` as floats."""
+        """``{"alpha": ..., "beta": ..., "gamma": ..., "kappa": ..., "sigma": ...}`` as floats."""
         return {k: float(getattr(self, k)) for k in GAIN_NAMES}
+
+
+class FactoredGains(Gains):
+    """:class:`Gains` plus traced multiplicative factors on three :class:`LoopOptions` fields.
+
+    ``cost_scale``, ``epsilon`` and ``adaptation_gain`` are static options of a compiled loop
+    (each value compiles its own program); this pytree carries a factor for each, so that a
+    derivative with respect to them (:func:`jaxne.tune.sensitivity`) or a sweep over them
+    runs one program: the loop uses ``options.cost_scale * factors["cost_scale"]`` and so on.
+    Factors of 1 give the plain loop (each product by 1.0 is exact).
+    """
+
+    factors: dict
+
+    def __init__(self, gains: Gains | None = None, **factors):
+        g = Gains() if gains is None else gains
+        for k in GAIN_NAMES:
+            setattr(self, k, getattr(g, k))
+        unknown = set(factors) - set(LOOP_FACTOR_NAMES)
+        if unknown:
+            fail("factors", f"unknown loop factors {sorted(unknown)}", f"use {LOOP_FACTOR_NAMES}")
+        self.factors = {k: _as_gain(factors.get(k, 1.0)) for k in LOOP_FACTOR_NAMES}
+
+    def loop_factor(self, name: str):
+        return self.factors[name]
+
+    def to_dict(self) -> dict:
+        """The gains, then each factor as ``"<option>_factor"``."""
+        return super().to_dict() | {f"{k}_factor": float(v) for k, v in self.factors.items()}
 
 
 class LoopState(eqx.Module):

@@ -39,6 +39,13 @@ class TwoLinkArm(ELPlant):
         """``r = 2`` joint angles."""
         return 2
 
+    def parameters_valid(self, mu: dict):
+        """Positive ``p_k`` and ``E(q)`` positive definite at every ``q``:
+        ``det E = p1 p2 - p2^2 - p3^2 cos^2 q2 > 0`` for all ``q2`` iff ``p1 p2 - p2^2 - p3^2 > 0``
+        (true for every physical arm; independent perturbations of the ``p_k`` can break it)."""
+        pos = jnp.all(jnp.stack([mu[k] > 0 for k in ("p1", "p2", "p3", "p4", "p5")]), axis=0)
+        return pos & (mu["p1"] * mu["p2"] - mu["p2"] ** 2 - mu["p3"] ** 2 > 0)
+
     def inertia(self, x, mu):
         """``E(q)`` of the module docstring, ``(2, 2)``."""
         c2 = cos(x[1])

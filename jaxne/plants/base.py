@@ -72,6 +72,12 @@ class ELPlant(eqx.Module):
         """``S(x)``: physical input and disturbance to EL coordinates (identity by default)."""
         return jnp.eye(self.dof)
 
+    def parameters_valid(self, mu: dict):
+        """Whether parameters ``mu`` (entries of any common shape) describe a physical plant:
+        ``True`` by default; a plant whose parameters are coupled (the two-link arm's
+        ``p1 p2 - p2^2 - p3^2 > 0``) says so, and Monte Carlo draws only valid plants."""
+        return jnp.all(jnp.stack([jnp.isfinite(v) for v in jax.tree.leaves(mu)]), axis=0)
+
     # ------------------------------------------------------------------ derived
     @property
     def param_names(self) -> tuple[str, ...]:

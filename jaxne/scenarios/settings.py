@@ -26,9 +26,10 @@ _LOOP = {"sign": str, "epsilon": float, "eta0": str, "estimates0": str, "cost_sc
 
 
 def read_gains(top: Table, base: Gains | None) -> Gains:
-    """``[gains]``: every gain required when ``base`` is None, else each optional."""
+    """``[gains]``: the paper's four required when ``base`` is None, else each optional;
+    ``sigma`` (jaxne's consensus gain, not in the paper) optional, default 1 (the paper)."""
     t = top.table("gains", required=base is None)
-    old = base.to_dict() if base is not None else {}
+    old = base.to_dict() if base is not None else {"sigma": 1.0}
     vals = {k: t.get(k, float, old.get(k, dataclasses.MISSING)) for k in GAIN_NAMES}
     t.done()
     return Gains(**vals)

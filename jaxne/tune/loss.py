@@ -1,0 +1,260 @@
+"""The tuning loss, its references, and the held-out scoring of any gain set.
+
+Per sample, on the save grid ``ts`` of ``[0, t1]`` (three parts, each unitless):
+
+``L = (1/t1) int (t/t1) ||x - x*||^2 / ||x(0) - x*||^2 dt``   (tracking)
+``  + w_e T_ref E(t1) / E_ref``                                (effort)
+``  + w_p relu(peak / U - 1)^2``                               (peak)
+
+with ``E = int sum_a ||u_a||^2 dt`` the integrated control effort and ``peak`` the largest
+``||u_a||`` on the save grid. The references are fair to the problem's own gains:
+
+- ``E_ref`` and ``T_ref`` are the problem's gains' **mean** effort and mean tracking part over
+  the held-out samples, units: the effort part is linear, so a common unit ranks gain sets as
+  per-sample effort would up to a constant weight, and penalises none. ``T_ref`` makes the
+  effort part a fraction ``w_e`` of the problem's own tracking loss (1 % by default) on every
+  problem: for arms holding against gravity most effort is irreducible, and an effort part of
+  fixed size would swamp a tracking part of 0.004 (sparse-arms) while it is noise next to
+  0.27 (usv-monotone).
+- ``U`` is the **peak limit**: given by the user, or by default the problem's gains' largest
+  peak over the held-out samples, so that those gains pay no peak penalty on any held-out
+  sample (a test checks it). The peak part is a hinge: a reference taken from one sample and
+  applied to the others (the first release did this) charges the problem's own gains on every
+  sample that peaks higher (1.8 of a held-out loss of 2.09 on usv-monotone).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES, FactoredGains, Gains
+from ..errors import fail
+from ..metrics import time_to
+from ..montecarlo import MCConfig, batch_rollout, sample_batch, setup
+from ..oracle import solve_ne
+from ..simulate import save_grid
+
+__all__ = ["PART_NAMES", "HELDOUT_OFFSET", "VALIDATION_OFFSET", "loss_parts", "default_loss",
+           "DefaultLoss", "BatchLoss", "loss_and_gradient", "training_loss", "evaluate_gains",
+           "with_parameters", "fixed_step", "reference_ne"]
+
+#: The three parts of the default loss, in the order :func:`loss_parts` returns them.
+PART_NAMES = ("tracking", "effort", "peak")
+#: Held-out sample indices start here, validation indices at ``VALIDATION_OFFSET``; training
+#: indices count from 0 and never reach either.
+HELDOUT_OFFSET = 1_000_000
+VALIDATION_OFFSET = 2_000_000
+
+
+_NE_CACHE: dict = {}  # id(game) -> (game, x*): tuning scores many gain sets on one game
+
+
+def reference_ne(game):
+    """The oracle's NE of ``game`` (:func:`jaxne.solve_ne`), computed once per game object."""
+    hit = _NE_CACHE.get(id(game))
+    if hit is None or hit[0] is not game:
+        if len(_NE_CACHE) > 32:
+            _NE_CACHE.clear()
+        hit = _NE_CACHE[id(game)] = (game, solve_ne(game).x)
+    return hit[1]
+
+
+def loss_parts(out, ts, t1, refs, effort_weight, peak_weight):
+    """``[tracking, effort, peak]`` of one sample (see the module docstring), weights applied."""
+    w = ts / t1
+    track = jnp.trapezoid(w * out["error"] ** 2, ts) / t1
+    eff = effort_weight * refs.get("tracking", 1.0) * out["effort"][-1] / refs["effort"]
+    peak = peak_weight * jax.nn.relu(out["peak_u"] / refs["peak"] - 1.0) ** 2
+    return jnp.stack([track, eff, peak])
+
+
+def default_loss(out, ts, t1, refs, effort_weight, peak_weight):
+    """The default per-sample loss: the sum of :func:`loss_parts`."""
+    return jnp.sum(loss_parts(out, ts, t1, refs, effort_weight, peak_weight))
+
+
+class DefaultLoss(eqx.Module):
+    """:func:`default_loss` (or, with ``parts=True``, :func:`loss_parts`) with references and
+    weights as arrays: a new ``refs`` or weight reuses the compiled program."""
+
+    t1: float
+    effort_ref: jax.Array
+    peak_ref: jax.Array
+    effort_weight: jax.Array
+    peak_weight: jax.Array
+    tracking_ref: jax.Array = 1.0
+    parts: bool = eqx.field(static=True, default=False)
+
+    def __call__(self, out, ts):
+        refs = {"effort": self.effort_ref, "peak": self.peak_ref, "tracking": self.tracking_ref}
+        f = loss_parts if self.parts else default_loss
+        return f(out, ts, self.t1, refs, self.effort_weight, self.peak_weight)
+
+
+def with_parameters(base: Gains, names: tuple, log_values) -> Gains:
+    """``base`` with the parameters ``names`` set to ``exp(log_values)``: gains by name, and
+    loop factors (``cost_scale``, ``epsilon``, ``adaptation_gain``) as a
+    :class:`jaxne.dynamics.FactoredGains` when any is named."""
+    vals = {k: getattr(base, k) for k in GAIN_NAMES}
+    factors = {}
+    for i, k in enumerate(names):
+        (vals if k in GAIN_NAMES else factors)[k] = jnp.exp(log_values[i])
+    g = Gains(**vals)
+    if factors or isinstance(base, FactoredGains):
+        old = base.factors if isinstance(base, FactoredGains) else {}
+        g = FactoredGains(g, **(old | factors))
+    return g
+
+
+def check_names(names, allowed=GAIN_NAMES + LOOP_FACTOR_NAMES, field="gains") -> tuple:
+    """``names`` as a tuple of known parameter names (an error names the unknown ones)."""
+    if isinstance(names, str):
+        names = tuple(s.strip() for s in names.split(",") if s.strip())
+    names = tuple(names)
+    bad = [k for k in names if k not in allowed]
+    if bad or not names or len(set(names)) != len(names):
+        fail(field, f"unknown, repeated or no parameter names {list(names)} (unknown: {bad})",
+             f"choose among {list(allowed)}, e.g. alpha,beta,sigma")
+    return names
+
+
+class BatchLoss(eqx.Module):
+    """``batch_loss(theta, dists, mus) -> (mean loss, (mean loss, peak))``: the mean per-sample
+    loss of a minibatch of sampled rollouts at the parameters ``names = exp(theta)`` (the rest
+    from ``base``), in forward mode (``diffrax.ForwardMode``), and the batch's largest peak
+    control. A module, not a closure: two tuning runs of the same problem and horizon share
+    one compiled program (:func:`loss_and_gradient`). A loss returning a vector (the parts)
+    gives a vector mean.
+
+    ``peak_unit`` ``U0`` (tuning sets it to the base gains' largest held-out peak): each
+    sample's peak is measured against the base gains' peak on that same sample, rescaled to
+    ``U0``, so that the hinge ``relu(peak / U - 1)`` reads ``relu(peak_i / base_i * U0 / U -
+    1)``: training samples peak up to 2x apart on usv-monotone, and a common ``U`` would charge
+    the base gains on every sample that peaks above the held-out ones. It costs one more
+    forward rollout of the minibatch per step."""
+
+    loop: eqx.Module
+    y0: eqx.Module
+    x_star: jax.Array
+    ts: jax.Array
+    t1: float = eqx.field(static=True)
+    options: object = eqx.field(static=True)
+    loss: object
+    base: Gains
+    names: tuple = eqx.field(static=True)
+    peak_unit: jax.Array | None = None
+
+    def __call__(self, theta, dists, mus):
+        g = with_parameters(self.base, self.names, theta)
+        out = batch_rollout(self.loop, self.y0, self.x_star, g, dists, mus, self.ts, self.t1,
+                            self.options, adjoint=diffrax.ForwardMode())
+        if self.peak_unit is not None:
+            # each sample's peak against the base gains' peak on the same sample (no tangent)
+            ref = batch_rollout(self.loop, self.y0, self.x_star, self.base, dists, mus, self.ts,
+                                self.t1, self.options)["peak_u"]
+            out = dict(out, peak_u=out["peak_u"] * self.peak_unit / jax.lax.stop_gradient(ref))
+        val = jnp.mean(jax.vmap(lambda o: self.loss(o, self.ts))(out), axis=0)
+        return val, (val, jnp.max(out["peak_u"]))
+
+
+@eqx.filter_jit
+def loss_and_gradient(batch_loss: BatchLoss, theta, dists, mus):
+    """``(d loss / d theta, (loss, peak))`` of a :class:`BatchLoss` at ``theta`` by
+    ``jax.jacfwd``: one compiled program per problem structure, horizon and batch size."""
+    return jax.jacfwd(batch_loss, has_aux=True)(theta, dists, mus)
+
+
+def fixed_step(problem, **loop_changes):
+    """The problem on fixed Heun steps at its own ``dt`` (both training and evaluation)."""
+    opts = dataclasses.replace(problem.options, solver="heun")
+    return problem.replace(options=opts, **loop_changes)
+
+
+def training_loss(problem, *, t1: float, config: MCConfig, refs: dict, loss=None,
+                  effort_weight: float = 1e-2, peak_weight: float = 100.0,
+                  names: tuple = GAIN_NAMES, parts: bool = False,
+                  peak_unit: float | None = None) -> BatchLoss:
+    """The :class:`BatchLoss` of ``problem`` on its own sign, fixed Heun steps at its ``dt``,
+    over the parameters ``names`` (default the five gains; loop factors allowed).
+
+    ``loss(out, ts)`` is the per-sample loss (default :class:`DefaultLoss` with ``refs`` and the
+    weights; ``parts=True`` returns the three parts). Differentiate with
+    :func:`loss_and_gradient`.
+    """
+    problem = fixed_step(problem)
+    x_star = reference_ne(problem.game)
+    loop, y0, xs = setup(problem, t1, config, x_star)
+    ts = jnp.asarray(save_grid(t1, float(problem.options.save_every)))
+    lf = loss or DefaultLoss(float(t1), *(jnp.asarray(float(v)) for v in
+                                          (refs["effort"], refs["peak"], effort_weight, peak_weight,
+                                           refs.get("tracking", 1.0))), parts=parts)
+    return BatchLoss(loop, y0, xs, ts, float(t1), problem.options, lf, problem.gains,
+                     check_names(names), None if peak_unit is None else jnp.asarray(float(peak_unit)))
+
+
+def evaluate_gains(problem, gains: Gains, *, t1: float, samples: int = 4, key=0,
+                   config: MCConfig | None = None, refs=None, effort_weight=1e-2,
+                   peak_weight=100.0, loss=None, peak_limit: float | None = None,
+                   first: int = HELDOUT_OFFSET, sign: str = "exact"):
+    """Score ``gains`` on ``samples`` held-out samples (indices ``first, first + 1, ...``) with
+    the **exact** sgn on fixed Heun steps: mean loss and its parts, median time to 1e-3, peak
+    control, per-sample values.
+
+    ``refs`` (``{"effort": E_ref, "tracking": T_ref, "peak": U}``): when ``None`` (or an entry
+    is ``None``) they are made from these gains on these samples (mean effort, mean tracking
+    part; ``peak_limit`` or the largest peak), which is how the problem's own gains set the references; pass the returned
+    ``refs`` to score other gains on the same footing. **Returns:** ``(evaluation, refs)``.
+    """
+    sc = fixed_step(problem, sign=sign)
+    cfg = config or problem.sampling or MCConfig()
+    x_star = reference_ne(sc.game)
+    loop, y0, xs = setup(sc, t1, cfg, x_star)
+    ts = jnp.asarray(save_grid(t1, float(sc.options.save_every)))
+    k = key if isinstance(key, jax.Array) else jax.random.PRNGKey(int(key))
+    dists, mus = sample_batch(sc, k, range(first, first + samples), t1, cfg)
+    out = batch_rollout(loop, y0, xs, gains, dists, mus, ts, t1, sc.options)
+    out = jax.tree.map(np.asarray, out)
+    ok = np.asarray(out["finite"], dtype=bool) & np.all(np.isfinite(out["error"]), axis=1)
+    if refs is None or refs.get("effort") is None or refs.get("peak") is None:
+        given = dict(refs or {})
+        if not ok.any():
+            fail("gains", f"the reference gains {gains.to_dict()} turn non-finite on every one of "
+                 f"the {samples} evaluation samples, so the loss has no reference",
+                 "start from gains whose rollouts stay finite (try jaxne run with them first)")
+        track = [float(loss_parts(jax.tree.map(lambda a, i=i: a[i], out), ts, t1,
+                                  {"effort": 1.0, "peak": 1.0, "tracking": 0.0}, 0.0, 0.0)[0])
+                 for i in range(samples) if ok[i]]
+        refs = {"effort": float(np.mean(out["effort"][ok, -1])), "tracking": float(np.mean(track)),
+                "peak": float(peak_limit) if peak_limit is not None else float(np.max(out["peak_u"][ok]))}
+        refs |= {k: v for k, v in given.items() if v is not None}
+    if loss is None:
+        parts = np.array([np.asarray(loss_parts(jax.tree.map(lambda a, i=i: a[i], out), ts, t1, refs,
+                                                effort_weight, peak_weight)) for i in range(samples)])
+        losses = parts.sum(axis=1)
+    else:
+        losses = np.array([float(loss(jax.tree.map(lambda a, i=i: a[i], out), ts)) for i in range(samples)])
+        parts = None
+    t3 = [None if not (ok[i] and np.isfinite(v)) else float(v)
+          for i, v in enumerate(time_to(np.asarray(ts), out["error"], 1e-3))]
+    finite = bool(np.all(ok))
+    reached = [v for v in t3 if v is not None]
+    peaks = [float(v) if ok[i] else None for i, v in enumerate(out["peak_u"])]
+    ev = {"heldout_loss": float(np.mean(losses)) if finite else None,
+          "loss_parts": (dict(zip(PART_NAMES, parts.mean(axis=0).tolist()))
+                         if finite and parts is not None else None),
+          "loss_per_sample": [float(v) if ok[i] else None for i, v in enumerate(losses)],
+          "time_to_1e-3": float(np.median(reached)) if len(reached) == samples else None,
+          "time_to_1e-3_per_sample": t3,
+          "peak_control": float(np.max(out["peak_u"][ok])) if finite else None,
+          "peak_control_per_sample": peaks,
+          "within_peak_limit": bool(finite and np.max(out["peak_u"]) <= refs["peak"]),
+          "final_relative_error": float(np.median(out["error"][:, -1])) if finite else None,
+          "finite": finite, "non_finite_samples": int((~ok).sum()),
+          "samples": [first, first + samples], "gains": gains.to_dict()}
+    return ev, refs

@@ -1,0 +1,64 @@
+"""The trade-off between pace and thrust: tuned gains under K peak-control limits.
+
+Each point is a full :func:`jaxne.tune.tune` run with ``peak_limit = f U0``, ``f`` log-spaced
+from 0.5 to 3 and ``U0`` the problem's gains' held-out peak control. Points are compared on
+the held-out loss without its peak part (tracking + effort): every reported point is within
+its limit on the held-out samples, so its peak part is zero, and the problem's own gains
+(marked, at ``f = 1``) pay none either.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import fail
+from .loss import evaluate_gains
+from .train import tune
+
+__all__ = ["pareto", "front_loss"]
+
+
+def front_loss(ev: dict) -> float | None:
+    """Tracking + effort parts of an evaluation (``None`` when it diverged)."""
+    parts = ev.get("loss_parts") if ev else None
+    return None if not parts else float(parts["tracking"] + parts["effort"])
+
+
+def pareto(problem, k: int = 5, *, factors=None, theory_gains=None, progress: bool = True,
+           **tune_kwargs) -> dict:
+    """``k`` tuning runs under limits ``factors x U0`` (default ``geomspace(0.5, 3, k)``).
+
+    ``tune_kwargs`` go to every :func:`jaxne.tune.tune` run (``steps``, ``batch``, ``t1``,
+    ``key``, ``heldout``, ...). **Returns:** ``{"points": [...], "paper": {...}, "theory":
+    {...}, "peak_limit_reference": U0}``: per point the limit, the tuned gains (or ``None``),
+    held-out loss (tracking + effort), peak control and time to 1e-3.
+    """
+    if not isinstance(k, int) or isinstance(k, bool) or k < 1 or k > 50:
+        fail("pareto", f"invalid number of limits {k!r}", "pass an integer between 1 and 50")
+    factors = np.geomspace(0.5, 3.0, k) if factors is None else np.asarray(factors, float)
+    score = {key: tune_kwargs[key] for key in ("t1", "config", "effort_weight") if key in tune_kwargs}
+    score.setdefault("t1", 30.0)
+    heldout, seed = tune_kwargs.get("heldout", 4), int(tune_kwargs.get("key", 0))
+    paper, refs = evaluate_gains(problem, problem.gains, samples=heldout, key=seed, **score)
+    u0 = refs["peak"]
+    points = []
+    for f in factors:
+        res = tune(problem, peak_limit=float(f * u0), progress=progress, **tune_kwargs)
+        ev = res.evaluation["tuned"]
+        points.append({"factor": float(f), "peak_limit": float(f * u0),
+                       "gains": None if res.gains is None else res.gains.to_dict(),
+                       "heldout_loss": front_loss(ev), "peak_control": ev.get("peak_control"),
+                       "time_to_1e-3": ev.get("time_to_1e-3"),
+                       "rollouts_used": res.rollouts_used, "note": ev.get("note")})
+    out = {"points": points, "peak_limit_reference": u0,
+           "paper": {"heldout_loss": front_loss(paper), "peak_control": paper["peak_control"],
+                     "time_to_1e-3": paper["time_to_1e-3"], "gains": problem.gains.to_dict()},
+           "loss": "held-out tracking + effort parts (the peak part is zero within each limit)"}
+    if theory_gains is not None:
+        th, _ = evaluate_gains(problem, theory_gains, samples=heldout, key=seed, refs=refs, **score)
+        out["theory"] = {"heldout_loss": front_loss(th), "peak_control": th["peak_control"],
+                         "gains": theory_gains.to_dict(),
+                         "note": None if th["finite"] else
+                         f"Theorem 1's gains turn non-finite on {th['non_finite_samples']} of "
+                         f"{heldout} held-out samples at this step size: not on the plot"}
+    return out

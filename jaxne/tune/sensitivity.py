@@ -1,0 +1,129 @@
+"""Which knob sets the pace: d(held-out loss) / d(log p) for every continuous parameter.
+
+For the five gains and the loop's other continuous parameters (``cost_scale``, ``epsilon``,
+``adaptation_gain``, through :class:`jaxne.dynamics.FactoredGains` so one program serves
+them all), per part of the loss (tracking, effort, peak) and for the peak control itself
+(``d log peak / d log p``, the elasticity: the peak part of the loss is a hinge and is flat
+wherever the peak is within its limit):
+
+- **forward mode** (``jax.jacfwd`` through ``diffrax.ForwardMode``) through the smooth-sign
+  rollout ``tanh(e/epsilon)``, the derivative tuning follows;
+- **central differences of the exact-sgn loss** beside it (step ``h`` in ``log p``), what
+  the evaluation scores: where the two disagree, the smooth sign is a poor model of the
+  exact loop for that parameter.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES
+from ..montecarlo import MCConfig, sample_batch
+from .loss import (
+    HELDOUT_OFFSET,
+    PART_NAMES,
+    BatchLoss,
+    check_names,
+    evaluate_gains,
+    fixed_step,
+    loss_and_gradient,
+    loss_parts,
+    training_loss,
+    with_parameters,
+)
+
+__all__ = ["PARAMETER_NAMES", "COLUMNS", "sensitivity", "PartsAndPeak"]
+
+#: Every parameter :func:`sensitivity` can differentiate by.
+PARAMETER_NAMES = GAIN_NAMES + LOOP_FACTOR_NAMES
+#: The quantities differentiated, per parameter: the loss, its parts, ``log peak``.
+COLUMNS = ("loss",) + PART_NAMES + ("log_peak",)
+
+
+class PartsAndPeak(eqx.Module):
+    """Per sample ``[loss, tracking, effort, peak part, log peak control]``."""
+
+    t1: float
+    effort_ref: jax.Array
+    peak_ref: jax.Array
+    effort_weight: jax.Array
+    peak_weight: jax.Array
+    tracking_ref: jax.Array
+
+    def __call__(self, out, ts):
+        refs = {"effort": self.effort_ref, "peak": self.peak_ref, "tracking": self.tracking_ref}
+        p = loss_parts(out, ts, self.t1, refs, self.effort_weight, self.peak_weight)
+        return jnp.concatenate([jnp.sum(p)[None], p, jnp.log(out["peak_u"])[None]])
+
+
+def _row(ev, refs) -> np.ndarray:
+    """``COLUMNS`` of an evaluation (means over its samples)."""
+    parts = ev["loss_parts"] or {k: np.nan for k in PART_NAMES}
+    peaks = [np.nan if v is None else v for v in ev["peak_control_per_sample"]]
+    loss = np.nan if ev["heldout_loss"] is None else ev["heldout_loss"]
+    return np.array([loss] + [parts[k] for k in PART_NAMES] + [float(np.mean(np.log(peaks)))])
+
+
+def sensitivity(problem, *, t1: float = 10.0, samples: int = 4, key=0, params=PARAMETER_NAMES,
+                config: MCConfig | None = None, refs: dict | None = None, epsilon: float = 0.05,
+                effort_weight: float = 1e-2, peak_weight: float = 100.0,
+                peak_limit: float | None = None, step: float = 0.05, central: str | None = "exact",
+                first: int = HELDOUT_OFFSET) -> dict:
+    """``d q / d log p`` at the problem's own gains for each parameter ``p`` in ``params`` and
+    each quantity ``q`` in :data:`COLUMNS`, over ``samples`` held-out samples.
+
+    **Arguments:** ``t1`` horizon; ``samples``, ``key`` (the held-out samples of
+    :func:`jaxne.tune.evaluate_gains`); ``params`` (names, or ``"alpha,sigma"``); ``refs`` (the
+    loss references; default from the problem's gains on these samples, with ``peak_limit``);
+    ``epsilon`` of the smooth sign; ``step`` ``h`` of the central differences in ``log p``;
+    ``central``: ``"exact"`` (default), ``"tanh"`` (the smooth loss itself: a check of the
+    forward-mode derivative) or ``None`` (skip).
+
+    **Returns:** ``{"parameters", "values", "columns", "forward_smooth": {p: {q: d}},
+    "central_<central>": {p: {q: d}}, "at": {q: value}, "refs", "settings"}``.
+    """
+    names = check_names(params, PARAMETER_NAMES, field="params")
+    cfg = config or problem.sampling or MCConfig()
+    k = jax.random.PRNGKey(int(key))
+    if refs is None:
+        _, refs = evaluate_gains(problem, problem.gains, t1=t1, samples=samples, key=k, config=cfg,
+                                 peak_limit=peak_limit, first=first)
+    smooth = problem.replace(sign="tanh", epsilon=epsilon) if problem.loop.sign == "exact" else problem
+    lf = PartsAndPeak(float(t1), *(jnp.asarray(float(v)) for v in
+                                   (refs["effort"], refs["peak"], effort_weight, peak_weight,
+                                    refs["tracking"])))
+    bl: BatchLoss = training_loss(smooth, t1=t1, config=cfg, refs=refs, loss=lf, names=names)
+    theta = jnp.array([np.log(float(getattr(problem.gains, p))) if p in GAIN_NAMES else 0.0
+                       for p in names])
+    dists, mus = sample_batch(fixed_step(smooth), k, range(first, first + samples), t1, cfg)
+    jac, (at, _) = loss_and_gradient(bl, theta, dists, mus)  # (columns, params)
+    jac, at = np.asarray(jac), np.asarray(at)
+    result = {"parameters": list(names),
+              "values": {p: float(np.exp(theta[i])) * (1.0 if p in GAIN_NAMES else
+                                                       float(getattr(problem.loop, p)))
+                         for i, p in enumerate(names)},
+              "columns": list(COLUMNS),
+              "forward_smooth": {p: dict(zip(COLUMNS, jac[:, i].tolist())) for i, p in enumerate(names)},
+              "at": dict(zip(COLUMNS, at.tolist())), "refs": dict(refs),
+              "settings": {"t1": t1, "samples": samples, "sample_indices": [first, first + samples],
+                           "seed": int(key), "epsilon": epsilon, "step": step, "central": central,
+                           "effort_weight": effort_weight, "peak_weight": peak_weight,
+                           "derivative": "d quantity / d log parameter"}}
+    if central:
+        target = smooth if central == "tanh" else problem
+        sign = "tanh" if central == "tanh" else "exact"
+        rows = {}
+        for i, p in enumerate(names):
+            ends = []
+            for s in (+1.0, -1.0):
+                g = with_parameters(problem.gains, names, theta.at[i].add(s * step))
+                ev, _ = evaluate_gains(target, g, t1=t1, samples=samples, key=k, config=cfg,
+                                       refs=refs, effort_weight=effort_weight,
+                                       peak_weight=peak_weight, first=first, sign=sign)
+                ends.append(_row(ev, refs))
+            rows[p] = dict(zip(COLUMNS, ((ends[0] - ends[1]) / (2 * step)).tolist()))
+        result[f"central_{central}"] = rows
+    return result

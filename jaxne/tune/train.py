@@ -1,0 +1,269 @@
+"""``tune``: the gains by gradient through rollouts, under a peak-control limit.
+
+**Method.** Minimise the mean loss (:mod:`jaxne.tune.loss`) over the log-gains subject to
+``peak control <= U`` on every sample:
+
+1. *Training* by a quadratic exterior penalty: the loss's peak part,
+   ``w_p relu(peak / U - 1)^2`` with a large weight (each training sample's peak taken
+   relative to the problem's gains on the same sample, :class:`jaxne.tune.BatchLoss`), on a fresh minibatch of random
+   disturbances and plants each step, with the smooth sign ``tanh(e/epsilon)`` and forward-mode
+   derivatives (``jax.jacfwd`` through ``diffrax.ForwardMode``: with five parameters the
+   cheapest mode, about 5x a forward pass against 6-7x for checkpointed reverse mode,
+   DESIGN.md), by optax: normalised gradient descent with momentum
+   (:func:`default_optimizer`; why not adam is said there). A penalty needs no projection (the
+   feasible set in gain space is not known in closed form) and its gradient is the
+   derivative of the peak itself, so the optimiser learns which gains move the peak.
+2. *Acceptance on validation samples*, exact sgn: every proposed step is scored on a fixed
+   validation set (sample indices disjoint from training and held-out) with the exact sgn
+   the evaluation uses; the step is accepted only if the validation loss does not rise and
+   the validation peak is within the limit, else the gains stay and the next step is half as
+   long (an accepted step doubles it back, up to 1). The smooth sign is only a model of the
+   exact loop: on sparse-arms the smooth loss kept falling (0.0035 to 0.0003) along a path
+   (lower alpha, higher beta, gamma, kappa) on which the exact loop's validation loss rose
+   from 0.004 to 796 and then diverged; this guard is what keeps the gradient's proposals
+   honest, and it enforces the limit, which a penalty only discourages. The accepted
+   candidate with the lowest validation loss is chosen (a fixed set makes candidates from
+   different minibatches comparable).
+3. *Held-out check*: the chosen gains are scored on the held-out samples; if their held-out
+   peak exceeds the limit, the next candidate in the validation ranking is tried. The result
+   never reports gains that violate the limit on the held-out samples; when none complies,
+   ``gains`` is ``None`` and the evaluation says why.
+
+With the default limit (the problem's own gains' held-out peak) the problem's gains are a
+feasible candidate, so tuning never ends worse than where it started on the validation loss.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ..dynamics import GAIN_NAMES, Gains
+from ..errors import fail
+from ..montecarlo import MCConfig, sample_batch
+from ..progress import progress_bar
+from .loss import (
+    HELDOUT_OFFSET,
+    VALIDATION_OFFSET,
+    check_names,
+    evaluate_gains,
+    fixed_step,
+    loss_and_gradient,
+    training_loss,
+)
+
+__all__ = ["TuneResult", "tune", "default_optimizer", "normalise_by_global_norm"]
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneResult:
+    """``gains`` (tuned, or ``None`` when no candidate met the peak limit), ``history`` (per
+    step: minibatch loss, gains, validation loss and peak, skipped), ``evaluation`` (per gain
+    set, on the held-out samples), ``peak_limit``, ``rollouts_used`` (sample-rollouts per
+    phase) and the settings used."""
+
+    gains: Gains | None
+    history: list
+    evaluation: dict
+    settings: dict
+    peak_limit: float = math.nan
+    rollouts_used: dict = dataclasses.field(default_factory=dict)
+
+
+def normalise_by_global_norm() -> optax.GradientTransformation:
+    """Updates divided by their global norm: a step of fixed length along the gradient."""
+    def f(updates, params=None):
+        n = optax.tree.norm(updates)
+        return jax.tree.map(lambda u: u / jnp.maximum(n, 1e-300), updates)
+    return optax.stateless(f)
+
+
+def default_optimizer(learning_rate: float = 0.1, momentum: float = 0.5):
+    """Normalised gradient descent with momentum in log-gain space: each step has length
+    ``learning_rate`` along the (momentum-averaged) gradient's direction.
+
+    Not adam: adam scales every coordinate to a unit step, so a gain whose derivative is noise
+    moves as fast as the one that matters. On sparse-arms the derivatives of the loss with
+    respect to log sigma, alpha, beta, kappa are -4.3e-3, 7e-4, -5e-4, -3e-5 (README): adam
+    moved all four by 10 % a step, into gains the exact loop rejects; the normalised step goes
+    where the gradient points. Scale-free like adam (a step's length does not depend on the
+    loss's units), which plain SGD is not."""
+    return optax.chain(normalise_by_global_norm(), optax.sgd(learning_rate, momentum=momentum))
+
+
+def _check(steps, batch, t1, learning_rate, heldout, validation, peak_limit):
+    for name, v, ok in (("steps", steps, isinstance(steps, int) and steps >= 0),
+                        ("batch", batch, isinstance(batch, int) and batch >= 1),
+                        ("t1", t1, isinstance(t1, (int, float)) and math.isfinite(t1) and t1 > 0),
+                        ("learning_rate", learning_rate, learning_rate > 0),
+                        ("heldout", heldout, isinstance(heldout, int) and heldout >= 1),
+                        ("validation", validation, isinstance(validation, int) and validation >= 1),
+                        ("peak_limit", peak_limit, peak_limit is None or (
+                            isinstance(peak_limit, (int, float)) and math.isfinite(peak_limit)
+                            and peak_limit > 0))):
+        if not ok:
+            fail(name, f"invalid value {v!r}", f"pass a positive {name}")
+
+
+def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: float = 30.0,
+         learning_rate: float = 0.1, clip: float = 1.0, epsilon: float = 0.05,
+         effort_weight: float = 1e-2, peak_weight: float = 100.0, heldout: int = 4,
+         validation: int | None = None, gains=GAIN_NAMES, peak_limit: float | None = None,
+         guard: bool = True,
+         optimizer=None, config: MCConfig | None = None, progress: bool = True,
+         theory_gains: Gains | None = None) -> TuneResult:
+    """Tune the gains of ``problem`` by gradient through its rollouts, within a peak limit.
+
+    **Arguments:** ``problem`` (a :class:`jaxne.Problem`); ``loss`` (``loss(out, ts) -> scalar``
+    per sample, default :func:`jaxne.tune.default_loss`); ``steps``; ``batch`` (fresh samples
+    per step); ``key`` (seed); ``t1`` (horizon); ``learning_rate``, the step length in
+    log-gain space of :func:`default_optimizer` (or pass any optax ``optimizer``; ``clip`` is
+    recorded for old callers and unused by the default); ``epsilon`` of the
+    smooth sign used in training; ``effort_weight``, ``peak_weight``; ``heldout`` and
+    ``validation`` (default ``heldout``) sample counts; ``gains``: which to tune (default all
+    five, ``alpha, beta, gamma, kappa, sigma``; e.g. ``"alpha,sigma"``); ``peak_limit`` ``U``
+    (default the problem's gains' largest held-out peak control); ``config``
+    (:class:`jaxne.montecarlo.MCConfig`); ``theory_gains`` (Theorem 1's, scored alongside);
+    ``guard``: accept a step only when the exact-sgn validation loss does not rise (see the
+    module docstring; ``False`` accepts every finite step).
+
+    **Returns:** a :class:`TuneResult` (see the module docstring for the method). A step whose
+    loss or gradient is not finite is skipped (reported in ``history``), never fed to the
+    optimiser: the gains go back to the previous candidate and later steps are halved.
+    """
+    validation = heldout if validation is None else validation
+    _check(steps, batch, t1, learning_rate, heldout, validation, peak_limit)
+    names = check_names(gains, GAIN_NAMES)
+    cfg = config or problem.sampling or MCConfig()
+    seed = int(key)
+    score = dict(t1=t1, key=seed, config=cfg, effort_weight=effort_weight,
+                 peak_weight=peak_weight, loss=loss)
+    paper_eval, refs = evaluate_gains(problem, problem.gains, samples=heldout, peak_limit=peak_limit,
+                                      **score)
+    limit = refs["peak"]
+    # the limit on the validation set: the user's U, or the problem's own peak on those samples
+    val0, val_refs = evaluate_gains(problem, problem.gains, samples=validation,
+                                    first=VALIDATION_OFFSET, peak_limit=peak_limit,
+                                    refs={"effort": refs["effort"], "tracking": refs["tracking"],
+                                          "peak": None}, **score)
+    used = {"heldout": heldout, "validation": validation, "training": 0}
+
+    sc = fixed_step(problem, sign="tanh", epsilon=epsilon)
+    batch_loss = training_loss(sc, t1=t1, config=cfg, refs=refs, loss=loss, names=names,
+                               effort_weight=effort_weight, peak_weight=peak_weight,
+                               peak_unit=None if loss is not None else max(
+                                   v for v in paper_eval["peak_control_per_sample"] if v is not None))
+    opt = optimizer or default_optimizer(learning_rate)
+    theta = jnp.log(jnp.array([float(getattr(problem.gains, k)) for k in names]))
+    state = opt.init(theta)
+    to_gains = lambda th: problem.gains.to_dict() | dict(zip(names, np.exp(np.asarray(th)).tolist()))
+    # the start is the problem's own gains, exactly (exp(log(3.0)) is not 3.0)
+    candidates = [{"step": -1, "gains": problem.gains.to_dict(), "validation": val0,
+                   "heldout": paper_eval}]
+    good0 = val0["heldout_loss"] is not None and val0["within_peak_limit"]
+    best_val = val0["heldout_loss"] if good0 else math.inf
+    history = []
+    k = jax.random.PRNGKey(seed)
+    bar = progress_bar(steps, "tuning", "step", progress)
+    previous, scale = (theta, state), 1.0
+    for step in range(steps):
+        dists, mus = sample_batch(sc, k, range(step * batch, (step + 1) * batch), t1, cfg)
+        grad, (val, peak) = loss_and_gradient(batch_loss, theta, dists, mus)
+        used["training"] += batch
+        val, peak = float(val), float(peak)
+        rec = {"step": step, "loss": val, "peak_control": peak, "gains": to_gains(theta)}
+        if not (np.isfinite(val) and np.all(np.isfinite(np.asarray(grad)))):
+            theta, state = previous  # back to the gains before the step that led here
+            scale *= 0.5
+            rec["skipped"] = (f"non-finite loss or gradient at gains {rec['gains']}: the candidate "
+                              "diverged; step skipped, gains reverted to the previous candidate, "
+                              f"step length now x{scale:g}")
+            history.append(rec)
+            bar.update(1)
+            continue
+        updates, new_state = opt.update(grad, state, theta)
+        proposal = optax.apply_updates(theta, scale * updates)
+        new, ev = to_gains(proposal), None
+        rec["skipped"], rec["rejected"] = None, None
+        if all(np.isfinite(list(new.values()))) and all(v > 0 for v in new.values()):
+            ev, _ = evaluate_gains(problem, Gains(**new), samples=validation,
+                                   first=VALIDATION_OFFSET, refs=val_refs, **score)
+            used["validation"] += validation
+            rec["validation_loss"] = ev["heldout_loss"]
+            rec["validation_peak"] = ev["peak_control"]
+        good = ev is not None and ev["heldout_loss"] is not None and ev["within_peak_limit"]
+        if guard and not (good and ev["heldout_loss"] <= best_val):
+            scale *= 0.5  # the exact loop disagrees with the smooth model's step: a shorter one
+            if ev is None or ev["heldout_loss"] is None:
+                why = "non-finite on the validation samples"
+            elif not ev["within_peak_limit"]:
+                why = f"validation peak {ev['peak_control']:.6g} over the limit {val_refs['peak']:.6g}"
+            else:
+                why = f"validation loss {ev['heldout_loss']:.6g} above the best so far {best_val:.6g}"
+            rec["rejected"] = f"{why}; step rejected, gains kept, step length now x{scale:g}"
+        else:
+            previous = (theta, state)
+            theta, state = proposal, new_state
+            if guard:
+                scale = min(1.0, 2.0 * scale)
+            if ev is not None and ev["heldout_loss"] is not None:
+                candidates.append({"step": step, "gains": new, "validation": ev})
+            if good:
+                best_val = min(best_val, ev["heldout_loss"])
+        history.append(rec)
+        bar.update(1)
+        bar.set_postfix(loss=f"{val:.4g}", validation=f"{best_val:.4g}")
+    bar.close()
+
+    # feasible candidates (finite, within the limit on validation), best validation loss first
+    ranked = sorted((c for c in candidates if c["validation"]["within_peak_limit"]
+                     and c["validation"]["heldout_loss"] is not None),
+                    key=lambda c: c["validation"]["heldout_loss"])
+    tuned, tuned_eval, chosen, rejected = None, None, None, []
+    for c in ranked:
+        ev = c.get("heldout")
+        if ev is None:
+            ev, _ = evaluate_gains(problem, Gains(**c["gains"]), samples=heldout, refs=refs, **score)
+            used["heldout"] += heldout
+        if ev["within_peak_limit"]:
+            tuned, tuned_eval, chosen = Gains(**c["gains"]), ev, c
+            break
+        rejected.append({"step": c["step"], "heldout_peak": ev["peak_control"]})
+    evaluation = {"paper": paper_eval}
+    if theory_gains is not None:
+        evaluation["theory"] = evaluate_gains(problem, theory_gains, samples=heldout, refs=refs,
+                                              **score)[0]
+        used["heldout"] += heldout
+    evaluation["tuned"] = tuned_eval if tuned is not None else {
+        "heldout_loss": None, "time_to_1e-3": None, "peak_control": None,
+        "note": f"no candidate kept the peak control within {limit:.6g} on the validation and "
+                f"held-out samples (rejected on held-out: {rejected}); raise the peak limit or "
+                "lower the learning rate"}
+    used["total"] = used["training"] + used["validation"] + used["heldout"]
+    settings = {"steps": steps, "batch": batch, "seed": seed, "t1": t1, "epsilon": epsilon,
+                "learning_rate": learning_rate, "clip": clip, "effort_weight": effort_weight,
+                "peak_weight": peak_weight, "heldout_samples": heldout,
+                "validation_samples": validation, "tuned_gains": list(names),
+                "heldout_sample_indices": [HELDOUT_OFFSET, HELDOUT_OFFSET + heldout],
+                "validation_sample_indices": [VALIDATION_OFFSET, VALIDATION_OFFSET + validation],
+                "peak_limit_default": peak_limit is None,
+                "validation_peak_limit": val_refs["peak"], "effort_unit": refs["effort"],
+                "adjoint": "ForwardMode + jax.jacfwd", "training_sign": f"tanh(e/{epsilon})",
+                "evaluation_sign": "exact",
+                "guard": guard,
+                "selection": "lowest validation loss among candidates within the peak limit on "
+                             "the validation samples, confirmed on the held-out samples",
+                "selected_step": None if chosen is None else chosen["step"],
+                "candidates": [{"step": c["step"], "gains": c["gains"],
+                                "validation_loss": c["validation"]["heldout_loss"],
+                                "validation_peak": c["validation"]["peak_control"],
+                                "within_peak_limit": c["validation"]["within_peak_limit"]}
+                               for c in candidates],
+                "rejected_on_heldout": rejected}
+    return TuneResult(gains=tuned, history=history, evaluation=evaluation, settings=settings,
+                      peak_limit=limit, rollouts_used=used)
