@@ -23,14 +23,17 @@ from .qp import solve
 __all__ = ["slater_margins", "check_assumptions"]
 
 
-def slater_margins(game: CoalitionGame, *, raise_on_failure: bool = True) -> list[float]:
+def slater_margins(game: CoalitionGame, *, raise_on_failure: bool = True,
+                   require_strict: bool = True) -> list[float]:
     """Largest ``t`` such that some point satisfies every row ``A_k z + t ||A_k|| <= c_k``.
 
     One LP per coalition over its local rows and its coupling rows (rows of zeros are
     checked directly). ``t > 0`` is the Euclidean distance of a strictly feasible point from
     every constraint plane: Slater's condition (Assumption 3) holds. ``t = 0``: feasible but
     not strictly; ``t < 0``: infeasible. ``t`` is capped at a length scale of the data, so an
-    unbounded feasible set reports the cap.
+    unbounded feasible set reports the cap. With ``raise_on_failure`` an infeasible coalition
+    raises :class:`InfeasibleError` (saying whether its local rows alone are feasible, so that
+    the coupling rows are the culprit), and so does ``t = 0`` unless ``require_strict=False``.
     """
     sc = game.stacked_constraints()
     margins = []
@@ -55,12 +58,27 @@ def slater_margins(game: CoalitionGame, *, raise_on_failure: bool = True) -> lis
         tv = float(t.value)
         margins.append(tv)
         if tv < -1e-9 * cap:
-            _report(game, i, f"the constraints are infeasible (the most feasible point violates "
-                    f"some row by {-tv:.4g})", tv, raise_on_failure)
-        elif tv <= 1e-9 * cap:
+            _report(game, i, _infeasible(game, i, sc, rows, cols, tv), tv, raise_on_failure)
+        elif tv <= 1e-9 * cap and require_strict:
             _report(game, i, f"the constraints have no strictly feasible point (Slater margin "
                     f"{tv:.3g}); Assumption 3 fails", tv, raise_on_failure)
     return margins
+
+
+def _infeasible(game, i, sc, rows, cols, tv) -> str:
+    """Say which rows of coalition ``i`` conflict: its coupling rows with its local ones, or
+    the local rows of its agents already."""
+    local = rows[rows < sc.n_local]
+    A, c = sc.A[local][:, cols], sc.c[local]
+    if game.p and len(local):
+        z = cp.Variable(len(cols))
+        prob = cp.Problem(cp.Minimize(0), [A @ z <= c])
+        prob.solve(solver=cp.CLARABEL)
+        if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+            return (f"the coupling constraint sum_j G_ij x_ij <= sum_j g_ij (coupling_A, coupling_b) "
+                    f"cannot hold inside the local constraints B_ij x_ij <= b_ij (local_A, local_b) "
+                    f"of its agents: the most feasible point violates some row by {-tv:.4g}")
+    return f"the constraints are infeasible (the most feasible point violates some row by {-tv:.4g})"
 
 
 def _report(game, i, problem, value, raise_on_failure):

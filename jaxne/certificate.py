@@ -14,6 +14,13 @@ user's guess). It measures, in float64:
 - The **strong-monotonicity margin** ``lambda_min(sym dF/dx(x))`` (exact for quadratic games),
   a **Lipschitz estimate** ``||dF/dx||_2`` and per-coalition **convexity** margins
   ``lambda_min(d^2 J_i / dx_i^2)``.
+- The **scope** of these claims. ``"global"``: they hold on the whole feasible set, so an
+  exploitability of 0 proves an NE; for a quadratic game (constant Hessian, detected by
+  :meth:`CoalitionGame.is_quadratic`) whose coalition costs are convex in their own actions
+  this is exact; for other costs it rests on sampled evidence (:mod:`jaxne.scope`: convexity
+  at hit-and-run samples of each bounded feasible set). ``"local"``: the numbers describe
+  ``x``'s neighbourhood only; an exploitability is then given only as a proven lower bound (a
+  cheaper feasible point found by a multi-start search), never as 0.
 
 Relative scales: stationarity over ``max(||F||, ||A^T y||, l ||x||)``; infeasibility over
 ``max(||c||, ||A|| ||x||)``; complementarity over ``sum_k y_k (|c_k| + |A_k| |x|)``;
@@ -29,9 +36,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .errors import JaxneError, fail
+from .errors import JaxneError, SolverError, fail
 from .game import CoalitionGame
 from .qp import Projector, box_qp_min
+from .scope import sample_coalitions
 
 __all__ = ["Certificate", "certify", "join_multipliers", "split_multipliers"]
 
@@ -44,6 +52,13 @@ class Certificate:
 
     ``ok(...)`` tells whether the point passes given tolerances; ``to_dict()`` is JSON-ready;
     ``str(cert)`` is a short report.
+
+    The scope fields (module docstring): ``scope`` (``"global"`` or ``"local"``) and
+    ``scope_reason`` (what was proved, or why not); per coalition ``coalition_scopes``, and for
+    non-quadratic games the sampled evidence: ``feasible_set_bounded``, ``sampled_points``,
+    ``sampled_convexity`` (the smallest own-action Hessian eigenvalue over the samples) and
+    ``better_responses`` (a cheaper feasible action of the coalition found by the search, as a
+    list, or ``None``).
     """
 
     stationarity: float
@@ -64,6 +79,13 @@ class Certificate:
     natural_residual: float
     local_multipliers: np.ndarray = dataclasses.field(repr=False)
     coupling_multipliers: np.ndarray = dataclasses.field(repr=False)
+    scope: str = "local"
+    scope_reason: str = ""
+    coalition_scopes: tuple[str, ...] = ()
+    feasible_set_bounded: tuple[bool, ...] = ()
+    sampled_points: tuple[int, ...] = ()
+    sampled_convexity: tuple[float | None, ...] = ()
+    better_responses: tuple[list | None, ...] = ()
 
     @property
     def kkt_residual(self) -> float:
@@ -83,8 +105,9 @@ class Certificate:
         return tuple(m >= -tol for m in self.coalition_convexity)
 
     def ok(self, kkt_tol: float = 1e-6, exploit_tol: float = 1e-6) -> bool:
-        """Whether the relative KKT residual and relative exploitability are within tolerance."""
-        if self.kkt_residual > kkt_tol:
+        """Whether the relative KKT residual and relative exploitability are within tolerance
+        and the certificate's ``scope`` is ``"global"`` (a local one proves no NE)."""
+        if self.kkt_residual > kkt_tol or self.scope != "global":
             return False
         return self.relative_exploitability is not None and self.relative_exploitability <= exploit_tol
 
@@ -119,6 +142,7 @@ class Certificate:
             f"{'' if self.is_quadratic else ', local'})",
             f"  Lipschitz {'constant' if self.lipschitz_exact else 'estimate'}    {self.lipschitz:.6g}",
             f"  own-action convexity  [{conv}] per coalition",
+            f"  scope                 {self.scope}: {self.scope_reason}",
         ])
 
 
@@ -158,7 +182,14 @@ def _best_response(game, i, xv, J_full, Fv, A, c, tol, max_iter=30):
     g = Fv[cols]
     x0 = xv[cols]
     if game.is_quadratic():
-        _, val = box_qp_min(g, H, Ai, ci, x0, f"best response of coalition {i}")
+        try:
+            _, val = box_qp_min(g, H, Ai, ci, x0, f"best response of coalition {i}")
+        except SolverError as exc:
+            if "'unbounded" not in str(exc):
+                raise
+            raise JaxneError("its best response is unbounded: its cost decreases without limit on "
+                             "its feasible set (the exploitability is infinite at this "
+                             "point)") from exc
         return -val
     # sequential QP with an Armijo line search on J_i itself (smooth convex costs)
     def Ji(z):
@@ -195,6 +226,8 @@ def certify(
     coupling_multipliers: Float[Array, "N p"] | None = None,
     exploitability: bool = True,
     seed: int = 0,
+    samples: int = 16,
+    sample_radius: float | None = None,
 ) -> Certificate:
     """Certify how far ``x`` is from a Nash equilibrium of ``game``.
 
@@ -204,8 +237,12 @@ def certify(
     - ``x``: candidate actions, shape ``(n, r)``.
     - ``local_multipliers``, ``coupling_multipliers``: optional ``(n, q)`` and ``(N, p)``
       multipliers (``omega``, ``P_+(lambda)``); estimated from a projection when omitted.
-    - ``exploitability``: set ``False`` to skip the best-response programmes.
-    - ``seed``: for the Lipschitz estimate of non-quadratic games.
+    - ``exploitability``: set ``False`` to skip the best-response programmes (and the sampled
+      scope evidence: a non-quadratic game's certificate is then local).
+    - ``seed``: for the Lipschitz estimate and the samples of non-quadratic games.
+    - ``samples``: hit-and-run points per coalition for the scope evidence (non-quadratic games).
+    - ``sample_radius``: half-width of the sampled box around ``x`` where a coalition's feasible
+      set is unbounded (default ``10 (1 + ||x||_inf)``).
 
     **Returns:** a :class:`Certificate`.
     """
@@ -215,6 +252,7 @@ def certify(
     A, c = sc.A, sc.c
     Fv = np.asarray(game.pseudo_gradient(x)).reshape(-1)
     Jac = np.asarray(game.pseudo_gradient_jacobian(x))
+    game.require_finite(x, "the certified point x", Fv, Jac)
     sym = 0.5 * (Jac + Jac.T)
     margin = float(np.linalg.eigvalsh(sym).min())
     quad = game.is_quadratic()
@@ -231,7 +269,7 @@ def certify(
         conv.append(float(np.linalg.eigvalsh(sym[np.ix_(cols, cols)]).min()))
 
     # multipliers: given, or those of the projection P_K(x - F(x)/l), exact at an NE
-    step = 1.0 / max(lip, _TINY)
+    step = 1.0 / lip if lip > 0 else 1.0  # lip = 0: F is constant
     z, y_proj = Projector(A, c)(xv - step * Fv)
     nat = float(np.linalg.norm(xv - z))
     if local_multipliers is None and coupling_multipliers is None:
@@ -251,43 +289,53 @@ def certify(
                    _TINY)
     comp_scale = max(float(y @ (np.abs(c) + np.abs(A) @ np.abs(xv))) if len(y) else 0, _TINY)
 
+    Jc = np.asarray(game.coalition_costs(x))
+    scales = []
+    for i in range(game.num_coalitions):
+        cols = game.coalition_columns(i)
+        xi = xv[cols]
+        scales.append(max(abs(Jc[i]), np.linalg.norm(Fv[cols]) * np.linalg.norm(xi),
+                          max(np.linalg.eigvalsh(sym[np.ix_(cols, cols)]).max(), 0.0) * xi @ xi))
+    conv_tol = 1e-10 * max(lip, _TINY)
+    evidence = None
+    if exploitability and not quad:
+        evidence = sample_coalitions(game, xv, A, c, [1e-9 * s for s in scales], 1e2 * conv_tol,
+                                     samples=samples, radius=sample_radius, seed=seed)
     per, reasons = [], []
     if exploitability:
-        full_J = Jac
         tol = 1e-13 * max(np.abs(Fv).max() * (1 + np.abs(xv).max()), _TINY)
         for i in range(game.num_coalitions):
-            if conv[i] < -1e-10 * max(lip, _TINY):
-                per.append(None)
-                reasons.append(f"coalition {i}: its cost is not convex in its own actions "
-                               f"(min eigenvalue of its own Hessian {conv[i]:+.4g}), so the best "
-                               "response is not a convex programme")
-                continue
-            try:
-                val = float(_best_response(game, i, xv, full_J, Fv, A, c, tol))
-                rows = game.coalition_rows(i)
-                feas_tol = 1e-10 * (np.abs(c[rows]) + np.abs(A[rows]) @ np.abs(xv) + _TINY)
-                if np.all(slack[rows] >= -feas_tol):  # x_i is feasible, so the gap is >= 0
-                    val = max(val, 0.0)
-                per.append(val)
-                reasons.append(None)
-            except JaxneError as exc:
-                per.append(None)
-                reasons.append(f"coalition {i}: {exc}")
+            val, why = None, None
+            if conv[i] < -conv_tol:
+                why = (f"coalition {i}: its cost is not convex in its own actions (min eigenvalue "
+                       f"of its own Hessian {conv[i]:+.4g}), so the best response is not a convex "
+                       "programme")
+            else:
+                try:
+                    val = float(_best_response(game, i, xv, Jac, Fv, A, c, tol))
+                    rows = game.coalition_rows(i)
+                    feas_tol = 1e-10 * (np.abs(c[rows]) + np.abs(A[rows]) @ np.abs(xv) + _TINY)
+                    if np.all(slack[rows] >= -feas_tol):  # x_i is feasible, so the gap is >= 0
+                        val = max(val, 0.0)
+                except JaxneError as exc:
+                    why = f"coalition {i}: {exc}"
+            ev = None if evidence is None else evidence[i]
+            if ev is not None and ev.scope == "local":  # only a proven gap (a cheaper point) is kept
+                lower = max(ev.gap, val or 0.0)
+                if lower > ev.tolerance:
+                    val, why = lower, (f"coalition {i}: a lower bound (scope local): {ev.reason}")
+                    scales[i] = max(scales[i], abs(Jc[i] - lower))  # the cheaper point's cost
+                else:
+                    val, why = None, (f"coalition {i}: not computed beyond a local search (scope "
+                                      f"local): {ev.reason}")
+            per.append(val)
+            reasons.append(why)
     else:
         reasons = ["not computed (exploitability=False)"] * game.num_coalitions
         per = [None] * game.num_coalitions
     total = None if any(v is None for v in per) else float(sum(per))
-    rel = None
-    if total is not None:
-        Jc = np.asarray(game.coalition_costs(x))
-        scale = 0.0
-        for i in range(game.num_coalitions):
-            cols = game.coalition_columns(i)
-            Hii = sym[np.ix_(cols, cols)]
-            xi = xv[cols]
-            scale += max(abs(Jc[i]), np.linalg.norm(Fv[cols]) * np.linalg.norm(xi),
-                         max(np.linalg.eigvalsh(Hii).max(), 0.0) * xi @ xi)
-        rel = total / max(scale, _TINY)
+    rel = None if total is None else total / max(sum(scales), _TINY)
+    scope = _scope(game, quad, conv, conv_tol, evidence, exploitability)
     loc, cpl = split_multipliers(game, y)
     return Certificate(
         stationarity=st, primal_infeasibility=pi, complementarity=comp,
@@ -297,5 +345,34 @@ def certify(
         exploitability_per_coalition=tuple(per), exploitability_reasons=tuple(reasons),
         monotonicity_margin=margin, lipschitz=lip, lipschitz_exact=quad,
         coalition_convexity=tuple(conv), is_quadratic=quad, natural_residual=nat,
-        local_multipliers=loc, coupling_multipliers=cpl,
+        local_multipliers=loc, coupling_multipliers=cpl, **scope,
     )
+
+
+def _scope(game, quad, conv, conv_tol, evidence, exploitability) -> dict:
+    """The certificate's ``scope`` fields (see :class:`Certificate`)."""
+    N = game.num_coalitions
+    if quad:
+        each = tuple("global" if m >= -conv_tol else "local" for m in conv)
+        why = ("quadratic game: the own-action Hessians are constant and positive semidefinite, so "
+               "every margin holds on the whole feasible set and each best response is a convex QP"
+               if all(e == "global" for e in each) else
+               "quadratic game with a coalition cost that is not convex in its own actions "
+               f"(coalitions {[i for i, e in enumerate(each) if e == 'local']}): the KKT conditions "
+               "do not imply an NE")
+        return dict(scope="global" if "local" not in each else "local", scope_reason=why,
+                    coalition_scopes=each)
+    if evidence is None:
+        why = ("not a quadratic game and not sampled (exploitability=False): the margins are "
+               "measured at x only" if not exploitability else "not sampled")
+        return dict(scope="local", scope_reason=why, coalition_scopes=("local",) * N)
+    each = tuple(ev.scope for ev in evidence)
+    why = "; ".join(f"coalition {i}: {ev.reason}" for i, ev in enumerate(evidence))
+    return dict(scope="global" if "local" not in each else "local",
+                scope_reason=f"not a quadratic game; {why}", coalition_scopes=each,
+                feasible_set_bounded=tuple(ev.bounded for ev in evidence),
+                sampled_points=tuple(ev.samples for ev in evidence),
+                sampled_convexity=tuple(ev.min_convexity for ev in evidence),
+                better_responses=tuple(None if ev.better_response is None else
+                                       np.asarray(ev.better_response[0]).tolist()
+                                       for ev in evidence))

@@ -29,6 +29,10 @@ class NotMonotoneError(JaxneError, ValueError):
     """The game's pseudo-gradient is not monotone, so the convex KKT programme does not apply."""
 
 
+class NoEquilibriumError(JaxneError, ValueError):
+    """The game has no NE although its constraints are feasible (it is unbounded)."""
+
+
 class SolverError(JaxneError, RuntimeError):
     """A numerical solver failed, stalled or reported an inaccurate solution."""
 

@@ -256,15 +256,40 @@ class CoalitionGame(eqx.Module):
         g = jax.vmap(one)(jnp.arange(self.n), chi)
         return jnp.where(jnp.asarray(self.same_coalition)[:, :, None], g, 0.0)
 
-    def affine_model(self, x) -> tuple[np.ndarray, np.ndarray]:
+    def affine_model(self, x, where: str = "x") -> tuple[np.ndarray, np.ndarray]:
         """Linearise ``F`` at ``x``: ``F(z) ~ M vec(z) + q`` with ``M = dF/dx(x)`` (numpy float64).
 
         Exact for quadratic costs; the Josephy-Newton step of :func:`jaxne.solve_ne` otherwise.
+        A cost that is not finite there raises :meth:`require_finite`'s error (``where`` names
+        the point).
         """
         x = jnp.asarray(x, dtype=jnp.float64)
         M = np.asarray(self.pseudo_gradient_jacobian(x))
-        q = np.asarray(self.pseudo_gradient(x)).reshape(-1) - M @ np.asarray(x).reshape(-1)
-        return M, q
+        F = np.asarray(self.pseudo_gradient(x)).reshape(-1)
+        self.require_finite(x, where, F, M)
+        return M, F - M @ np.asarray(x).reshape(-1)
+
+    def require_finite(self, x, where: str, F=None, jac=None) -> None:
+        """Raise a :class:`ValidationError` naming ``cost`` when ``J``, its pseudo-gradient ``F``
+        or its Jacobian ``jac`` (both computed here when not given) is not finite at ``x``."""
+        if F is not None and jac is not None and np.all(np.isfinite(F)) and np.all(np.isfinite(jac)):
+            return
+        x = jnp.asarray(x, dtype=jnp.float64)
+        J = np.asarray(self.cost(x))
+        xs = np.round(np.asarray(x).reshape(self.n, self.r), 6)
+        shown = str(xs.tolist()) if self.n <= 8 else f"(n = {self.n} agents; x[0] = {xs[0].tolist()})"
+        fix = ("make J finite and twice differentiable on the whole feasible set (bound the actions "
+               "with local_A/local_b away from where it is not), or start elsewhere (x0)")
+        if not np.all(np.isfinite(J)):
+            bad = np.flatnonzero(~np.isfinite(J)).tolist()
+            fail("cost", f"J returned {J[bad[0]]} (agents {bad}) at {where} = {shown}", fix)
+        F = self.pseudo_gradient(x) if F is None else F
+        jac = self.pseudo_gradient_jacobian(x) if jac is None else jac
+        for what, arr in (("its pseudo-gradient F", F), ("its Jacobian dF/dx", jac)):
+            arr = np.asarray(arr).reshape(-1)
+            if not np.all(np.isfinite(arr)):
+                fail("cost", f"J is finite at {where} = {shown} but {what} contains "
+                     f"{arr[np.flatnonzero(~np.isfinite(arr))[0]]}", fix)
 
     def is_quadratic(self, *, rtol: float = 1e-9, seed: int = 0) -> bool:
         """Whether every cost is quadratic, i.e. ``F`` is affine.
@@ -281,8 +306,8 @@ class CoalitionGame(eqx.Module):
                 scale = max(scale, float(jnp.max(jnp.abs(b))))
         rng = np.random.default_rng(seed)
         J0 = np.asarray(self.pseudo_gradient_jacobian(jnp.zeros((self.n, self.r))))
-        result = True
-        for _ in range(2):
+        result = bool(np.all(np.isfinite(J0)))  # a cost undefined at 0 is not quadratic
+        for _ in range(2 if result else 0):
             x = jnp.asarray(rng.normal(size=(self.n, self.r)) * scale)
             J1 = np.asarray(self.pseudo_gradient_jacobian(x))
             if not np.all(np.isfinite(J1)) or np.max(np.abs(J1 - J0)) > rtol * max(

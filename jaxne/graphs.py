@@ -28,6 +28,44 @@ from .errors import GraphError, fail
 __all__ = ["Graph", "validate_graphs"]
 
 
+def _index(v, e, name) -> int:
+    """A node index: an integer, or a float with an integer value (from a float array)."""
+    ok = isinstance(v, (int, np.integer, float, np.floating)) and not isinstance(v, (bool, np.bool_))
+    if ok and isinstance(v, (float, np.floating)):
+        ok = bool(np.isfinite(v)) and float(v).is_integer()
+    if not ok:
+        fail(name, f"edge {e!r} has the index {v!r}, which is not an integer node number",
+             "write each edge as a pair of integers (p, q) between 0 and n - 1", GraphError)
+    return int(v)
+
+
+def _edge_array(edges, name) -> np.ndarray:
+    """``(E, 2)`` int64 array of the pairs in ``edges``, every index checked by :func:`_index`."""
+    if isinstance(edges, (str, bytes)) or not isinstance(edges, Iterable):
+        fail(name, f"expected a list of pairs (p, q), got {edges!r}", "write edges as [(p, q), ...]",
+             GraphError)
+    out = []
+    for e in edges:
+        if isinstance(e, (str, bytes)) or not isinstance(e, Iterable):
+            fail(name, f"each edge must be a pair (p, q), got {e!r}", "write edges as [p, q]",
+                 GraphError)
+        e = tuple(np.asarray(e).tolist() if hasattr(e, "shape") else e)  # numpy or JAX rows
+        if len(e) != 2:
+            fail(name, f"each edge must be a pair (p, q), got {e!r}", "write edges as [p, q]",
+                 GraphError)
+        out.append([_index(v, e, name) for v in e])
+    return np.asarray(out, dtype=np.int64).reshape(-1, 2)
+
+
+def _weight_array(weights, count) -> np.ndarray:
+    try:
+        w = np.asarray(list(weights), dtype=float)
+    except (TypeError, ValueError):
+        fail("weights", f"expected one number per edge ({count} edges), got {weights!r}",
+             "pass one positive weight per edge", GraphError)
+    return w
+
+
 class Graph(eqx.Module):
     """A weighted graph on nodes ``0..n-1`` stored as arrays of arrows ``senders -> receivers``.
 
@@ -75,12 +113,7 @@ class Graph(eqx.Module):
         if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
             fail("n", f"must be a positive integer, got {n!r}", "pass the number of nodes")
         n = int(n)
-        pairs = [tuple(e) for e in edges]
-        for e in pairs:
-            if len(e) != 2:
-                fail(name, f"each edge must be a pair (p, q), got {e!r}", "write edges as [p, q]",
-                     GraphError)
-        arr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        arr = _edge_array(edges, name)
         if arr.size and (arr.min() < 0 or arr.max() >= n):
             bad = arr[(arr < 0).any(1) | (arr >= n).any(1)][0].tolist()
             fail(name, f"edge {bad} has an index outside 0..{n - 1}",
@@ -89,7 +122,7 @@ class Graph(eqx.Module):
         if len(loops):
             fail(name, f"self-loop {loops[0].tolist()}", "remove edges from a node to itself",
                  GraphError)
-        w = np.ones(len(arr)) if weights is None else np.asarray(list(weights), dtype=float)
+        w = np.ones(len(arr)) if weights is None else _weight_array(weights, len(arr))
         if w.shape != (len(arr),):
             fail("weights", f"expected {len(arr)} weights (one per edge), got shape {w.shape}",
                  "pass one weight per edge", GraphError)

@@ -23,6 +23,7 @@ from jaxtyping import Array, Float
 from .assumptions import slater_margins
 from .certificate import Certificate, certify, split_multipliers
 from .errors import AccuracyWarning, NotMonotoneError, SolverError
+from .existence import unbounded_game_error
 from .game import CoalitionGame
 from .qp import Projector, affine_vi_kkt
 
@@ -96,8 +97,13 @@ def solve_ne(
     - ``kkt_tol``, ``exploit_tol``: the answer is refused (``SolverError`` with the numbers)
       unless its relative KKT residual and relative exploitability are within these.
 
-    **Returns:** an :class:`NEResult`. Raises :class:`jaxne.errors.NotMonotoneError` for a
-    non-monotone game, :class:`jaxne.errors.InfeasibleError` for infeasible constraints and
+    **Returns:** an :class:`NEResult` whose certificate says its ``scope`` (global, or local
+    for a non-quadratic game whose convexity the samples cannot establish). Raises
+    :class:`jaxne.errors.NotMonotoneError` for a non-monotone game, or when the certificate's
+    sampled search finds a cheaper response than the KKT point (a local NE only);
+    :class:`jaxne.errors.NoEquilibriumError` when no NE exists because the game is unbounded;
+    :class:`jaxne.errors.ValidationError` naming ``cost`` when it is not finite at a point
+    the oracle needs; :class:`jaxne.errors.InfeasibleError` for infeasible constraints and
     :class:`jaxne.errors.SolverError` when clarabel fails, the iteration does not converge, or
     the certificate fails; warns :class:`jaxne.errors.AccuracyWarning` when clarabel reports an
     inaccurate solution that the certificate still accepts.
@@ -107,22 +113,37 @@ def solve_ne(
     sc = game.stacked_constraints()
     A, c = sc.A, sc.c
     if game.is_quadratic():
-        M, q = game.affine_model(jnp.zeros((game.n, game.r)))
+        M, q = game.affine_model(jnp.zeros((game.n, game.r)), "x = 0 (the quadratic model's origin)")
         _require_monotone(M, "")
-        z, y, status = affine_vi_kkt(M, q, A, c)
+        try:
+            z, y, status = affine_vi_kkt(M, q, A, c)
+        except SolverError as exc:
+            _raise_if_unbounded(game, A, c, None, True, "no KKT point (clarabel: the KKT "
+                                "programme is infeasible)", exc)
+            raise
         method, its, statuses = "qp", 1, [status]
     else:
         statuses = []
-        z, y, its = _josephy_newton(game, A, c, x0, tol, max_iter, statuses)
+        try:
+            z, y, its = _josephy_newton(game, A, c, x0, tol, max_iter, statuses)
+        except SolverError as exc:
+            _raise_if_unbounded(game, A, c, getattr(exc, "last_iterate", None), False,
+                                str(exc).split(". Fix:")[0].removeprefix("solve_ne: "), exc,
+                                gross=False)
+            raise
         method = "josephy-newton"
     x = z.reshape(game.n, game.r)
     loc, cpl = split_multipliers(game, y)
     cert = certify(game, x, local_multipliers=loc, coupling_multipliers=cpl)
+    _refuse_local_ne(game, x, cert)
     rel = cert.relative_exploitability
     numbers = (f"relative KKT residual {cert.kkt_residual:.2e}, relative exploitability "
                f"{'n/a' if rel is None else format(rel, '.2e')}")
     bad_exploit = rel is not None and rel > exploit_tol
     if cert.kkt_residual > kkt_tol or bad_exploit:
+        _raise_if_unbounded(game, A, c, z, game.is_quadratic(),
+                            f"a point that fails its certificate ({numbers})", None,
+                            gross=cert.kkt_residual > 1e-3 or (rel is not None and rel > 1e-3))
         raise SolverError(f"solve_ne: the computed point fails its certificate ({numbers}; "
                           f"tolerances {kkt_tol:g}, {exploit_tol:g}; clarabel status "
                           f"{sorted(set(statuses))}). Fix: rescale the costs and constraints "
@@ -138,6 +159,37 @@ def solve_ne(
                     solver_status="optimal_inaccurate" if inaccurate else "optimal")
 
 
+def _raise_if_unbounded(game, A, c, x, quadratic, found, cause, gross=True) -> None:
+    """Raise :func:`jaxne.existence.unbounded_game_error`'s error when it has one (an
+    unbounded feasible set explains why no NE was found)."""
+    err = unbounded_game_error(game, A, c, x, quadratic, found, gross=gross)
+    if err is not None:
+        raise err from cause
+
+
+def _refuse_local_ne(game, x, cert) -> None:
+    """Raise :class:`NotMonotoneError` when the certificate found a coalition with a cheaper
+    feasible response: the KKT point is then a local NE only, and the game not monotone."""
+    found = [(i, z) for i, z in enumerate(cert.better_responses) if z is not None]
+    if not found:
+        return
+    i, z = found[0]
+    gap = cert.exploitability_per_coalition[i]
+    Jx = float(np.asarray(game.coalition_costs(jnp.asarray(x)))[i])
+    conv = cert.sampled_convexity[i]
+    shown = str(np.round(np.asarray(x), 6).tolist()) if game.n <= 8 else f"{game.n} agents"
+    raise NotMonotoneError(
+        f"game: the KKT point found (x = {shown}) is not an NE: coalition {i} lowers its cost from "
+        f"{Jx:.6g} to {Jx - gap:.6g} at its actions {np.round(np.asarray(z), 6).tolist()} (found "
+        "by jaxne.certify's sampled best-response search)"
+        + ("" if conv is None or conv >= 0 else
+           f"; its cost is not convex in its own actions on its feasible set (own-Hessian "
+           f"eigenvalue {conv:+.4g} at a sampled point)")
+        + ", so the KKT conditions, and the convex programmes that solve them, find local NEs "
+        "only. Fix: make each coalition's cost convex in its own actions on its feasible set, or "
+        "bound the actions (local_A/local_b) to a region where it is")
+
+
 def _josephy_newton(game, A, c, x0, tol, max_iter, statuses):
     proj = Projector(A, c)
     x = np.zeros(game.n * game.r) if x0 is None else np.asarray(game.check_point(x0, "x0")).reshape(-1)
@@ -147,16 +199,21 @@ def _josephy_newton(game, A, c, x0, tol, max_iter, statuses):
         return np.asarray(game.pseudo_gradient(jnp.asarray(v.reshape(game.n, game.r)))).reshape(-1)
 
     def residual(v, step):
-        return float(np.linalg.norm(v - proj(v - step * F(v))[0]))
+        Fv = F(v)
+        if not np.all(np.isfinite(Fv)):  # the line search backs off from where J is undefined
+            return np.inf
+        return float(np.linalg.norm(v - proj(v - step * Fv)[0]))
 
-    M, q = game.affine_model(jnp.asarray(x.reshape(game.n, game.r)))
+    start = "x0" if x0 is not None else "the Josephy-Newton start (0 projected onto the feasible set)"
+    M, q = game.affine_model(jnp.asarray(x.reshape(game.n, game.r)), start)
     lip = max(float(np.linalg.norm(M, 2)), 1e-300)
     step = 1.0 / lip
     scale = 1.0 + np.linalg.norm(x)
     res = residual(x, step)
     y = np.zeros(A.shape[0])
     for it in range(1, max_iter + 1):
-        M, q = game.affine_model(jnp.asarray(x.reshape(game.n, game.r)))
+        M, q = game.affine_model(jnp.asarray(x.reshape(game.n, game.r)),
+                                 start if it == 1 else f"Josephy-Newton iterate {it}")
         margin = _require_monotone(M, f"at iterate {it}")
         z, y, status = affine_vi_kkt(M, q, A, c)
         statuses.append(status)
@@ -180,7 +237,9 @@ def _josephy_newton(game, A, c, x0, tol, max_iter, statuses):
             z, y, status = affine_vi_kkt(M, q, A, c)
             statuses.append(status)
             return z, y, it + 1
-    raise SolverError(
+    exc = SolverError(
         f"solve_ne: Josephy-Newton did not converge in {max_iter} QPs (natural residual "
         f"{res:.3e}, tolerance {tol * scale:.3e}). Fix: raise max_iter, start nearer with x0, "
         "or check that the game is strongly monotone (jaxne.certify)")
+    exc.last_iterate = x
+    raise exc

@@ -23,7 +23,7 @@ import numpy as np
 from .dynamics import ClosedLoop, Gains, LoopOptions, LoopState
 from .errors import fail
 from .graphs import validate_graphs
-from .simulate import SimulationOptions, Trajectory, simulate_loop
+from .simulate import SimulationOptions, Trajectory, as_gains, as_options, simulate_loop
 
 __all__ = ["Problem", "Scene"]
 
@@ -83,8 +83,12 @@ class Problem(eqx.Module):
     source: dict | None = None
 
     def __post_init__(self):
-        if self.options is None:  # the solver that suits the sign: Heun for sgn, Tsit5 for tanh
-            self.options = default_options(self.loop)
+        if isinstance(self.gains, dict):  # a dict of gain names: the paper's gains, replaced
+            self.gains = as_gains(self.gains, name="problem.gains")
+        if isinstance(self.options, dict) or self.options is None:
+            # the solver that suits the sign (Heun for sgn, Tsit5 for tanh), fields replaced
+            base = default_options(self.loop) if isinstance(self.loop, LoopOptions) else SimulationOptions()
+            self.options = as_options(self.options, base, "problem.options")
 
     def __check_init__(self):
         from .game import CoalitionGame
@@ -135,9 +139,9 @@ class Problem(eqx.Module):
         if options is None and "sign" in loop_changes and pr.loop.sign != self.loop.sign:
             options = default_options(pr.loop, pr.options)
         loop, y0 = pr.build(disturbance=disturbance)
-        return simulate_loop(loop, y0, self.gains if gains is None else gains,
-                             self.t1 if t1 is None else t1, options=options or self.options,
-                             x_star=x_star, progress=progress)
+        return simulate_loop(loop, y0, as_gains(gains, self.gains), self.t1 if t1 is None else t1,
+                             options=as_options(options, pr.options), x_star=x_star,
+                             progress=progress)
 
     # ------------------------------------------------------------- reports
     def simulation_choices(self) -> dict:

@@ -16,7 +16,7 @@ import jax
 import numpy as np
 
 from . import metrics, theory
-from .assumptions import check_assumptions
+from .assumptions import check_assumptions, slater_margins
 from .certificate import certify
 from .errors import JaxneError
 from .files import atomic_write_json
@@ -146,6 +146,7 @@ def analyse(problem, gains=None) -> Analysis:
     game = problem.game
     warnings: list[str] = []
     x_star, ref_cert, ref_reason = None, None, None
+    slater_margins(game, require_strict=False)  # infeasible constraints: nothing to simulate
     try:
         ne = solve_ne(game)
         x_star, ref_cert = np.asarray(ne.x), ne.certificate.to_dict()

@@ -31,8 +31,8 @@ from .integrate import Substepped, rollout
 from .metrics import norm, relative_error
 from .progress import progress_bar
 
-__all__ = ["SAVES_PER_CALL", "SimulationOptions", "Trajectory", "save_grid", "simulate", "simulate_loop",
-           "stepping"]
+__all__ = ["SAVES_PER_CALL", "SimulationOptions", "Trajectory", "as_gains", "as_options", "save_grid",
+           "simulate", "simulate_loop", "stepping"]
 
 #: Save points per compiled call: chunks never hold more, so every horizon reuses one compilation.
 SAVES_PER_CALL = 64
@@ -206,6 +206,36 @@ def save_grid(t1: float, every: float) -> np.ndarray:
     return np.append(np.arange(n) * every, t1)
 
 
+def as_gains(gains, base: Gains | None = None, name: str = "gains") -> Gains:
+    """``gains`` as :class:`Gains`: a ``Gains`` as is, ``None`` as ``base`` (default the
+    paper's), or a dict of gain names whose entries replace ``base``'s; anything else, or an
+    unknown name, raises a :class:`ValidationError` naming ``name``."""
+    base = Gains() if base is None else base
+    return _replaced(gains, base, Gains, name, "jaxne.Gains(alpha=3, ...) or {'alpha': 3, ...}")
+
+
+def as_options(options, base: SimulationOptions, name: str = "options") -> SimulationOptions:
+    """``options`` as :class:`SimulationOptions`, as :func:`as_gains` does for gains (a dict
+    replaces fields of ``base``)."""
+    return _replaced(options, base, SimulationOptions, name,
+                     "jaxne.SimulationOptions(dt=1e-3, ...) or {'dt': 1e-3, ...}")
+
+
+def _replaced(value, base, cls, name, example):
+    if value is None:
+        return base
+    if isinstance(value, cls):
+        return value
+    if not isinstance(value, dict):
+        fail(name, f"expected a jaxne.{cls.__name__} or a dict of its fields, got "
+             f"{type(value).__name__}", f"pass {name}={example}")
+    keys = [f.name for f in dataclasses.fields(cls)]
+    unknown = [k for k in value if k not in keys]
+    if unknown:
+        fail(f"{name}[{unknown[0]!r}]", "unknown name", f"use some of {keys}")
+    return dataclasses.replace(base, **value)
+
+
 def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
                   options: SimulationOptions | None = None, x_star=None,
                   progress: bool = True) -> Trajectory:
@@ -221,13 +251,15 @@ def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
                                     and t1 > 0):
         fail("t1", f"must be a finite positive number of seconds, got {t1!r}", "pass t1 > 0")
     t1 = float(t1)
-    opts = options or SimulationOptions(solver="heun" if loop.options.sign == "exact" else "tsit5")
+    gains = as_gains(gains)
+    opts = as_options(options, SimulationOptions(solver="heun" if loop.options.sign == "exact"
+                                                 else "tsit5"))
     solver, controller, dt0, max_steps = stepping(opts, SAVES_PER_CALL * opts.save_every)
     grid = save_grid(t1, opts.save_every)
     n_save = len(grid) - 1
     per = min(max(-(-n_save // opts.chunks), min(MIN_SAVES_PER_CALL, n_save)), SAVES_PER_CALL)
     n_chunks = -(-n_save // per)
-    ref = None if x_star is None else np.asarray(x_star, dtype=float)
+    ref = None if x_star is None else np.asarray(loop.game.check_point(x_star, "x_star"))
     ref_arr = np.zeros(np.shape(y0.x)) if ref is None else ref
     y = y0
     x0v = np.asarray(y.x)
@@ -298,11 +330,13 @@ def simulate(game, plants=None, coalition_graphs=None, global_graph=None, x0=Non
 
     **Arguments:** ``game``; ``plants`` (one ELPlant or one per agent); ``coalition_graphs``;
     ``global_graph``; ``x0`` ``(n, r)`` initial configurations; ``t1`` horizon (s);
-    ``gains`` (default the paper's); ``disturbance`` (default none); ``loop``
-    (:class:`jaxne.LoopOptions`); ``options`` (:class:`SimulationOptions`); ``saveat``
+    ``gains`` (:class:`jaxne.Gains`, or a dict of some gains replacing the problem's or the
+    paper's); ``disturbance`` (``d(t) -> (n, r)``, default none; its shape is checked);
+    ``loop`` (:class:`jaxne.LoopOptions`); ``options`` (:class:`SimulationOptions`, or a dict
+    of some of its fields replacing the defaults); ``saveat``
     seconds between saved states (overrides ``options.save_every``); ``xdot0``; ``x_star``
-    (enables the divergence test on the error); ``progress`` (a tqdm bar over chunks).
-    ``loop_options``: :class:`LoopOptions` fields as keywords (``sign="tanh"``,
+    (``(n, r)``, checked; enables the divergence test on the error); ``progress`` (a tqdm bar
+    over chunks). ``loop_options``: :class:`LoopOptions` fields as keywords (``sign="tanh"``,
     ``eta0="x0"``, ...; the first release's way, still accepted).
 
     **Returns:** a :class:`Trajectory`.
@@ -322,26 +356,26 @@ def simulate(game, plants=None, coalition_graphs=None, global_graph=None, x0=Non
         if loop is not None:
             pr = pr.replace(loop=loop)
         t1 = pr.t1 if (t1 is None and plants is None) else (t1 if t1 is not None else plants)
-        opts = options or (default_options(pr.loop, pr.options) if "sign" in loop_options
-                           else pr.options)
+        opts = as_options(options, default_options(pr.loop, pr.options) if "sign" in loop_options
+                          else pr.options)
         if saveat is not None:
             opts = dataclasses.replace(opts, save_every=float(saveat))
         lp, y = pr.build(disturbance=disturbance)
         if xdot0 is not None:
             y = lp.initial_state(pr.x0, xdot0)
-        return simulate_loop(lp, y, pr.gains if gains is None else gains, t1, options=opts,
+        return simulate_loop(lp, y, as_gains(gains, pr.gains), t1, options=opts,
                              x_star=x_star, progress=progress)
     if t1 is None or isinstance(t1, bool) or not (isinstance(t1, (int, float, np.floating))
                                                   and math.isfinite(t1) and t1 > 0):
         fail("t1", f"must be a finite positive number of seconds, got {t1!r}", "pass t1 > 0")
     lo = dataclasses.replace(loop or LoopOptions(), **loop_options)
-    opts = options or default_options(lo)
+    opts = as_options(options, default_options(lo))
     if saveat is not None:
         opts = dataclasses.replace(opts, save_every=float(saveat))
     lp = ClosedLoop(game, plants, coalition_graphs, global_graph, disturbance, lo)
     y = lp.initial_state(x0, xdot0)
-    return simulate_loop(lp, y, Gains() if gains is None else gains, t1, options=opts,
-                         x_star=x_star, progress=progress)
+    return simulate_loop(lp, y, as_gains(gains), t1, options=opts, x_star=x_star,
+                         progress=progress)
 
 
 def _bad_agents(state: LoopState) -> tuple[int, ...]:

@@ -87,6 +87,25 @@ def _inertias(plant, x):
     return jax.vmap(lambda p, xa: p.inertia(xa, p.mu))(plant, x)
 
 
+def _checked(disturbance, n: int, r: int):
+    """``disturbance`` if it is a callable ``d(t)`` returning ``(n, r)`` (checked by tracing it
+    once, no computation), else a :class:`ValidationError` naming the argument."""
+    fix = (f"pass a callable d(t) -> (n, r) = ({n}, {r}), e.g. jaxne.disturbances.NoDisturbance({n}, {r}) "
+           "or Sinusoids(amplitude, frequency, phase) with (n, r, M) arrays")
+    if not callable(disturbance):
+        fail("disturbance", f"must be a callable d(t), got {type(disturbance).__name__}", fix)
+    try:
+        out = jax.eval_shape(disturbance, jax.ShapeDtypeStruct((), jnp.float64))
+    except Exception as exc:  # noqa: BLE001 - report any tracing failure as bad input
+        fail("disturbance", f"calling d(t) at a scalar time t failed with {type(exc).__name__}: "
+             f"{str(exc).splitlines()[0] if str(exc) else ''}", fix)
+    shape = getattr(out, "shape", None)
+    if shape is None or tuple(shape) != (n, r):
+        fail("disturbance", f"d(t) must return one r-vector per agent, shape (n, r) = ({n}, {r}), "
+             f"got {shape if shape is not None else type(out).__name__}", fix)
+    return disturbance
+
+
 def _sign(kind: str, epsilon: float):
     if kind == "exact":
         return jnp.sign
@@ -154,7 +173,7 @@ class ClosedLoop(eqx.Module):
         self.game = game
         self.coalition_graph = Graph.disjoint_union(list(coalition_graphs))
         self.global_graph = global_graph
-        self.disturbance = NoDisturbance(n, r) if disturbance is None else disturbance
+        self.disturbance = NoDisturbance(n, r) if disturbance is None else _checked(disturbance, n, r)
         zeros = lambda *s: jnp.zeros(s)
         self.B = game.local_A if game.local_A is not None else zeros(n, 0, r)
         self.b = game.local_b if game.local_b is not None else zeros(n, 0)

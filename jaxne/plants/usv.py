@@ -33,12 +33,14 @@ from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from ..trig import sincos
 from .base import ELPlant
 
-__all__ = ["USV3DOF", "TABLE_I", "TABLE_I_PRINTED", "USV_PARAM_NAMES", "rotation"]
+__all__ = ["ADDED_MASS_DIAGONAL", "USV3DOF", "TABLE_I", "TABLE_I_PRINTED", "USV_PARAM_NAMES",
+           "check_usv_parameters", "rotation"]
 
 USV_PARAM_NAMES = ("X_rho", "Y_delta", "Y_theta", "N_delta", "N_theta", "X_rhodot",
                    "Y_deltadot", "Y_thetadot", "N_deltadot", "N_thetadot")
@@ -48,6 +50,54 @@ TABLE_I = dict(X_rho=-0.723, Y_delta=-0.861, Y_theta=0.108, N_delta=0.105, N_the
                X_rhodot=-2.0, Y_deltadot=-10.0, Y_thetadot=0.0, N_deltadot=0.0, N_thetadot=-1.0)
 #: Table I exactly as printed (N_theta = +1.900: an unstable open-loop yaw mode).
 TABLE_I_PRINTED = {**TABLE_I, "N_theta": 1.900}
+
+
+#: The added-mass derivatives on the diagonal of M (surge, sway, yaw): hydrodynamic added mass is
+#: positive, so these are <= 0 (Table I: -2, -10, -1).
+ADDED_MASS_DIAGONAL = ("X_rhodot", "Y_deltadot", "N_thetadot")
+
+
+def check_usv_parameters(mu: dict, mass, x_g, I_z, *, prefix: str = "") -> None:
+    """Raise :class:`jaxne.errors.ValidationError` naming the field (``mass``, ``I_z``,
+    ``mu['X_rhodot']``, or ``plant.mass``, ``plant.mu.X_rhodot`` with ``prefix="plant"``)
+    unless the parameters are physical: finite, ``mass > 0``, ``I_z > mass x_g^2`` (a rigid body
+    whose inertia about the body origin exceeds the parallel-axis term; so ``I_z > 0``), the
+    diagonal added-mass derivatives ``X_rhodot, Y_deltadot, N_thetadot <= 0``, and ``M``
+    (rigid body plus added mass) positive definite."""
+    from ..errors import fail
+
+    def name(k, in_mu=False):
+        if in_mu:
+            return f"{prefix}.mu.{k}" if prefix else f"mu[{k!r}]"
+        return f"{prefix}.{k}" if prefix else k
+
+    for k, v in (("mass", mass), ("x_g", x_g), ("I_z", I_z)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(v):
+            fail(name(k), f"must be a finite number, got {v!r}", f"give the USV's {k}")
+    for k, v in mu.items():
+        if not np.all(np.isfinite(np.asarray(v, dtype=float))):
+            fail(name(k, True), f"must be finite, got {v!r}", "give a finite hydrodynamic derivative")
+    if mass <= 0:
+        fail(name("mass"), f"must be positive, got {mass!r} kg (a negative mass is not physical, even "
+             "when the added mass keeps E positive definite)", "give the USV's mass in kg, e.g. 23.8")
+    if I_z <= mass * x_g**2:
+        fail(name("I_z"), f"must exceed mass * x_g^2 = {mass * x_g**2:.4g} (the rigid body's inertia "
+             f"about the body origin includes the parallel-axis term), got {I_z!r}",
+             "give the moment of inertia about the body origin in kg m^2, e.g. 1.76")
+    for k in ADDED_MASS_DIAGONAL:
+        if float(mu[k]) > 0:
+            fail(name(k, True), f"must be <= 0 (the added mass -{k} is positive), got {float(mu[k])!r}",
+                 f"give the derivative with its sign, e.g. {TABLE_I[k]!r} as in Table I")
+    m11, m22, m23, m32, m33 = (mass - mu["X_rhodot"], mass - mu["Y_deltadot"],
+                               mass * x_g - mu["Y_thetadot"], mass * x_g - mu["N_deltadot"],
+                               I_z - mu["N_thetadot"])
+    M = np.array([[m11, 0, 0], [0, m22, m23], [0, m32, m33]], dtype=float)
+    low = float(np.linalg.eigvalsh(0.5 * (M + M.T)).min())
+    if low <= 0:
+        fail(name("mu"), f"the mass matrix M (rigid body plus added mass) is not positive definite "
+             f"(smallest eigenvalue {low:.4g}; m23 = {m23:.4g}, m32 = {m32:.4g})",
+             "make the cross terms Y_thetadot, N_deltadot smaller (Table I: 0)")
 
 
 def rotation(phi):
@@ -100,6 +150,7 @@ class USV3DOF(ELPlant):
             from ..errors import fail
             fail("mu", f"USV parameters missing {sorted(missing)}, unknown {sorted(extra)}",
                  f"give exactly {list(USV_PARAM_NAMES)}")
+        check_usv_parameters(mu, mass, x_g, I_z)
         self.mu = {k: jnp.asarray(float(mu[k])) for k in USV_PARAM_NAMES}
         self.mass, self.x_g, self.I_z = float(mass), float(x_g), float(I_z)
 

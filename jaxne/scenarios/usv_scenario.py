@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..disturbances import NoDisturbance, Sinusoids, SquareWaves, paper_disturbance
-from ..errors import fail
+from ..errors import InfeasibleError, fail
 from ..graphs import Graph
 from ..plants import USV3DOF
-from ..plants.usv import TABLE_I, TABLE_I_PRINTED, USV_PARAM_NAMES
+from ..plants.usv import TABLE_I, TABLE_I_PRINTED, USV_PARAM_NAMES, check_usv_parameters
 from ..problem import Scene
 from .usv_game import SwarmSpec, usv_confrontation_game
 
@@ -64,6 +64,26 @@ def _edges(t, key, labels, directed):
     return out
 
 
+def _check_supply_lines(red, blue, box, line_r, line_b):
+    """Each swarm's coupling constraint bounds its mean x (red: at most x_line_red +
+    mean(g_tilde); blue: at least x_line_blue - mean(g_tilde)); a bound outside the battlefield
+    leaves no feasible position (NOTES.md erratum 5 for the signs)."""
+    lim_r = line_r + float(np.mean(red.g_tilde))
+    if lim_r < box[0]:
+        fail("red.g_tilde", f"red's supply line keeps the swarm's mean x at most x_line_red + "
+             f"mean(g_tilde) = {line_r:g} + {np.mean(red.g_tilde):g} = {lim_r:g}, left of the "
+             f"battlefield (x_min = {box[0]:g}), so no position satisfies it",
+             f"make the mean of red.g_tilde at least {box[0] - line_r:g} or move "
+             "battlefield.x_line_red", InfeasibleError)
+    lim_b = line_b - float(np.mean(blue.g_tilde))
+    if lim_b > box[1]:
+        fail("blue.g_tilde", f"blue's supply line keeps the swarm's mean x at least x_line_blue - "
+             f"mean(g_tilde) = {line_b:g} - {np.mean(blue.g_tilde):g} = {lim_b:g}, right of the "
+             f"battlefield (x_max = {box[1]:g}), so no position satisfies it",
+             f"make the mean of blue.g_tilde at least {line_b - box[1]:g} or move "
+             "battlefield.x_line_blue", InfeasibleError)
+
+
 def build_usv(top) -> dict:
     """Build the USV confrontation's game, plants, graphs, initial state, disturbance and the
     :class:`jaxne.problem.Scene` its figures draw (box, command centres, supply lines)."""
@@ -87,6 +107,7 @@ def build_usv(top) -> dict:
                  f"{assign.tolist()}", "assign each defender to an enemy intruder")
     red_t.done()
     blue_t.done()
+    _check_supply_lines(red, blue, box, line_r, line_b)
     game = usv_confrontation_game(red, blue, box, defender_target=target)
 
     pl = top.table("plant")
@@ -101,8 +122,10 @@ def build_usv(top) -> dict:
     for k in USV_PARAM_NAMES:
         mu[k] = mu_t.get(k, float, mu[k])
     mu_t.done()
-    plant = USV3DOF(mu, mass=pl.get("mass", float, 23.8), x_g=pl.get("x_g", float, 0.046),
-                    I_z=pl.get("I_z", float, 1.76))
+    known = dict(mass=pl.get("mass", float, 23.8), x_g=pl.get("x_g", float, 0.046),
+                 I_z=pl.get("I_z", float, 1.76))
+    check_usv_parameters(mu, **known, prefix="plant")
+    plant = USV3DOF(mu, **known)
     pl.done()
 
     gr = top.table("graphs")

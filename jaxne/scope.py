@@ -1,0 +1,249 @@
+"""How far a certificate reaches: sampled own-action convexity and multi-start best responses.
+
+A KKT point is a Nash equilibrium when every coalition's cost is convex in its own actions on
+its feasible set ``K_i`` (``B_ij x_ij <= b_ij`` of its agents and its own coupling rows; ``K_i``
+does not depend on the other coalitions' actions). For a quadratic game the own-action Hessian
+is constant, so :func:`jaxne.certify` checks it exactly. For any other cost this module gathers
+evidence over ``K_i`` (:func:`sample_coalitions`):
+
+- whether ``K_i`` is bounded (its rows positively span the space: a rank test and one LP);
+- ``samples`` points of ``K_i`` by hit-and-run from its Chebyshev centre (of ``K_i`` within
+  ``radius`` of ``x_i`` per coordinate when ``K_i`` is unbounded), plus ``x_i`` itself;
+- at each, the smallest eigenvalue of the own-action Hessian ``d^2 J_i / dx_i^2`` and the cost
+  ``J_i(z_i, x_-i)``;
+- when some sample is not convex or beats ``x_i``: local descents (a sequential QP on the
+  convexified model, line search on ``J_i``) from the best samples, inside the sampled region.
+
+A sampled check proves nothing on its own; a coalition is given ``scope = "global"`` only when
+``K_i`` is bounded, every sample is convex and nothing beats ``x_i``. A better response found is
+a proof that ``x`` is not an NE (a feasible point with a lower cost), reported with its gap.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.optimize import linprog
+
+from .errors import JaxneError, ValidationError
+from .qp import box_qp_min, psd_part
+
+__all__ = ["CoalitionEvidence", "feasible_set_bounded", "hit_and_run", "sample_coalitions"]
+
+_TINY = 1e-300
+
+
+@dataclasses.dataclass(frozen=True)
+class CoalitionEvidence:
+    """What :func:`sample_coalitions` found for one coalition.
+
+    ``bounded``: ``K_i`` is bounded; ``region``: the sampled region in words; ``samples``: points
+    drawn; ``min_convexity``: the smallest own-action Hessian eigenvalue over them (``None``
+    when nothing could be sampled); ``better_response``: ``(z_i, J_i(z_i, x_-i))`` of a feasible
+    point cheaper than ``x_i`` by more than the tolerance, else ``None``; ``gap``: ``J_i(x)``
+    minus that cost (0 when none); ``tolerance``: the least decrease that counts; ``scope``:
+    ``"global"`` or ``"local"``; ``reason``: why.
+    """
+
+    bounded: bool
+    region: str
+    samples: int
+    min_convexity: float | None
+    better_response: tuple[np.ndarray, float] | None
+    gap: float
+    tolerance: float
+    scope: str
+    reason: str
+
+
+def feasible_set_bounded(A: np.ndarray, c: np.ndarray) -> bool:
+    """Whether the non-empty polyhedron ``{z: A z <= c}`` is bounded: its recession cone
+    ``{d: A d <= 0}`` is ``{0}``, i.e. the rows of ``A`` span the space and some strictly
+    positive combination of them is zero (one LP)."""
+    k = A.shape[1]
+    if A.shape[0] == 0 or np.linalg.matrix_rank(A) < k:
+        return False
+    m = A.shape[0]
+    # max t s.t. A^T y = 0, y >= t, y <= 1 (variables y (m), t)
+    cost = np.zeros(m + 1)
+    cost[-1] = -1.0
+    A_eq = np.hstack([A.T, np.zeros((k, 1))])
+    A_ub = np.hstack([-np.eye(m), np.ones((m, 1))])
+    res = linprog(cost, A_ub=A_ub, b_ub=np.zeros(m), A_eq=A_eq, b_eq=np.zeros(k),
+                  bounds=[(0, 1)] * m + [(None, 1)], method="highs")
+    return bool(res.status == 0 and -res.fun > 1e-9)
+
+
+def _chebyshev_centre(A, c):
+    """Centre and radius of the largest ball in ``{A z <= c}`` (radius <= 0: no interior)."""
+    norms = np.linalg.norm(A, axis=1)
+    k = A.shape[1]
+    cost = np.zeros(k + 1)
+    cost[-1] = -1.0
+    res = linprog(cost, A_ub=np.hstack([A, norms[:, None]]), b_ub=c,
+                  bounds=[(None, None)] * k + [(None, None)], method="highs")
+    if res.status != 0:
+        return None, 0.0
+    return res.x[:k], float(res.x[-1])
+
+
+def hit_and_run(A: np.ndarray, c: np.ndarray, z0: np.ndarray, count: int,
+                rng: np.random.Generator, thin: int | None = None) -> np.ndarray:
+    """``count`` points of the bounded polytope ``{A z <= c}`` by hit-and-run from the interior
+    point ``z0`` (``thin`` steps between points, default the dimension, at least 3)."""
+    k = len(z0)
+    thin = max(3, k) if thin is None else thin
+    z = z0.copy()
+    out = []
+    for step in range(count * thin + thin):
+        d = rng.normal(size=k)
+        d /= max(np.linalg.norm(d), _TINY)
+        Ad = A @ d
+        slack = np.maximum(c - A @ z, 0.0)
+        with np.errstate(divide="ignore"):
+            ratio = slack / Ad
+        hi = ratio[Ad > 1e-14].min(initial=np.inf)
+        lo = ratio[Ad < -1e-14].max(initial=-np.inf)
+        if np.isfinite(hi) and np.isfinite(lo) and hi > lo:
+            z = z + rng.uniform(lo, hi) * d
+        if step >= thin and (step - thin) % thin == thin - 1:
+            out.append(z.copy())
+    return np.array(out[:count])
+
+
+class _Coalition:
+    """Coalition ``i``'s cost and derivatives as functions of its own actions, others at ``x``."""
+
+    def __init__(self, game, i, xv):
+        self.game, self.i, self.xv = game, i, xv
+        self.cols = game.coalition_columns(i)
+
+    def full(self, z):
+        v = self.xv.copy()
+        v[self.cols] = z
+        return jnp.asarray(v.reshape(self.game.n, self.game.r))
+
+    def costs(self, Z):
+        pts = jnp.stack([self.full(z) for z in Z])
+        return np.asarray(jax.vmap(self.game.coalition_costs)(pts))[:, self.i]
+
+    def derivatives(self, z):
+        p = self.full(z)
+        g = np.asarray(self.game.pseudo_gradient(p)).reshape(-1)[self.cols]
+        H = np.asarray(self.game.pseudo_gradient_jacobian(p))[np.ix_(self.cols, self.cols)]
+        return g, H
+
+
+def _not_finite(game, i, z, what):
+    shown = np.array2string(np.asarray(z), precision=6, separator=", ")
+    raise ValidationError(
+        f"cost: coalition {i}'s {what} is not finite at its actions {shown} (a point of its "
+        "feasible set that jaxne.certify sampled, the other coalitions at x). Fix: make J finite "
+        "and twice differentiable on the whole feasible set, or tighten local_A/local_b to where "
+        "it is")
+
+
+def _descend(co: _Coalition, z0, A, c, J0, tol, iters=25):
+    """Local minimum of ``J_i`` from ``z0`` over ``{A z <= c}`` (sequential QP on the
+    convexified model, Armijo line search on ``J_i``); returns ``(z, J_i(z))``."""
+    z, Jz = z0.copy(), J0
+    for _ in range(iters):
+        g, H = co.derivatives(z)
+        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(H))):
+            break
+        Hc = psd_part(H) + 1e-9 * max(np.abs(H).max(), 1.0) * np.eye(len(z))
+        try:
+            zn, model = box_qp_min(g, Hc, A, c, z, f"best-response search of coalition {co.i}")
+        except JaxneError:
+            break
+        if -model <= tol:
+            break
+        t = 1.0
+        while t > 1e-8:
+            cand = z + t * (zn - z)
+            Jc = float(co.costs([cand])[0])
+            if np.isfinite(Jc) and Jc <= Jz + 1e-4 * t * model:
+                break
+            t *= 0.5
+        else:
+            break
+        z, Jz = cand, Jc
+    return z, Jz
+
+
+def sample_coalitions(game, xv: np.ndarray, A: np.ndarray, c: np.ndarray, gap_tol: list[float],
+                      conv_tol: float, *, samples: int = 16, radius: float | None = None,
+                      seed: int = 0) -> list[CoalitionEvidence]:
+    """The evidence of the module docstring for every coalition of ``game`` at ``x`` (``xv``,
+    flat); ``A z <= c`` the stacked constraints; ``gap_tol[i]`` the cost decrease that counts
+    as a better response; ``conv_tol`` the eigenvalue below which a Hessian is not convex;
+    ``radius`` the half-width of the sampled box around ``x`` where a ``K_i`` is unbounded
+    (default ``10 (1 + ||x||_inf)``)."""
+    rng = np.random.default_rng(seed)
+    R = 10.0 * (1.0 + float(np.abs(xv).max(initial=0.0))) if radius is None else float(radius)
+    out = []
+    for i in range(game.num_coalitions):
+        co = _Coalition(game, i, xv)
+        rows = game.coalition_rows(i)
+        Ai, ci = A[rows][:, co.cols], c[rows]
+        keep = np.abs(Ai).sum(axis=1) > 0
+        Ai, ci = Ai[keep], ci[keep]
+        xi = xv[co.cols]
+        k = len(co.cols)
+        bounded = feasible_set_bounded(Ai, ci)
+        if bounded:
+            Ar, cr, region = Ai, ci, "its feasible set (bounded)"
+        else:
+            Ar = np.vstack([Ai, np.eye(k), -np.eye(k)])
+            cr = np.concatenate([ci, xi + R, R - xi])
+            region = f"its feasible set within {R:.4g} of x per coordinate (the set is unbounded)"
+        centre, rad = _chebyshev_centre(Ar, cr)
+        if centre is None or rad <= 1e-12 * (1.0 + np.abs(cr).max()):
+            out.append(CoalitionEvidence(bounded, region, 0, None, None, 0.0, gap_tol[i], "local",
+                                         f"{region} has no interior point to sample"))
+            continue
+        Z = np.vstack([xi[None], centre[None], hit_and_run(Ar, cr, centre, samples, rng)])
+        J = co.costs(Z)
+        for z, v in zip(Z, J):
+            if not np.isfinite(v):
+                _not_finite(game, i, z, "cost")
+        mins = []
+        for z in Z:
+            _, H = co.derivatives(z)
+            if not np.all(np.isfinite(H)):
+                _not_finite(game, i, z, "Hessian")
+            mins.append(float(np.linalg.eigvalsh(0.5 * (H + H.T)).min()))
+        worst = int(np.argmin(mins))
+        J_x = float(J[0])
+        thr = max(gap_tol[i], 1e-10 * float(np.abs(J).max()))
+        convex = mins[worst] >= -conv_tol
+        best_z, best_J = Z[0], J_x
+        if not (bounded and convex) and (not convex or J[1:].min() < J_x - thr):
+            for s in np.argsort(J)[:3]:  # multi-start: descents from the cheapest samples
+                z, Jz = _descend(co, Z[s], Ar, cr, float(J[s]), 1e-12 * (1.0 + abs(float(J[s]))))
+                if Jz < best_J:
+                    best_z, best_J = z, Jz
+        gap = J_x - best_J
+        better = (best_z, best_J) if gap > thr else None
+        shown = np.array2string(Z[worst], precision=4, separator=", ")
+        if bounded and convex:
+            scope, reason = "global", (f"sampled: its own-action Hessian is positive semidefinite "
+                                       f"at {len(Z)} points of {region}")
+        elif better is not None:
+            scope, reason = "local", (f"a better response was found in {region} (cost "
+                                      f"{best_J:.6g} against {J_x:.6g} at x)" + (
+                                          "" if convex else f"; its cost is not convex in its own "
+                                          f"actions there (own-Hessian eigenvalue {mins[worst]:+.4g} "
+                                          f"at {shown})"))
+        elif not convex:
+            scope, reason = "local", (f"its cost is not convex in its own actions on its feasible "
+                                      f"set (own-Hessian eigenvalue {mins[worst]:+.4g} at {shown})")
+        else:
+            scope, reason = "local", (f"no better response was found in {region}, but a sampled "
+                                      "search cannot cover an unbounded set")
+        out.append(CoalitionEvidence(bounded, region, len(Z), float(mins[worst]), better,
+                                     float(gap) if better else 0.0, thr, scope, reason))
+    return out
