@@ -58,7 +58,8 @@ class Problem(eqx.Module):
     :class:`jaxne.Graph` per coalition); ``global_graph`` (the strongly connected digraph);
     ``x0`` ``(n, r)``; keyword: ``gains`` (:class:`jaxne.Gains`, default the paper's),
     ``loop`` (:class:`jaxne.LoopOptions`), ``options`` (:class:`jaxne.SimulationOptions`;
-    default Heun at ``dt = 1e-3`` for the exact sgn, Tsit5 for tanh),
+    default Heun at ``dt = 1e-3`` for the exact sgn, Tsit5 for tanh; ``gains`` and ``options``
+    may be dicts of some of their fields, replacing those of the defaults),
     ``disturbance`` (``d(t) -> (n, r)``, default none), ``name``, ``description``, ``t1``
     (default horizon, s), ``scene`` (:class:`Scene`, for figures), ``config`` (the resolved
     scenario tables when loaded from TOML, for reports), ``source`` (where it came from).
@@ -123,9 +124,14 @@ class Problem(eqx.Module):
 
     def replace(self, **changes) -> Problem:
         """A copy with some fields changed (``problem.replace(t1=10.0, gains=...)``); a
-        :class:`LoopOptions` field name (``sign``, ``cost_scale``, ...) changes ``loop``."""
+        :class:`LoopOptions` field name (``sign``, ``cost_scale``, ...) changes ``loop``; a dict
+        for ``gains`` or ``options`` changes only the fields it names."""
         loop_keys = {f.name for f in dataclasses.fields(LoopOptions)}
         lo = {k: changes.pop(k) for k in list(changes) if k in loop_keys}
+        if isinstance(changes.get("gains"), dict):  # a dict replaces some of this problem's gains
+            changes["gains"] = as_gains(changes["gains"], self.gains, "problem.gains")
+        if isinstance(changes.get("options"), dict):
+            changes["options"] = as_options(changes["options"], self.options, "problem.options")
         if lo:
             changes["loop"] = dataclasses.replace(changes.get("loop", self.loop), **lo)
         return dataclasses.replace(self, **changes)

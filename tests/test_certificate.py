@@ -4,6 +4,7 @@ import json
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from conftest import fd_pseudo_jacobian
 
 import jaxne
@@ -118,3 +119,53 @@ def test_exploitability_of_a_non_quadratic_game_matches_scipy_best_responses():
         expect = Ji(x.reshape(-1)[cols]) - best.fun
         assert expect > 1e-3  # x is not a best response
         assert np.isclose(cert.exploitability_per_coalition[i], expect, rtol=1e-6, atol=1e-10), (i, expect)
+
+
+def _sextic_game():
+    """The issue's false certificate: x = 0 is a KKT point (J'' = 2 there) of
+    J = x^2 - 0.1 x^4 + 0.001 x^6 per agent, but each best response is |x| = 7.82 (J = -84.1)."""
+    return jaxne.CoalitionGame([[0], [1]], lambda x: x[:, 0] ** 2 - 0.1 * x[:, 0] ** 4 + 0.001 * x[:, 0] ** 6,
+                               action_dim=1)
+
+
+def test_local_minimum_is_not_certified_as_a_global_ne():
+    game = _sextic_game()
+    with pytest.raises(jaxne.errors.NotMonotoneError, match=r"is not an NE: coalition 0 lowers its cost "
+                                                           r"from 0 to -84.12\d* at its actions \[-?7.82"):
+        jaxne.solve_ne(game)
+    cert = jaxne.certify(game, np.zeros((2, 1)))
+    assert cert.scope == "local" and not cert.ok()
+    assert cert.kkt_residual == 0 and cert.coalition_convexity == (2.0, 2.0)  # locally all is well
+    z = np.linspace(-10, 10, 200_001)  # the best responses, on a grid
+    J = z**2 - 0.1 * z**4 + 0.001 * z**6
+    for i in range(2):
+        assert np.isclose(abs(cert.better_responses[i][0]), abs(z[J.argmin()]), atol=1e-4)
+        assert np.isclose(cert.exploitability_per_coalition[i], -J.min(), rtol=1e-8)  # a lower bound, here exact
+        assert cert.sampled_convexity[i] < 0 and "lower bound (scope local)" in cert.exploitability_reasons[i]
+    assert cert.exploitability > 168 and "scope                 local" in str(cert)
+    d = cert.to_dict()
+    assert d["scope"] == "local" and d["better_responses"][0] is not None
+    json.dumps(d)
+
+
+def test_scope_says_what_each_certificate_proved():
+    quad = jaxne.certify(random_quadratic_game(16, 4, 1, 2), np.zeros((4, 1)))
+    assert quad.scope == "global" and "quadratic game" in quad.scope_reason
+    concave = jaxne.certify(_concave_game(), np.zeros((3, 2)))
+    assert concave.scope == "local" and concave.coalition_scopes == ("local", "global")
+    # smooth convex non-quadratic costs on boxes: sampled evidence, global
+    game = random_quadratic_game(17, 4, 1, 2, nonquadratic=0.5)
+    res = jaxne.solve_ne(game)
+    cert = res.certificate
+    assert cert.scope == "global" and cert.ok(1e-8, 1e-7), str(cert)
+    assert cert.feasible_set_bounded == (True, True) and min(cert.sampled_points) >= 16
+    assert min(cert.sampled_convexity) > 0 and cert.better_responses == (None, None)
+    assert "sampled" in cert.scope_reason
+    # the same convex costs with no constraints: nothing bounded to sample, so local, and no 0 claimed
+    free = jaxne.CoalitionGame(game.coalitions, game.cost, action_dim=1)
+    local = jaxne.certify(free, np.zeros((4, 1)) + 0.1)
+    assert local.scope == "local" and local.feasible_set_bounded == (False, False)
+    for value, why in zip(local.exploitability_per_coalition, local.exploitability_reasons):
+        assert value is None or value > 0
+        assert "scope local" in why and "unbounded" in why
+    assert not jaxne.certify(game, res.x, exploitability=False).scope == "global"  # nothing sampled

@@ -185,3 +185,67 @@ def test_diverging_monte_carlo_sample_is_flagged():
     res = montecarlo(sc, 2, 0, chunk=2, t1=0.3, config=MCConfig(amplitude=1e200), progress=False)
     assert not res.finite.any() and res.stats["non_finite"] == 2
     assert res.stats["never_below_1e-3_share"] == 1.0
+
+
+def test_cost_returning_nan_is_named_with_the_point():
+    B = np.broadcast_to(np.array([[1.0], [-1.0]]), (2, 2, 1))
+    game = jaxne.CoalitionGame([[0], [1]], lambda x: jnp.sqrt(x[:, 0] - 0.5) + x[:, 0] ** 2, B,
+                               np.ones((2, 2)))
+    with pytest.raises(ValidationError, match=r"cost: J returned nan \(agents \[0, 1\]\) at the "
+                                              r"Josephy-Newton start .* = \[\[0.0\], \[0.0\]\]\. Fix: make J finite"):
+        jaxne.solve_ne(game)
+    with pytest.raises(ValidationError, match=r"cost: J returned nan .* at the certified point x"):
+        jaxne.certify(game, np.zeros((2, 1)))
+    log = jaxne.CoalitionGame([[0], [1]], lambda x: jnp.log(x[:, 0]) ** 2, B, np.ones((2, 2)))
+    with pytest.raises(ValidationError, match=r"cost: J returned .* at x0 = \[\[-0.5\], \[0.5\]\]"):
+        jaxne.solve_ne(log, x0=np.array([[-0.5], [0.5]]))
+
+
+@pytest.mark.parametrize("case", ["linear", "one-sided", "exp", "chase"])
+def test_unbounded_game_is_reported_as_having_no_ne(case):
+    from jaxne.errors import NoEquilibriumError
+
+    one = dict(local_A=np.ones((2, 1, 1)), local_b=np.ones((2, 1)))  # x <= 1 only
+    game, match = {
+        "linear": (jaxne.CoalitionGame([[0], [1]], lambda x: x[:, 0] + 0.0 * x[::-1, 0], action_dim=1),
+                   r"decreases without limit along d = \[-1.0\]"),
+        "one-sided": (jaxne.CoalitionGame([[0], [1]], lambda x: 2.0 * x[:, 0], **one),
+                      r"decreases without limit along d = \[-1.0\].*found no KKT point"),
+        "exp": (jaxne.CoalitionGame([[0], [1]], lambda x: jnp.exp(x[:, 0]), action_dim=1),
+                r"keeps decreasing along d = \[-1.0\]"),
+        "chase": (jaxne.CoalitionGame([[0], [1]], lambda x: jnp.stack(
+            [(x[0, 0] - x[1, 0]) ** 2, (x[1, 0] - x[0, 0] - 1.0) ** 2]), action_dim=1),
+            r"coalitions \[0, 1\] are unbounded and the best responses run off"),
+    }[case]
+    with pytest.raises(NoEquilibriumError, match=r"^game: no NE: the game is unbounded: .*" + match + ".*Fix: bound"):
+        jaxne.solve_ne(game)
+    if case == "linear":  # the certificate says why it has no exploitability
+        cert = jaxne.certify(game, np.zeros((2, 1)))
+        assert cert.exploitability is None and "its best response is unbounded" in cert.exploitability_reasons[0]
+
+
+def test_infeasible_supply_lines_refused_before_simulating(tmp_path, capsys):
+    from jaxne.cli import main
+    from jaxne.errors import InfeasibleError
+    from jaxne.run import analyse
+
+    low = {"red.g_tilde": [-100.0] * 6}
+    with pytest.raises(InfeasibleError, match=r"red.g_tilde: red's supply line keeps the swarm's mean x at "
+                                              r"most x_line_red \+ mean\(g_tilde\) = -1000 \+ -100 = -1100, "
+                                              r"left of the battlefield \(x_min = -1000\)"):
+        load("usv-monotone", low)
+    with pytest.raises(InfeasibleError, match=r"blue.g_tilde: .* = 1100, right of the battlefield"):
+        load("usv-monotone", {"blue.g_tilde": [-100.0] * 6})
+    assert main(["run", "usv-monotone", "--set", "red.g_tilde=[-100.0,-100.0,-100.0,-100.0,-100.0,-100.0]",
+                 "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: red.g_tilde: ") and "Fix:" in err[0]
+    # any problem (here one not from a scenario file): analyse refuses infeasible coupling rows by name
+    sc = load("usv-monotone")
+    g = np.asarray(sc.game.coupling_b).copy()
+    g[:6] = -1100.0
+    game = jaxne.CoalitionGame(sc.game.coalitions, sc.game.cost, sc.game.local_A, sc.game.local_b,
+                               sc.game.coupling_A, g)
+    with pytest.raises(InfeasibleError, match=r"coupling constraint .* cannot hold inside the local "
+                                              r"constraints .* violates some row by"):
+        analyse(sc.replace(game=game))

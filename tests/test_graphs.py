@@ -91,3 +91,17 @@ def test_bad_edges_raise_graph_error(case):
 def test_nonpositive_weight_named():
     with pytest.raises(GraphError, match="weights"):
         Graph.from_edges(2, [(0, 1)], directed=True, weights=[0.0])
+
+
+def test_edges_must_be_integer_node_numbers():
+    """(0.9, 1.9) used to be truncated to (0, 1); NaN and strings gave a bare ValueError."""
+    for edges, shown in (([(0.9, 1.9)], r"\(0.9, 1.9\) has the index 0.9"), ([(np.nan, 1)], "index nan"),
+                         ([("0", "1")], "index '0'"), ([("a", "b")], "index 'a'"), ([(True, 1)], "index True"),
+                         (["01"], "must be a pair"), (5, "expected a list of pairs"), ("01", "expected a list")):
+        with pytest.raises(GraphError, match=rf"^graphs.red: .*{shown}.*Fix: "):
+            Graph.from_edges(3, edges, directed=True, name="graphs.red")
+    with pytest.raises(GraphError, match=r"^weights: expected one number per edge"):
+        Graph.from_edges(3, [(0, 1)], directed=True, weights=["x"])
+    for ok in ([(1.0, 2.0)], np.array([[1, 2]]), np.array([[1.0, 2.0]]), [(np.int32(1), np.int64(2))]):
+        g = Graph.from_edges(3, ok, directed=True)
+        assert np.asarray(g.senders).tolist() == [1] and np.asarray(g.receivers).tolist() == [2]

@@ -1,5 +1,7 @@
 """EL plants: regressor identity, skew symmetry, positive inertia, USV body-frame equivalence."""
 
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -113,3 +115,29 @@ def test_usv_matrix_free_forms_equal_the_generic_el_formulas(plant, x, xd, yh, y
         assert np.allclose(fast, ELPlant.expression(plant, x, xd, yh, yt, mu_vec), atol=1e-10)
     assert np.allclose(plant.acceleration(x, xd, yh, d), ELPlant.acceleration(plant, x, xd, yh, d),
                        atol=1e-10)
+
+
+def test_usv_parameters_must_be_physical():
+    """A negative mass passes the inertia check when the added mass keeps M positive definite
+    (m - X_rhodot = -5 + 30 > 0): each physical condition is checked by name instead."""
+    from jaxne.errors import ValidationError
+    from jaxne.scenarios import load
+
+    heavy = {**TABLE_I, "X_rhodot": -30.0, "Y_deltadot": -40.0}
+    assert min(-5.0 - heavy["X_rhodot"], -5.0 - heavy["Y_deltadot"]) > 0  # m11, m22 of M at mass -5
+    for kw, match in ((dict(mu=heavy, mass=-5.0), r"^mass: must be positive, got -5.0 kg"),
+                      (dict(I_z=-1.0), r"^I_z: must exceed mass \* x_g\^2 = 0.05036"),
+                      (dict(I_z=0.04), r"^I_z: must exceed"),
+                      (dict(mass=float("nan")), r"^mass: must be a finite number, got nan"),
+                      (dict(mu={**TABLE_I, "Y_deltadot": 10.0}), r"^mu\['Y_deltadot'\]: must be <= 0 \(the added "
+                                                                 r"mass -Y_deltadot is positive\), got 10.0"),
+                      (dict(mu={**TABLE_I, "X_rho": float("inf")}), r"^mu\['X_rho'\]: must be finite"),
+                      (dict(mu={**TABLE_I, "Y_thetadot": -40.0}), r"^mu: the mass matrix M .* is not positive "
+                                                                  r"definite")):
+        with pytest.raises(ValidationError, match=match):
+            USV3DOF(**kw)
+    for key, value, field in (("plant.mass", -5.0, "plant.mass"), ("plant.mu.N_thetadot", 2.0, "plant.mu.N_thetadot"),
+                              ("plant.I_z", 0.0, "plant.I_z")):
+        with pytest.raises(ValidationError, match=rf"^{re.escape(field)}: must"):
+            load("usv-monotone", {key: value})
+    USV3DOF(TABLE_I_PRINTED)  # erratum 8's printed (negative) yaw damping stays reachable

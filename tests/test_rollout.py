@@ -176,3 +176,37 @@ def test_simulate_refuses_an_unknown_keyword_by_name():
     with pytest.raises(jaxne.errors.ValidationError, match="sgn: unknown keyword argument"):
         jaxne.simulate(PROBLEM.game, PROBLEM.plants, PROBLEM.coalition_graphs, PROBLEM.global_graph,
                        PROBLEM.x0, 1.0, sgn="tanh")
+
+
+def test_simulate_arguments_checked_at_the_boundary():
+    """Dicts for gains and options are accepted (their entries replace the problem's); a wrong
+    type, an unknown name, an x_star or a disturbance of the wrong shape is named before any
+    compilation (before: AttributeError, a numpy broadcast error, an XLA dot_general error)."""
+    from jaxne.disturbances import NoDisturbance
+
+    problem = _problem(sign="exact")  # the program test_simulate_compiles_once_across_horizons compiled
+    ref = problem.simulate(t1=1.0, progress=False, gains=jaxne.Gains(alpha=5.0))
+    for tr in (problem.simulate(t1=1.0, progress=False, gains={"alpha": 5.0}, options={"dt": 1e-3}),
+               jaxne.simulate(problem, 1.0, gains={"alpha": 5.0}, progress=False),
+               problem.replace(gains={"alpha": 5.0}).simulate(t1=1.0, progress=False),
+               jaxne.Problem(problem.game, problem.plants, problem.coalition_graphs, problem.global_graph,
+                             problem.x0, gains={"alpha": 5.0}, loop=problem.loop, options={"dt": 1e-3},
+                             disturbance=problem.disturbance).simulate(t1=1.0, progress=False)):
+        assert tr.status == "ok" and np.array_equal(np.asarray(tr.x), np.asarray(ref.x))
+    V = jaxne.errors.ValidationError
+    for kw, match in ((dict(gains={"alfa": 1.0}), r"^gains\['alfa'\]: unknown name.*'alpha'"),
+                      (dict(gains={"alpha": -1.0}), r"^gains.alpha: must be a finite positive number"),
+                      (dict(gains=[3, 13, 3, 19]), r"^gains: expected a jaxne.Gains or a dict"),
+                      (dict(options={"dtt": 1e-3}), r"^options\['dtt'\]: unknown name"),
+                      (dict(options={"dt": -1.0}), r"^options.dt: must be a finite positive"),
+                      (dict(options="fast"), r"^options: expected a jaxne.SimulationOptions"),
+                      (dict(x_star=np.zeros(3)), r"^x_star: expected shape \(n, r\) = \(4, 3\), got \(3,\)"),
+                      (dict(x_star=np.full((4, 3), np.nan)), r"^x_star: non-finite"),
+                      (dict(disturbance=NoDisturbance(4, 2)), r"^disturbance: d\(t\) must return .* \(n, r\) = "
+                                                              r"\(4, 3\), got \(4, 2\)"),
+                      (dict(disturbance=lambda t: jnp.zeros(3)), r"^disturbance: .* got \(3,\)"),
+                      (dict(disturbance="paper"), r"^disturbance: must be a callable d\(t\), got str")):
+        with pytest.raises(V, match=match):
+            problem.simulate(t1=1.0, progress=False, **kw)
+    with pytest.raises(V, match=r"^problem.options\['dtt'\]: unknown name"):
+        problem.replace(options={"dtt": 1.0})
