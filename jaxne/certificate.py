@@ -247,6 +247,12 @@ def certify(
     **Returns:** a :class:`Certificate`.
     """
     x = game.check_point(x)
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 0:
+        fail("samples", f"must be a non-negative integer, got {samples!r}", "pass e.g. samples=16")
+    if sample_radius is not None and (isinstance(sample_radius, bool) or not isinstance(
+            sample_radius, (int, float, np.number)) or not np.isfinite(sample_radius) or sample_radius <= 0):
+        fail("sample_radius", f"must be a finite positive number or None, got {sample_radius!r}",
+             "pass e.g. sample_radius=100.0, or None for 10 (1 + ||x||_inf)")
     xv = np.asarray(x).reshape(-1)
     sc = game.stacked_constraints()
     A, c = sc.A, sc.c

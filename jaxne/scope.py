@@ -111,7 +111,7 @@ def hit_and_run(A: np.ndarray, c: np.ndarray, z0: np.ndarray, count: int,
             z = z + rng.uniform(lo, hi) * d
         if step >= thin and (step - thin) % thin == thin - 1:
             out.append(z.copy())
-    return np.array(out[:count])
+    return np.array(out[:count]).reshape(-1, k)
 
 
 class _Coalition:
@@ -130,11 +130,13 @@ class _Coalition:
         pts = jnp.stack([self.full(z) for z in Z])
         return np.asarray(jax.vmap(self.game.coalition_costs)(pts))[:, self.i]
 
-    def derivatives(self, z):
+    def hessian(self, z):
         p = self.full(z)
-        g = np.asarray(self.game.pseudo_gradient(p)).reshape(-1)[self.cols]
-        H = np.asarray(self.game.pseudo_gradient_jacobian(p))[np.ix_(self.cols, self.cols)]
-        return g, H
+        return np.asarray(self.game.pseudo_gradient_jacobian(p))[np.ix_(self.cols, self.cols)]
+
+    def derivatives(self, z):
+        g = np.asarray(self.game.pseudo_gradient(self.full(z))).reshape(-1)[self.cols]
+        return g, self.hessian(z)
 
 
 def _not_finite(game, i, z, what):
@@ -212,7 +214,7 @@ def sample_coalitions(game, xv: np.ndarray, A: np.ndarray, c: np.ndarray, gap_to
                 _not_finite(game, i, z, "cost")
         mins = []
         for z in Z:
-            _, H = co.derivatives(z)
+            H = co.hessian(z)
             if not np.all(np.isfinite(H)):
                 _not_finite(game, i, z, "Hessian")
             mins.append(float(np.linalg.eigvalsh(0.5 * (H + H.T)).min()))

@@ -169,3 +169,8 @@ def test_scope_says_what_each_certificate_proved():
         assert value is None or value > 0
         assert "scope local" in why and "unbounded" in why
     assert not jaxne.certify(game, res.x, exploitability=False).scope == "global"  # nothing sampled
+    assert jaxne.certify(game, res.x, samples=0).sampled_points == (2, 2)  # x and the centre only
+    for kw, field in ((dict(samples=-1), "samples"), (dict(samples=2.5), "samples"),
+                      (dict(sample_radius=0.0), "sample_radius")):
+        with pytest.raises(jaxne.errors.ValidationError, match=rf"^{field}: must"):
+            jaxne.certify(free, np.zeros((4, 1)), **kw)
