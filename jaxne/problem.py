@@ -23,7 +23,7 @@ import numpy as np
 from .dynamics import ClosedLoop, Gains, LoopOptions, LoopState
 from .errors import fail
 from .graphs import validate_graphs
-from .simulate import SimulationOptions, Trajectory, simulate_loop
+from .simulate import SimulationOptions, Trajectory, as_gains, as_options, simulate_loop
 
 __all__ = ["Problem", "Scene"]
 
@@ -58,7 +58,8 @@ class Problem(eqx.Module):
     :class:`jaxne.Graph` per coalition); ``global_graph`` (the strongly connected digraph);
     ``x0`` ``(n, r)``; keyword: ``gains`` (:class:`jaxne.Gains`, default the paper's),
     ``loop`` (:class:`jaxne.LoopOptions`), ``options`` (:class:`jaxne.SimulationOptions`;
-    default Heun at ``dt = 1e-3`` for the exact sgn, Tsit5 for tanh),
+    default Heun at ``dt = 1e-3`` for the exact sgn, Tsit5 for tanh; ``gains`` and ``options``
+    may be dicts of some of their fields, replacing those of the defaults),
     ``disturbance`` (``d(t) -> (n, r)``, default none), ``name``, ``description``, ``t1``
     (default horizon, s), ``scene`` (:class:`Scene`, for figures), ``config`` (the resolved
     scenario tables when loaded from TOML, for reports), ``source`` (where it came from),
@@ -86,8 +87,12 @@ class Problem(eqx.Module):
     sampling: object = None
 
     def __post_init__(self):
-        if self.options is None:  # the solver that suits the sign: Heun for sgn, Tsit5 for tanh
-            self.options = default_options(self.loop)
+        if isinstance(self.gains, dict):  # a dict of gain names: the paper's gains, replaced
+            self.gains = as_gains(self.gains, name="problem.gains")
+        if isinstance(self.options, dict) or self.options is None:
+            # the solver that suits the sign (Heun for sgn, Tsit5 for tanh), fields replaced
+            base = default_options(self.loop) if isinstance(self.loop, LoopOptions) else SimulationOptions()
+            self.options = as_options(self.options, base, "problem.options")
 
     def __check_init__(self):
         from .game import CoalitionGame
@@ -122,9 +127,14 @@ class Problem(eqx.Module):
 
     def replace(self, **changes) -> Problem:
         """A copy with some fields changed (``problem.replace(t1=10.0, gains=...)``); a
-        :class:`LoopOptions` field name (``sign``, ``cost_scale``, ...) changes ``loop``."""
+        :class:`LoopOptions` field name (``sign``, ``cost_scale``, ...) changes ``loop``; a dict
+        for ``gains`` or ``options`` changes only the fields it names."""
         loop_keys = {f.name for f in dataclasses.fields(LoopOptions)}
         lo = {k: changes.pop(k) for k in list(changes) if k in loop_keys}
+        if isinstance(changes.get("gains"), dict):  # a dict replaces some of this problem's gains
+            changes["gains"] = as_gains(changes["gains"], self.gains, "problem.gains")
+        if isinstance(changes.get("options"), dict):
+            changes["options"] = as_options(changes["options"], self.options, "problem.options")
         if lo:
             changes["loop"] = dataclasses.replace(changes.get("loop", self.loop), **lo)
         return dataclasses.replace(self, **changes)
@@ -138,9 +148,9 @@ class Problem(eqx.Module):
         if options is None and "sign" in loop_changes and pr.loop.sign != self.loop.sign:
             options = default_options(pr.loop, pr.options)
         loop, y0 = pr.build(disturbance=disturbance)
-        return simulate_loop(loop, y0, self.gains if gains is None else gains,
-                             self.t1 if t1 is None else t1, options=options or self.options,
-                             x_star=x_star, progress=progress)
+        return simulate_loop(loop, y0, as_gains(gains, self.gains), self.t1 if t1 is None else t1,
+                             options=as_options(options, pr.options), x_star=x_star,
+                             progress=progress)
 
     # ------------------------------------------------------------- reports
     def simulation_choices(self) -> dict:
