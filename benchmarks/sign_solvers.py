@@ -4,7 +4,9 @@ Why `jaxne.simulate` defaults to fixed-step Heun for the exact sgn: measured her
 compilation) on
 `usv-monotone` (12 USVs, the paper's gains and disturbance) over a short horizon, in one run.
 
-    python -m benchmarks.sign_solvers [--t1 20]
+    python -m benchmarks.sign_solvers [--t1 20] [--readme]
+
+``--readme`` writes the table into README.md between its ``<!-- sign-solvers -->`` marks.
 """
 
 from __future__ import annotations
@@ -40,17 +42,38 @@ def main(t1: float = 20.0):
         steps = int(round(t1 / dt)) if solver == "heun" else None
         rows.append((sign, solver, tr.status, steps, wall, float(np.abs(x - ref).max()),
                      float(np.asarray(tr.error_to(ne.x))[-1])))
-    print(f"usv-monotone, t1 = {t1} s, tanh epsilon = {sc.epsilon}")
-    print("| sign | solver | status | fixed steps | wall (s) | max |x - x_heun,exact| (m) "
-          "| rel. error to NE |")
-    print("|---|---|---|---|---|---|---|")
-    for r in rows:
-        steps = r[3] if r[3] else "adaptive"
-        print(f"| {r[0]} | {r[1]} | {r[2]} | {steps} | {r[4]:.1f} | {r[5]:.3g} | {r[6]:.3g} |")
+    print(table(rows, t1, sc.epsilon))
     return rows
+
+
+def table(rows, t1, epsilon) -> str:
+    """The README's table of :func:`main`'s rows."""
+    lines = [f"`usv-monotone`, {t1:g} s, tanh epsilon = {epsilon:g}, after compilation, "
+             f"{time.strftime('%Y-%m-%d')}:", "",
+             "| sign | solver | status | fixed steps | wall (s) | max \\|x - x(exact, Heun)\\| (m) "
+             "| relative error to the NE |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        steps = f"{r[3]:,}" if r[3] else "adaptive"
+        solver = {"heun": "Heun, dt = 1e-3", "tsit5": "Tsit5 + PID, rtol 1e-6"}[r[1]]
+        lines.append(f"| {r[0]} | {solver} | {r[2]} | {steps} | {r[4]:.1f} | {r[5]:.3g} | {r[6]:.3g} |")
+    return "\n".join(lines)
+
+
+def write_readme(text: str) -> None:
+    import pathlib
+
+    readme = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+    start, end = "<!-- sign-solvers -->", "<!-- /sign-solvers -->"
+    doc = readme.read_text()
+    head, rest = doc.split(start, 1)
+    readme.write_text(head + start + "\n\n" + text + "\n\n" + rest[rest.index(end):])
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--t1", type=float, default=20.0)
-    main(ap.parse_args().t1)
+    ap.add_argument("--readme", action="store_true", help="write the table into README.md")
+    a = ap.parse_args()
+    rows = main(a.t1)
+    if a.readme:
+        write_readme(table(rows, a.t1, load("usv-monotone").epsilon))

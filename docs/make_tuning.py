@@ -41,15 +41,17 @@ def _g(v, f=".3g"):
 
 def arms_table() -> str:
     rows = ["| generator seed | paper: held-out loss | tuned: held-out loss | ratio | peak control, "
-            "tuned / paper | time to 1e-3, paper / tuned (s) | tuned gains (alpha, beta, gamma, kappa, sigma) |",
+            "tuned / paper | time to 1e-3, paper / tuned (s) | "
+            "tuned gains (alpha, beta, gamma, kappa, sigma) |",
             "|---|---|---|---|---|---|---|"]
-    for path in sorted(HERE.glob("sparse-arms-*/tuned_gains.json"), key=lambda p: int(p.parent.name.split("-")[-1])):
+    seed_of = lambda p: int(p.parent.name.split("-")[-1])
+    for path in sorted(HERE.glob("sparse-arms-*/tuned_gains.json"), key=seed_of):
         d = json.loads(path.read_text())
         p, t = d["evaluation"]["paper"], d["evaluation"]["tuned"]
         g = d["gains"] or {}
         ratio = p["heldout_loss"] / t["heldout_loss"] if t["heldout_loss"] else None
         peak = t["peak_control"] / p["peak_control"] if t["peak_control"] else None
-        rows.append(f"| {path.parent.name.split('-')[-1]} | {_g(p['heldout_loss'])} | {_g(t['heldout_loss'])} | "
+        rows.append(f"| {seed_of(path)} | {_g(p['heldout_loss'])} | {_g(t['heldout_loss'])} | "
                     f"{_g(ratio, '.2f')}x | {_g(peak, '.3f')} | {_g(p['time_to_1e-3'], '.0f')} / "
                     f"{_g(t['time_to_1e-3'], '.0f')} | "
                     + ", ".join(_g(g.get(k)) for k in ("alpha", "beta", "gamma", "kappa", "sigma")) + " |")
@@ -64,7 +66,8 @@ def grid_table() -> str:
     return "\n".join([
         f"On `{r['scenario']}` over {r['t1']:g} s, {r['heldout_samples']} held-out samples, peak limit "
         f"{r['peak_limit']:.4g} (the paper's gains' held-out peak):", "",
-        "| | held-out loss | peak control | sample-rollouts | wall time (s) | gains (alpha, beta, gamma, kappa, sigma) |",
+        "| | held-out loss | peak control | sample-rollouts | wall time (s) "
+        "| gains (alpha, beta, gamma, kappa, sigma) |",
         "|---|---|---|---|---|---|",
         f"| paper | {_g(r['paper_loss'])} | {_g(r['peak_limit'], '.4g')} | - | - | 3, 13, 3, 19, 1 |",
         f"| best of the 3^4 grid (selected on the held-out samples; {r['grid_feasible_points']} of 81 "
@@ -88,13 +91,15 @@ def sigma_table(t1: float = 60.0, sigmas=(1.0, 5.0, 20.0)) -> str:
 
     sc = build_problem(3)
     x_star = jaxne.solve_ne(sc.game).x
-    rows = ["| sigma | relative error at t = %g s | time to 1e-2 (s) | peak control |" % t1, "|---|---|---|---|"]
+    rows = [f"| sigma | relative error at t = {t1:g} s | time to 1e-2 (s) | peak control |",
+            "|---|---|---|---|"]
     for sg in sigmas:
         tr = sc.simulate(t1=t1, gains=jaxne.Gains(sigma=sg), x_star=x_star, progress=False)
         ts, e = np.asarray(tr.ts), np.asarray(tr.error_to(x_star))
         peak = float(np.linalg.norm(np.asarray(tr.controls()[0]), axis=-1).max())
         t2 = jaxne.metrics.time_to(ts, e, 1e-2)
-        rows.append(f"| {sg:g} | {e[-1]:.2g} | {_g(None if np.isnan(t2) else float(t2), '.0f')} | {peak:.4g} |")
+        t2 = None if np.isnan(t2) else float(t2)
+        rows.append(f"| {sg:g} | {e[-1]:.2g} | {_g(t2, '.0f')} | {peak:.4g} |")
     return "\n".join(rows)
 
 
@@ -114,10 +119,12 @@ def alpha_table(t1: float = 30.0) -> str:
     sys.path.insert(0, str(ROOT))
     from benchmarks.alpha_limit import run as alpha_run
 
-    rows = ["| alpha, beta, gamma, kappa | at dt = 1e-3 over %g s | tracking part of the loss | peak control |" % t1,
+    rows = [f"| alpha, beta, gamma, kappa | at dt = 1e-3 over {t1:g} s | tracking part of the loss "
+            "| peak control |",
             "|---|---|---|---|"]
     for r in alpha_run(t1):
-        status = "ok" if r["status"] == "ok" else f"{r['status']} at t = {r['t_fault']:.2g} s (agents {r['agents']})"
+        status = ("ok" if r["status"] == "ok" else
+                  f"{r['status']} at t = {r['t_fault']:.2g} s (agents {r['agents']})")
         rows.append(f"| {', '.join(map(str, r['gains']))} | {status} | {_g(r['loss'], '.3g')} | "
                     f"{_g(r['peak_control'], '.3g')} |")
     return "\n".join(rows)

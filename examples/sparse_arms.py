@@ -9,8 +9,8 @@ directed ring. With a path of 8 the coalition Laplacian's smallest non-zero eige
 slow, and no gain of the paper acts on it; the consensus gain ``sigma`` (jaxne's extension,
 README "Tuning the gains") does.
 
-    jaxne run examples/sparse-arms.toml --t1 60
-    jaxne tune examples/sparse-arms.toml --t1 60
+Run:  jaxne run examples/sparse-arms.toml --t1 60
+      jaxne tune examples/sparse-arms.toml --t1 60
 """
 
 from __future__ import annotations

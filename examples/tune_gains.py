@@ -1,4 +1,4 @@
-"""Tune the four gains by gradient through the simulator (optax), then compare on held-out seeds.
+"""Tune the gains by gradient through the simulator (optax), then compare on held-out seeds.
 
 Run:  python examples/tune_gains.py [--scenario usv-monotone] [--steps 10] [--batch 2] [--t1 20]
 Each step draws fresh random disturbances, rolls the closed loop out with the smooth sign
@@ -30,6 +30,9 @@ def main(steps: int, batch: int, t1: float, out: pathlib.Path, custom_loss: bool
     print("| gains | held-out loss | time to 1e-3 (s) | peak control |\n|---|---|---|---|")
     for name, ev in res.evaluation.items():
         print(f"| {name} | {ev['heldout_loss']} | {ev['time_to_1e-3']} | {ev['peak_control']} |")
+    if res.gains is None:
+        print("no tuned gains:", res.evaluation["tuned"]["note"])
+        return res
     print("tuned gains:", res.gains.to_dict())
     skipped = [h["step"] for h in res.history if h.get("skipped")]
     print(f"{len(skipped)} of {steps} steps skipped (non-finite loss or gradient): {skipped}")

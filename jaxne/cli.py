@@ -174,7 +174,9 @@ def parser() -> argparse.ArgumentParser:
     tu.add_argument("--steps", type=int, default=25, help="optimiser steps")
     tu.add_argument("--batch", type=int, default=4, help="fresh random samples per step")
     tu.add_argument("--t1", type=float, default=30.0, help="training and evaluation horizon (s)")
-    tu.add_argument("--lr", type=float, default=0.1, help="adam learning rate on log-gains")
+    tu.add_argument("--lr", type=float, default=0.1,
+                    help="step length in log-gain space (normalised gradient steps with momentum; "
+                    "halved after a step the validation samples reject)")
     tu.add_argument("--heldout", type=int, default=4, help="held-out samples each gain set is evaluated on")
     tu.add_argument("--seed", type=int, default=0, help="random seed of the training samples")
     tu.add_argument("--out", default="results/tune", help="output folder")

@@ -84,3 +84,32 @@ def test_readme_gallery_numbers_are_the_gallery_runs():
     text = (root / "README.md").read_text()
     assert text.count(f"{gallery.START}{gallery.sentence(summary)}{gallery.END}") == text.count(gallery.START) == 2
     assert summary["verdict"] == "settled at the NE" and summary["time_to_1e-3"] < summary["simulated_time_s"]
+
+
+def test_readme_measured_remarks_match_their_sources():
+    """The measured remarks of "Things a user should know" agree with what they quote: the
+    gallery run's d_hat growth rate, the default arm's smallest inertia, the paper
+    disturbance's bound."""
+    import json
+    import pathlib
+    import re
+
+    import numpy as np
+
+    from jaxne.disturbances import paper_disturbance
+    from jaxne.plants import TwoLinkArm
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    text = (root / "README.md").read_text()
+    summary = json.loads((root / "docs" / "gallery" / "summary.json").read_text())
+    rate = float(re.search(r"d_hat keeps growing \(([0-9.e-]+) per second", " ".join(summary["warnings"])).group(1))
+    quoted = float(re.search(r"creeps up by about ([0-9.]+) per second", text).group(1))
+    assert f"{rate:.1g}" == f"{quoted:g}"
+    arm = TwoLinkArm()
+    lam = min(float(np.linalg.eigvalsh(np.asarray(arm.inertia(np.array([0.0, q]), arm.mu))).min())
+              for q in np.linspace(0, 2 * np.pi, 721))
+    quoted = float(re.search(r"smallest inertia ([0-9.]+) kg m\^2", text).group(1))
+    assert f"{lam:.2g}" == f"{quoted:g}", lam
+    bound = float(np.linalg.norm(np.asarray(paper_disturbance(12).bound()), axis=-1).max())
+    quoted = float(re.search(r"exceeds its bound \(([0-9.]+) for the paper's\)", text).group(1))
+    assert f"{bound:.2g}" == f"{quoted:g}", bound

@@ -77,7 +77,7 @@ def test_tune_gains(tmp_path):
     res = _load("tune_gains").main(1, 1, 0.2, tmp_path, custom_loss=True, scenario=TINY)
     assert set(res.evaluation) >= {"paper", "tuned"}
     saved = json.loads((tmp_path / "tuned_gains.json").read_text())
-    assert set(saved["gains"]) == {"alpha", "beta", "gamma", "kappa"}
+    assert set(saved["gains"]) == {"alpha", "beta", "gamma", "kappa", "sigma"}
 
 
 def test_gallery_script(tmp_path):

@@ -169,6 +169,14 @@ def test_simulate_flags_non_finite_and_divergence():
     assert tr.status == "non-finite" and tr.t_fault is not None and tr.t_fault < 1.0
     assert len(tr.fault_agents) >= 1 and "non-finite" in tr.message
     assert np.all(np.isfinite(np.asarray(tr.x)))  # nothing after the fault is returned
+    # what the README quotes (faults table, loop section): the time (to the save interval
+    # here, 0.05 s) and the agent
+    import re
+
+    readme = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    t, *agents = re.search(r"at cost_scale 0\.03: t = ([0-9.]+) s, agents (\w+) and (\w+)", readme).groups()
+    assert abs(tr.t_fault - float(t)) <= 0.05 and agents == [hot.game.names[a] for a in tr.fault_agents]
+    assert f"0.03\nturns non-finite at t = {t} s" in readme or f"0.03 turns non-finite at t = {t} s" in readme
 
 
 def test_simulate_detects_a_real_divergence_and_passes_a_healthy_run():

@@ -30,6 +30,7 @@ from .sensitivity import COLUMNS, PARAMETER_NAMES, PartsAndPeak, sensitivity
 from .train import TuneResult, default_optimizer, tune
 
 __all__ = ["BatchLoss", "COLUMNS", "DefaultLoss", "HELDOUT_OFFSET", "PARAMETER_NAMES",
-           "PART_NAMES", "PartsAndPeak", "TuneResult", "VALIDATION_OFFSET", "default_loss", "default_optimizer",
+           "PART_NAMES", "PartsAndPeak", "TuneResult", "VALIDATION_OFFSET", "default_loss",
+           "default_optimizer",
            "evaluate_gains", "front_loss", "loss_and_gradient", "loss_parts", "pareto",
            "sensitivity", "training_loss", "tune", "with_parameters"]

@@ -208,8 +208,9 @@ def evaluate_gains(problem, gains: Gains, *, t1: float, samples: int = 4, key=0,
 
     ``refs`` (``{"effort": E_ref, "tracking": T_ref, "peak": U}``): when ``None`` (or an entry
     is ``None``) they are made from these gains on these samples (mean effort, mean tracking
-    part; ``peak_limit`` or the largest peak), which is how the problem's own gains set the references; pass the returned
-    ``refs`` to score other gains on the same footing. **Returns:** ``(evaluation, refs)``.
+    part; ``peak_limit`` or the largest peak), which is how the problem's own gains set the
+    references; pass the returned ``refs`` to score other gains on the same footing.
+    **Returns:** ``(evaluation, refs)``.
     """
     sc = fixed_step(problem, sign=sign)
     cfg = config or problem.sampling or MCConfig()

@@ -64,7 +64,8 @@ def tune_and_report(sc, out, *, steps, batch, t1, lr, heldout, seed, gains, peak
            "settings": res.settings, "history": res.history, "provenance": provenance}
     atomic_write_json(out / "tuned_gains.json", doc)
     figs = tuning_figures(res.history, out, name=sc.name, peak_limit=res.peak_limit) + figs
-    print(f"peak-control limit {res.peak_limit:.4g} ({'the scenario gains held-out peak' if peak_limit is None else 'given'})")
+    how = "the scenario gains' held-out peak" if peak_limit is None else "given"
+    print(f"peak-control limit {res.peak_limit:.4g} ({how})")
     print("| gains | held-out loss | time to 1e-3 (s) | peak control |")
     print("|---|---|---|---|")
     for k in ("paper", "theory", "tuned"):
