@@ -100,6 +100,9 @@ def _read_gains(path):
     except (OSError, ValueError) as exc:
         fail("--gains", f"cannot read {path} ({exc})", "pass a tuned_gains.json written by jaxne tune")
     g = doc.get("gains", doc) if isinstance(doc, dict) else None
+    if isinstance(doc, dict) and "gains" in doc and doc["gains"] is None:
+        fail("--gains", f"{path} holds no gains: {doc.get('evaluation', {}).get('tuned', {}).get('note')}",
+             "tune again with a higher --peak-limit or more --steps")
     need, allowed = {"alpha", "beta", "gamma", "kappa"}, {"alpha", "beta", "gamma", "kappa", "sigma"}
     if not isinstance(g, dict) or not need <= set(g) or not set(g) <= allowed:
         fail("--gains", f"{path} has no gains table with alpha, beta, gamma, kappa (and optionally "
