@@ -19,7 +19,7 @@ __all__ = ["main", "use_all_cpu_cores"]
 
 def _run(args) -> int:
     from .errors import fail
-    from .files import output_folder
+    from .files import folder_name, output_folder
     from .provenance import resolved_toml
     from .run import run_scenario
     from .scenarios import load
@@ -32,15 +32,35 @@ def _run(args) -> int:
     gains = _read_gains(args.gains) if args.gains else None
     if not args.config_only:
         output_folder(args.out, create=False)  # before any work; written at the end
-    for name in args.scenario:
-        sc = load(name, overrides)
-        if args.config_only:
-            print(resolved_toml(sc) or f"# {sc.name}: built in Python, no TOML tables")
-            continue
-        out = pathlib.Path(args.out) / sc.name
-        run_scenario(sc, t1=args.t1, out=out, progress=not args.quiet, overrides=overrides,
-                     gains=gains, argv=_command(args))
+    problems = [load(name, overrides) for name in args.scenario]  # every one checked first
+    if args.config_only:
+        print(resolved_toml(problems[0]) or f"# {problems[0].name}: built in Python, no TOML tables")
+        return 0
+    seen = {}
+    for arg, sc in zip(args.scenario, problems):
+        folder_name(sc.name, f"scenario.name of {arg}")
+        if sc.name in seen:
+            fail("scenario.name", f"{seen[sc.name]} and {arg} are both named {sc.name!r}, so both "
+                 f"would write {pathlib.Path(args.out) / sc.name}", "give each scenario its own "
+                 "[scenario] name, or run them one at a time with different --out folders")
+        seen[sc.name] = arg
+        output_folder(pathlib.Path(args.out) / sc.name, create=False)
+    done = []
+    try:
+        for sc in problems:
+            run_scenario(sc, t1=args.t1, out=pathlib.Path(args.out) / sc.name,
+                         progress=not args.quiet, overrides=overrides, gains=gains, argv=_command(args))
+            done.append(sc.name)
+    except KeyboardInterrupt:
+        left = [sc.name for sc in problems[len(done):]]
+        raise _Interrupted(f"{left[0]} was stopped before its files were written (an earlier run in "
+                           f"{pathlib.Path(args.out) / left[0]} is kept as it was)"
+                           + (f"; finished: {', '.join(done)}" if done else "")) from None
     return 0
+
+
+class _Interrupted(Exception):
+    """Ctrl-C, with what was kept and how to go on."""
 
 
 def _command(args) -> list[str]:
@@ -50,28 +70,64 @@ def _command(args) -> list[str]:
 def _montecarlo(args) -> int:
     import jax
 
+    from .distributed import connect
+    from .files import output_folder
     from .montecarlo import montecarlo
     from .plots import montecarlo_figures
     from .scenarios import load
 
+    _check_montecarlo_flags(args)
+    output_folder(args.out, create=False)
     use_all_cpu_cores(args.cpu_devices)
     if args.coordinator:
-        jax.distributed.initialize(args.coordinator, args.num_processes, args.process_id)
+        connect(args.coordinator, args.num_processes, args.process_id, args.coordinator_timeout)
     sc = load(args.scenario, args.overrides)
-    res = montecarlo(sc, args.samples, args.seed, chunk=args.chunk, t1=args.t1, out=args.out,
-                     resume=args.resume, progress=not args.quiet)
+    try:
+        res = montecarlo(sc, args.samples, args.seed, chunk=args.chunk, t1=args.t1, out=args.out,
+                         resume=args.resume, progress=not args.quiet)
+    except KeyboardInterrupt:
+        raise _Interrupted(f"the finished chunks are kept in {pathlib.Path(args.out) / 'chunks'}; "
+                           "run the same command with --resume to go on from there") from None
     if res is None:
         print(f"process {jax.process_index()}: my chunks are written; run again with --resume "
               "once every process has finished to aggregate")
         return 0
     figs = montecarlo_figures(res, args.out, name=sc.name)
     st = res.stats
+    q = st["final_relative_error"]
+    fmt = lambda v: "n/a" if v is None else f"{v:.3g}"  # noqa: E731 - None: no finite sample
     print(f"{sc.name}: {st['samples']} samples, {st['non_finite']} non-finite; final relative error "
-          f"median {st['final_relative_error']['q50']:.3g} (5-95 %: "
-          f"{st['final_relative_error']['q05']:.3g} - {st['final_relative_error']['q95']:.3g}); "
+          f"median {fmt(q['q50'])} (5-95 %: {fmt(q['q05'])} - {fmt(q['q95'])}); "
           f"never below 1e-3: {st['never_below_1e-3_share']:.0%}")
+    if st["non_finite"] == st["samples"]:
+        print("warning: every sample turned non-finite: no statistics of the finite ones (see "
+              "montecarlo_summary.json)")
     print(f"wrote {args.out}/montecarlo.npz, montecarlo_summary.json, " + ", ".join(figs))
     return 0
+
+
+def _check_montecarlo_flags(args) -> None:
+    from .errors import fail
+
+    for flag, value, low in (("--samples", args.samples, 1), ("--chunk", args.chunk, 1),
+                             ("--num-processes", args.num_processes, 1)):
+        if value < low:
+            fail(flag, f"must be at least {low}, got {value}", f"pass {flag} {max(low, 1)} or more")
+    if args.cpu_devices is not None and args.cpu_devices < 1:
+        fail("--cpu-devices", f"must be at least 1, got {args.cpu_devices}",
+             "pass --cpu-devices N >= 1, or leave it out (one device per core)")
+    if not 0 <= args.process_id < args.num_processes:
+        fail("--process-id", f"must be between 0 and {args.num_processes - 1} (--num-processes "
+             f"{args.num_processes}), got {args.process_id}", "number the processes 0 .. P-1")
+    if args.num_processes > 1 and not args.coordinator:
+        fail("--num-processes", f"{args.num_processes} processes need --coordinator HOST:PORT "
+             "(without it every process would compute every chunk)",
+             "pass --coordinator with process 0's address on every process")
+    if not (args.coordinator_timeout > 0 and math.isfinite(args.coordinator_timeout)):
+        fail("--coordinator-timeout", f"must be a positive number of seconds, got "
+             f"{args.coordinator_timeout}", "pass --coordinator-timeout 60")
+    _check_t1(args.t1)
+    _check_seed(args.seed)
 
 
 def _tune(args) -> int:
@@ -129,7 +185,7 @@ def _tune(args) -> int:
 def _read_gains(path):
     import json
 
-    from .dynamics import Gains
+    from .dynamics import GAIN_NAMES, Gains
     from .errors import fail
 
     try:
@@ -137,14 +193,29 @@ def _read_gains(path):
     except (OSError, ValueError) as exc:
         fail("--gains", f"cannot read {path} ({exc})", "pass a tuned_gains.json written by jaxne tune")
     g = doc.get("gains", doc) if isinstance(doc, dict) else None
-    if not isinstance(g, dict) or set(g) != {"alpha", "beta", "gamma", "kappa"}:
+    if not isinstance(g, dict):
         fail("--gains", f"{path} has no gains table with alpha, beta, gamma, kappa",
              "pass a tuned_gains.json written by jaxne tune")
+    unknown = sorted(set(g) - set(GAIN_NAMES))
+    missing = [k for k in ("alpha", "beta", "gamma", "kappa") if k not in g]
+    if unknown:
+        fail(f"--gains {unknown[0]}", f"unknown gain in {path} (its gains: {sorted(g)})",
+             f"remove or rename it; the gains are {list(GAIN_NAMES)}")
+    if missing:
+        fail(f"--gains {missing[0]}", f"missing in {path} (its gains: {sorted(g)}; needed: alpha, "
+             "beta, gamma, kappa)", "pass a tuned_gains.json written by jaxne tune")
     return Gains(**g)
 
 
 class _Help(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
     """Every flag's default in its help, and examples kept as written."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's one-line errors (``error: ... Fix: ...``, exit status 2)."""
+
+    def error(self, message):
+        self.exit(2, f"error: {self.prog}: {message}. Fix: see `{self.prog} --help`.\n")
 
 
 _EXAMPLES = {
@@ -175,7 +246,7 @@ def parser() -> argparse.ArgumentParser:
     """The ``jaxne`` argument parser (every verb, flag, default and example)."""
     from . import __version__
 
-    ap = argparse.ArgumentParser(prog="jaxne", formatter_class=_Help, description="Distributed NE "
+    ap = _Parser(prog="jaxne", formatter_class=_Help, description="Distributed NE "
                                  "seeking in coalition games of uncertain Euler-Lagrange agents.")
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
     ap.add_argument("--version", action="version", version=f"jaxne {__version__}")
@@ -201,6 +272,8 @@ def parser() -> argparse.ArgumentParser:
     mc.add_argument("--num-processes", type=int, default=1,
                     help="processes in a multi-process run (each takes samples k with k mod P = id)")
     mc.add_argument("--process-id", type=int, default=0, help="this process's id, 0 .. P-1")
+    mc.add_argument("--coordinator-timeout", type=float, default=60.0,
+                    help="seconds to wait for the coordinator (process 0) and the other processes")
     mc.add_argument("--cpu-devices", type=int, default=None,
                     help="CPU devices to shard over (None: one per core)")
     tu = _verb(sub, "tune", "tune the four gains by gradient through rollouts")
@@ -239,13 +312,16 @@ def main(argv=None) -> int:
 
     try:
         if args.verb == "run":
-            if args.t1 is not None and not (args.t1 > 0 and math.isfinite(args.t1)):
-                raise SystemExit(_error("--t1: must be a finite positive number of seconds, got "
-                                        f"{args.t1}. Fix: pass --t1 T with T > 0", args))
+            _check_t1(args.t1)
             return _run(args)
         if args.verb == "montecarlo":
             return _montecarlo(args)
         if args.verb == "tune":
+            from .files import output_folder
+
+            _check_t1(args.t1)
+            _check_seed(args.seed)
+            output_folder(args.out, create=False)
             return _tune(args)
         if args.verb == "plot":
             from .replot import replot
@@ -261,7 +337,31 @@ def main(argv=None) -> int:
             return 0
     except JaxneError as exc:
         return _error(str(exc), args, exc)
+    except OSError as exc:  # the file system said no (a full disk, a folder gone mid-run, ...)
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _error(f"{where}{exc.strerror or exc}. Fix: check that path, its permissions and "
+                      "the free space, then run again", args, exc)
+    except (KeyboardInterrupt, _Interrupted) as exc:
+        if args.debug:
+            raise
+        kept = f": {exc}" if isinstance(exc, _Interrupted) else ""
+        print(f"interrupted (Ctrl-C){kept}", file=sys.stderr)
+        return 130
     return 0
+
+
+def _check_t1(t1) -> None:
+    from .errors import fail
+
+    if t1 is not None and not (t1 > 0 and math.isfinite(t1)):
+        fail("--t1", f"must be a finite positive number of seconds, got {t1}", "pass --t1 T with T > 0")
+
+
+def _check_seed(seed) -> None:
+    from .errors import fail
+
+    if not -2**63 <= seed < 2**63:
+        fail("--seed", f"{seed} does not fit in 64 bits", "pass a seed between -2**63 and 2**63 - 1")
 
 
 def _error(msg, args, exc=None) -> int:

@@ -14,8 +14,12 @@ solver (fixed-step Heun for the exact sgn; its solver and tolerances for tanh), 
 axis is sharded over every local device (``jax.sharding.NamedSharding`` on a 1-D mesh). Several
 processes (``jax.distributed.initialize``) split the chunks between them, chunk ``k`` going to
 process ``k mod process_count``. Every chunk is written to ``out/chunks/chunk_KKKKK.npz`` with
-its seed and index as soon as it is done, so an interrupted run resumes where it stopped
-(``resume=True``) and ends with files identical to an uninterrupted one.
+its key, index and configuration hash as soon as it is done, so an interrupted run resumes
+where it stopped (``resume=True``) and ends with files identical to an uninterrupted one; a
+resume with anything that changes the results (problem, gains, options, sampling bounds, key,
+samples, chunk, horizon) is refused. While a run writes into a folder it holds its lock
+(:mod:`jaxne.lock`); a run whose saved results cannot fit in memory is refused before it starts
+(:mod:`jaxne.memory`).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import os
 import pathlib
 import tempfile
 import time
+import zipfile
 
 import diffrax
 import equinox as eqx
@@ -39,15 +44,17 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from .disturbances import Sinusoids, SquareWaves
 from .dynamics import stack_plants
 from .errors import fail
-from .files import atomic_path, atomic_write_json, readable
+from .files import atomic_path, atomic_write_json, output_folder, readable
 from .integrate import rollout
+from .lock import folder_lock
+from .memory import check_fits
 from .metrics import effort_rate, norm, peak_control, relative_error, time_to
 from .progress import progress_bar
 from .provenance import provenance
 from .results import montecarlo_dataset
-from .simulate import save_grid, stepping
+from .simulate import check_horizon, save_grid, stepping
 
-__all__ = ["MCConfig", "MCDisturbance", "MCResult", "batch_rollout", "montecarlo", "nominal_mu",
+__all__ = ["MCConfig", "MCDisturbance", "MCResult", "as_key", "batch_rollout", "montecarlo", "nominal_mu",
            "sample_batch", "sample_inputs", "sample_mesh", "sample_rollout", "setup", "statistics"]
 
 _FIELDS = ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")
@@ -71,6 +78,23 @@ class MCConfig:
     noise_amplitude: float = 0.2
     noise_interval: float = 1.0
     mu_spread: float = 0.2
+
+    def __post_init__(self):
+        for name in ("amplitude", "max_frequency", "square_amplitude", "square_max_frequency",
+                     "noise_amplitude", "noise_interval", "mu_spread"):
+            v = getattr(self, name)
+            ok = not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating))
+            ok = ok and math.isfinite(v) and (v > 0 if name == "noise_interval" else v >= 0)
+            want = "> 0" if name == "noise_interval" else ">= 0"
+            if name == "mu_spread":  # a relative spread of 1 or more allows zero or negative masses
+                ok, want = ok and v < 1, "in [0, 1)"
+            if not ok:
+                fail(f"config.{name}", f"must be a finite number {want}, got {v!r}",
+                     f"pass MCConfig({name}=...) {want}")
+        c = self.components
+        if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 1:
+            fail("config.components", f"must be a positive integer, got {c!r}",
+                 "pass MCConfig(components=1) or more")
 
     def bound(self) -> float:
         """A bound on ``|d|`` per channel: the sum of the three parts' amplitudes."""
@@ -181,13 +205,67 @@ def statistics(ts, error, effort, peak_u, d_hat, mu_error, finite) -> dict:
     }
 
 
-def _config_hash(problem, n_samples, seed, t1, chunk, cfg, gains) -> str:
-    blob = json.dumps({"raw": problem.raw, "source": problem.source, "n": n_samples, "seed": seed,
+def _text(value) -> str:
+    """A value as text for the configuration hash: floats to 10 significant digits (the same on
+    every machine of a multi-process run), with the shape."""
+    if value is None:
+        return "None"
+    a = np.asarray(value)
+    if a.dtype.kind in "fc":
+        return ",".join(f"{v:.10g}" for v in a.ravel().tolist()) + str(a.shape)
+    return str(a.tolist())
+
+
+def _problem_fingerprint(problem, x_star) -> list:
+    """What makes the samples' results: the initial state, the plants (kind and nominal
+    parameters), the graphs, the constraints, the costs (their values and pseudo-gradient at
+    ``x0``) and the reference NE."""
+    game = problem.game
+    x0 = jnp.asarray(problem.x0, dtype=float)
+    plants = stack_plants(problem.plants, game.n)
+    graphs = (problem.coalition_graphs, problem.global_graph)
+    return [str(game.coalitions), _text(x0), str(jax.tree.structure(plants)),
+            [_text(a) for a in jax.tree.leaves(plants)], str(jax.tree.structure(graphs)),
+            [_text(a) for a in jax.tree.leaves(graphs)],
+            [_text(getattr(game, k)) for k in ("local_A", "local_b", "coupling_A", "coupling_b")],
+            _text(game.cost(x0)), _text(game.pseudo_gradient(x0)), _text(x_star)]
+
+
+def _config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains, x_star) -> str:
+    """The hash every chunk file records: a resumed run must match it in everything that changes
+    the results (problem, gains, loop and solver options, sampling bounds, key, samples, chunk,
+    horizon)."""
+    blob = json.dumps({"raw": problem.raw, "source": problem.source, "n": n_samples, "key": key_words,
                        "t1": t1, "chunk": chunk, "cfg": dataclasses.asdict(cfg),
                        "gains": gains.to_dict(), "loop": problem.loop.to_dict(),
-                       "options": dataclasses.asdict(problem.options)},
+                       "options": dataclasses.asdict(problem.options),
+                       "problem": _problem_fingerprint(problem, x_star)},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def as_key(key):
+    """``(key, seed, words)`` for ``key`` (an integer seed, a raw ``uint32`` key or a typed
+    ``jax.random.key``): the key to fold sample indices into, the seed (``None`` for a key) and
+    the key's whole data as a list of ints (what the chunk files record)."""
+    if isinstance(key, (bool, np.bool_)):
+        fail("key", f"expected an integer seed or a jax.random key, got {key!r}", "pass --seed S")
+    if isinstance(key, (int, np.integer)):
+        seed = int(key)
+        if not -2**63 <= seed < 2**63:
+            fail("seed", f"{seed} does not fit in 64 bits", "pass a seed between -2**63 and 2**63 - 1")
+        key = jax.random.PRNGKey(seed)
+        return key, seed, [int(w) for w in np.asarray(key).ravel()]
+    dtype = getattr(key, "dtype", None)
+    if dtype is None:
+        fail("key", f"expected an integer seed or a jax.random key, got {type(key).__name__}",
+             "pass an integer or jax.random.PRNGKey(seed)")
+    typed = jnp.issubdtype(dtype, jax.dtypes.prng_key)
+    data = np.asarray(jax.random.key_data(key) if typed else key)
+    if (typed and key.shape != ()) or (not typed and (data.dtype != np.uint32 or data.shape != (2,))):
+        fail("key", f"expected one key (a uint32 array of shape (2,) or a typed key), got shape "
+             f"{tuple(np.shape(key))} and dtype {dtype}", "pass jax.random.PRNGKey(seed)")
+    return (key if typed else jnp.asarray(data)), None, [int(w) for w in data.ravel()]
 
 
 def setup(problem, t1: float, cfg: MCConfig, x_star):
@@ -258,12 +336,41 @@ def _save_chunk(path: pathlib.Path, arrays: dict, meta: dict) -> None:
 
 
 def _load_chunk(path: pathlib.Path, expect: dict):
-    with np.load(path) as z:
-        meta = json.loads(str(z["meta"]))
-        if {k: meta.get(k) for k in expect} != expect:
-            fail(str(path), f"was written by a different run ({ {k: meta.get(k) for k in expect} })",
-                 "use another --out folder, or the same problem, gains, seed, samples, chunk and t1")
-        return {k: z[k] for k in _FIELDS}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            arrays = {k: z[k] for k in _FIELDS}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, TypeError) as exc:
+        fail(str(path), f"is damaged or not a chunk file ({type(exc).__name__}: {exc})",
+             "delete it and resume (--resume recomputes the missing chunk)")
+    if not isinstance(meta, dict) or {k: meta.get(k) for k in expect} != expect:
+        got = {k: meta.get(k) for k in expect} if isinstance(meta, dict) else meta
+        fail(str(path), f"was written by a different run ({got})",
+             "use another --out folder, or the same problem, gains, options, seed, samples, chunk "
+             "and t1")
+    return arrays
+
+
+@eqx.filter_jit
+def _sample_inertias(loop, x, mus):
+    """``E(x0)`` of every agent's true plant in every sample ``(S, n, r, r)``."""
+    def one(mu):
+        return jax.vmap(lambda p, xa: p.inertia(xa, p.mu))(loop.with_plant_parameters(mu).plant, x)
+    return jax.vmap(one)(mus)
+
+
+def _check_sampled_plants(loop, x0, mus, indices) -> None:
+    """Refuse sampled plant parameters whose inertia matrix is not positive definite at ``x0``
+    (the check ``jaxne run`` makes of the nominal plant)."""
+    E = np.asarray(_sample_inertias(loop, x0, mus))
+    w = np.linalg.eigvalsh(0.5 * (E + np.swapaxes(E, -1, -2))).min(axis=-1)  # (S, n)
+    bad = np.argwhere(w <= 0)
+    if len(bad):
+        s, agents = bad[0, 0], sorted({int(a) for i, a in bad if i == bad[0, 0]})
+        fail("config.mu_spread", f"sample {indices[s]} draws plant parameters whose inertia matrix "
+             f"E is not positive definite at x0 for agents {agents} (smallest eigenvalue "
+             f"{w[s].min():.4g})", "lower mu_spread (MCConfig(mu_spread=...)) or check the "
+             "plant's nominal parameters")
 
 
 def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | None = None,
@@ -274,7 +381,8 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
 
     **Arguments:** ``problem`` (a :class:`jaxne.Problem`, e.g. from :func:`jaxne.scenarios.load`;
     it runs on its own solver and options); ``n_samples``; ``key``
-    (a ``jax.random`` key or an integer seed); ``chunk`` samples per vmapped rollout;
+    (a ``jax.random`` key, used whole, or an integer seed of up to 64 bits); ``chunk`` samples
+    per vmapped rollout (at most ``n_samples``: a wider chunk is cut to it);
     ``t1`` horizon (default the problem's); ``out`` folder for per-chunk files and the
     aggregate (none: keep in memory); ``resume`` (reuse finished chunk files); ``config``
     (:class:`MCConfig`); ``gains``; ``devices`` (default every local device: the sample axis
@@ -289,55 +397,103 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
     """
     from .oracle import solve_ne
 
-    if not isinstance(n_samples, (int, np.integer)) or n_samples < 1:
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 1:
         fail("n_samples", f"must be a positive integer, got {n_samples!r}", "pass --samples N >= 1")
-    if not isinstance(chunk, (int, np.integer)) or chunk < 1:
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
         fail("chunk", f"must be a positive integer, got {chunk!r}", "pass --chunk C >= 1")
-    seed = int(key) if isinstance(key, (int, np.integer)) else int(jax.random.key_data(key).ravel()[-1])
-    key = jax.random.PRNGKey(seed)
-    t1 = float(problem.t1 if t1 is None else t1)
-    if not (math.isfinite(t1) and t1 > 0):
-        fail("t1", f"must be a positive number of seconds, got {t1!r}", "pass --t1 T > 0")
+    n_samples = int(n_samples)
+    chunk = min(int(chunk), n_samples)  # a chunk wider than the run would only compute padding
+    key, seed, key_words = as_key(key)
+    t1 = check_horizon(problem.t1 if t1 is None else t1, "t1", "pass --t1 T > 0")
     if problem.options.solver == "tsit5" and problem.sign == "exact":
         fail("simulation.solver", "adaptive steps collapse on the exact sgn (see jaxne.rollout)",
              "use solver = 'heun' with sign = 'exact', or sign = 'tanh'")
     cfg = config or MCConfig()
     gains = gains or problem.gains
     options = problem.options
-    ts = jnp.asarray(save_grid(t1, float(options.save_every)))
-    x_star = solve_ne(problem.game).x
-    loop, y0, xs = setup(problem, t1, cfg, x_star)
     devices = list(devices or jax.local_devices())
     per_dev = -(-chunk // len(devices))
     width = per_dev * len(devices)  # padded chunk width, divisible by the devices
+    _check_memory(problem, n_samples, width, t1, float(options.save_every), cfg)
+    out = None if out is None else output_folder(out, "out", create=False)
+    ts = jnp.asarray(save_grid(t1, float(options.save_every)))
+    x_star = solve_ne(problem.game).x
+    loop, y0, xs = setup(problem, t1, cfg, x_star)
     sharding = NamedSharding(sample_mesh(devices), PartitionSpec("samples"))
     n_chunks = -(-n_samples // chunk)
     pi = jax.process_index() if process_index is None else process_index
     pc = jax.process_count() if process_count is None else process_count
-    meta_common = {"seed": seed, "n_samples": int(n_samples), "chunk": int(chunk), "t1": t1,
-                   "config": _config_hash(problem, n_samples, seed, t1, chunk, cfg, gains)}
-    out = None if out is None else pathlib.Path(out)
-    cdir = None
-    if out is not None:
+    meta_common = {"seed": seed, "key": key_words, "n_samples": n_samples, "chunk": chunk, "t1": t1,
+                   "config": _config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains, x_star)}
+    expect = {k: v for k, v in meta_common.items() if k != "seed"}  # an int seed or its key: one run
+    if out is None:
+        return _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, sharding, width,
+                           range(n_chunks), n_samples, chunk, None, expect, meta_common, pi,
+                           progress, on_chunk)
+    output_folder(out, "out")
+    with folder_lock(out, config=meta_common["config"], process_index=pi, process_count=pc) as peers:
         cdir = out / "chunks"
-        cdir.mkdir(parents=True, exist_ok=True)
+        try:
+            cdir.mkdir(exist_ok=True)
+        except OSError as exc:
+            fail("out", f"cannot create {cdir} ({exc.strerror})", "pass a folder you can write to")
         existing = sorted(cdir.glob("chunk_*.npz"))
-        if existing and not resume:
+        if existing and not resume and not peers:  # a peer process of this run may write first
             fail("out", f"{out} already holds {len(existing)} chunk files",
                  "pass --resume to continue that run, or choose another --out")
+        results = _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, sharding,
+                              width, range(pi, n_chunks, pc), n_samples, chunk, cdir, expect,
+                              meta_common, pi, progress, on_chunk)
+        for k in range(n_chunks):
+            if k not in results:
+                path = cdir / f"chunk_{k:05d}.npz"
+                if not path.exists():
+                    return None  # another process has not written it yet
+                results[k] = _load_chunk(path, {**expect, "chunk_index": k})
+        result = _aggregate(results, n_chunks, ts)
+        _save_chunk(out / "montecarlo.npz", {"ts": result.ts, **{f: getattr(result, f) for f in _FIELDS}},
+                    meta_common)
+        prov = provenance(problem)
+        with atomic_path(out / "montecarlo.nc") as tmp:  # the per-sample series, for xarray
+            montecarlo_dataset(result, names=problem.game.names,
+                               attrs={"scenario": problem.name, "provenance": prov}).to_netcdf(tmp)
+        atomic_write_json(out / "montecarlo_summary.json",
+                          {"scenario": problem.name, **meta_common, "mc_config": dataclasses.asdict(cfg),
+                           "gains": gains.to_dict(), "stats": result.stats, "provenance": prov})
+    return result
+
+
+def _check_memory(problem, n_samples, width, t1, every, cfg) -> None:
+    """Refuse a run whose results cannot fit in memory: every sample's saved series (kept per
+    chunk, joined, and written: three copies) and one chunk's inputs and outputs."""
+    n, r = problem.game.n, problem.game.r
+    T = t1 / every + 2
+    per_sample = 2 * T + 2 * n + 2  # error, effort, peak_u, d_hat, mu_error, finite
+    noise = (t1 / cfg.noise_interval + 2) * n * r  # the piecewise-constant noise of one sample
+    chunk = width * (noise + 3 * T + n * n * r + 6 * n * r)
+    check_fits(8.0 * (3 * n_samples * per_sample + chunk), "n_samples / t1",
+               f"{n_samples} samples over {t1:g} s saved every {every:g} s",
+               "run fewer samples per --out folder (--samples), a shorter --t1, or save less often "
+               "(a larger save_every)")
+
+
+def _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, sharding, width, mine,
+                n_samples, chunk, cdir, expect, meta_common, pi, progress, on_chunk) -> dict:
+    """Compute (or, with a chunk folder, load when written) the chunks ``mine``."""
     results: dict[int, dict] = {}
-    mine = [k for k in range(n_chunks) if k % pc == pi]
     bar = progress_bar(len(mine), "Monte Carlo", "chunk", progress)
     start, done_samples = time.perf_counter(), 0
     for k in mine:
         path = None if cdir is None else cdir / f"chunk_{k:05d}.npz"
         lo, hi = k * chunk, min((k + 1) * chunk, n_samples)
         if path is not None and path.exists():
-            results[k] = _load_chunk(path, {**meta_common, "chunk_index": k})
+            results[k] = _load_chunk(path, {**expect, "chunk_index": k})
             bar.update(1)
             continue
         idx = list(range(lo, hi)) + [hi - 1] * (width - (hi - lo))  # pad by repeating the last
-        dists, mus = jax.device_put(sample_batch(problem, key, idx, t1, cfg), sharding)
+        dists, mus = sample_batch(problem, key, idx, t1, cfg)
+        _check_sampled_plants(loop, y0.x, mus, idx)
+        dists, mus = jax.device_put((dists, mus), sharding)
         res = batch_rollout(loop, y0, xs, gains, dists, mus, ts, t1, options)
         arrays = {f: np.asarray(res[f])[: hi - lo] for f in _FIELDS}
         results[k] = arrays
@@ -350,26 +506,15 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
         bar.update(1)
         bar.set_postfix(samples_per_s=f"{done_samples / (time.perf_counter() - start):.2f}")
     bar.close()
-    if cdir is not None:
-        for k in range(n_chunks):
-            if k not in results:
-                path = cdir / f"chunk_{k:05d}.npz"
-                if not path.exists():
-                    return None  # another process has not written it yet
-                results[k] = _load_chunk(path, {**meta_common, "chunk_index": k})
+    if cdir is None:
+        return _aggregate(results, len(mine), ts)
+    return results
+
+
+def _aggregate(results: dict, n_chunks: int, ts) -> MCResult:
     arrays = {f: np.concatenate([results[k][f] for k in range(n_chunks)]) for f in _FIELDS}
     tsn = np.asarray(ts)
     arrays["finite"] = arrays["finite"].astype(bool)
     stats = statistics(tsn, arrays["error"], arrays["effort"], arrays["peak_u"].reshape(-1),
                        arrays["d_hat"], arrays["mu_error"], arrays["finite"])
-    result = MCResult(ts=tsn, stats=stats, **arrays)
-    if out is not None:
-        _save_chunk(out / "montecarlo.npz", {"ts": tsn, **arrays}, meta_common)
-        prov = provenance(problem)
-        with atomic_path(out / "montecarlo.nc") as tmp:  # the per-sample series, for xarray
-            montecarlo_dataset(result, names=problem.game.names,
-                               attrs={"scenario": problem.name, "provenance": prov}).to_netcdf(tmp)
-        atomic_write_json(out / "montecarlo_summary.json",
-                          {"scenario": problem.name, **meta_common, "mc_config": dataclasses.asdict(cfg),
-                           "gains": gains.to_dict(), "stats": stats, "provenance": prov})
-    return result
+    return MCResult(ts=tsn, stats=stats, **arrays)

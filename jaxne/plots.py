@@ -228,13 +228,16 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
         ax.fill_between(ts, q[0], q[4], color="#003366", alpha=0.15, label="5-95 %")
         ax.fill_between(ts, q[1], q[3], color="#003366", alpha=0.3, label="25-75 %")
         ax.plot(ts, q[2], color="#003366", lw=1.5, label="median")
+    else:
+        ax.text(0.5, 0.5, "no finite sample", transform=ax.transAxes, ha="center", va="center")
     ax.set_yscale("log")
     for y in (1e-2, 1e-3):
         ax.axhline(y, color="0.5", ls=":", lw=1)
     _readable_log(ax)
     finish(fig, ax, out / "mc_fan_chart.png", xlabel="time (s)",
             ylabel="||x(t) - x*|| / ||x(0) - x*||",
-            title=f"{name}: relative error over {len(err)} samples ({int((~ok).sum())} non-finite)")
+            title=f"{name}: relative error over {len(err)} samples ({int((~ok).sum())} non-finite)",
+           legend=bool(len(e)))
 
     t3 = time_to(ts, err, 1e-3)
     panels = [

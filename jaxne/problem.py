@@ -15,7 +15,6 @@ Python directly::
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import equinox as eqx
 import numpy as np
@@ -23,7 +22,7 @@ import numpy as np
 from .dynamics import ClosedLoop, Gains, LoopOptions, LoopState
 from .errors import fail
 from .graphs import validate_graphs
-from .simulate import SimulationOptions, Trajectory, simulate_loop
+from .simulate import SimulationOptions, Trajectory, check_horizon, simulate_loop
 
 __all__ = ["Problem", "Scene"]
 
@@ -98,11 +97,7 @@ class Problem(eqx.Module):
             if not isinstance(v, cls):
                 fail(f"problem.{field}", f"expected a jaxne.{cls.__name__}, got {type(v).__name__}",
                      f"pass {field}=jaxne.{cls.__name__}(...)")
-        t1 = self.t1
-        if isinstance(t1, bool) or not isinstance(t1, (int, float, np.floating)) or not (
-                math.isfinite(t1) and t1 > 0):
-            fail("problem.t1", f"must be a finite positive number of seconds, got {t1!r}",
-                 "pass t1 > 0")
+        check_horizon(self.t1, "problem.t1")
         if not isinstance(self.name, str) or not self.name:
             fail("problem.name", f"must be a non-empty string, got {self.name!r}", "name the problem")
         self.game.check_point(self.x0, "x0")

@@ -19,9 +19,10 @@ from . import metrics, theory
 from .assumptions import check_assumptions
 from .certificate import certify
 from .errors import JaxneError
-from .files import atomic_write_json
+from .files import atomic_write_json, staged_folder
 from .oracle import solve_ne
 from .provenance import Phases, provenance
+from .simulate import check_horizon, check_saved_size
 
 __all__ = ["VERDICTS", "Analysis", "analyse", "classify", "run_scenario", "summarise", "time_to",
            "verdict", "write"]
@@ -173,13 +174,17 @@ def summarise(problem, traj, analysis: Analysis, *, gains=None, wall: float | No
     ts = np.asarray(traj.ts)
     err = None if x_star is None else np.asarray(traj.error_to(x_star))
     x_final = np.asarray(traj.x[-1])
-    final_cert = certify(problem.game, x_final).to_dict()
+    warnings = list(analysis.warnings)
+    try:
+        final_cert = certify(problem.game, x_final).to_dict()
+    except JaxneError as exc:  # the run is kept: its files are written, the failure recorded
+        final_cert = {"failed": str(exc)}
+        warnings.append(f"no certificate of the final state: {exc}")
     u, _ = traj.controls()
     u = np.asarray(u)
     dhat = np.asarray(traj.states.d_hat)
     rho_sum = np.asarray(traj.states.rho).sum(axis=1)
     zeta_sum = np.asarray(traj.states.zeta).sum(axis=1)
-    warnings = list(analysis.warnings)
     if traj.status != "ok":
         warnings.append(traj.message)
     if len(ts) > 2 and dhat[-1].mean() > dhat[len(ts) // 2].mean() * 1.05:
@@ -256,6 +261,10 @@ def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
     **Returns:** the summary dict (also written to ``out/summary.json``).
     """
     gains = gains or problem.gains
+    t1 = None if t1 is None else check_horizon(t1)
+    n, r = problem.game.n, problem.game.r  # the saved states (about n^2 r + 6 n r numbers) and u, e
+    check_saved_size(t1 or float(problem.t1), float(problem.options.save_every), 2 * (n * n * r + 6 * n * r)
+                     + 2 * n * r)
     phases = Phases()
     with phases("oracle and assumption checks"):
         analysis = analyse(problem, gains)
@@ -272,7 +281,8 @@ def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
         summary["simulation"]["t1"] = float(t1)
     summary["provenance"] = provenance(problem, overrides=overrides, argv=argv)
     summary["provenance"]["t1_override"] = None if t1 is None else float(t1)  # --t1, else the problem's
-    write(out, problem, traj, analysis, summary, phases=phases)
+    with staged_folder(out) as staged:  # out is replaced whole, or left as it was
+        write(staged, problem, traj, analysis, summary, phases=phases)
     echo(f"== {problem.name}: {summary['verdict']} ({traj.message}); simulated "
          f"{summary['simulated_time_s']:.4g} s in {wall:.1f} s wall ==")
     if analysis.x_star is not None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import time
 
 import diffrax
@@ -31,8 +32,8 @@ from .integrate import Substepped, rollout
 from .metrics import norm, relative_error
 from .progress import progress_bar
 
-__all__ = ["SAVES_PER_CALL", "SimulationOptions", "Trajectory", "save_grid", "simulate", "simulate_loop",
-           "stepping"]
+__all__ = ["SAVES_PER_CALL", "SimulationOptions", "Trajectory", "check_horizon", "check_saved_size",
+           "save_grid", "simulate", "simulate_loop", "stepping", "stopped_message"]
 
 #: Save points per compiled call: chunks never hold more, so every horizon reuses one compilation.
 SAVES_PER_CALL = 64
@@ -200,6 +201,36 @@ def _solve_chunk(loop, gains, y0, t0, t1, ts, ref, solver, controller, dt0, max_
     return ys, jax.tree.map(lambda a: a[-1], y_end), finite, dist, sol.result == diffrax.RESULTS.successful
 
 
+def check_horizon(t1, field: str = "t1", fix: str = "pass t1 > 0 (seconds)") -> float:
+    """``t1`` as a float when it is one finite positive real number (a Python or numpy number,
+    or a 0-d array); ``True``, strings, ``nan``, ``inf`` and arrays of several values are refused
+    naming ``field``."""
+    ok = not isinstance(t1, (bool, np.bool_)) and isinstance(t1, (numbers.Real, np.ndarray, jax.Array))
+    if ok:
+        arr = np.asarray(t1)
+        ok = arr.shape == () and arr.dtype != bool and np.issubdtype(arr.dtype, np.number) and (
+            not np.issubdtype(arr.dtype, np.complexfloating))
+    if ok:
+        value = float(np.asarray(t1))
+        ok = math.isfinite(value) and value > 0
+    if not ok:
+        fail(field, f"must be a finite positive number of seconds, got {t1!r}", fix)
+    return value
+
+
+def check_saved_size(t1: float, every: float, floats_per_save: int) -> None:
+    """Refuse a horizon whose saved points (``floats_per_save`` float64 numbers each, every
+    ``every`` seconds over ``t1``) cannot fit in memory (:func:`jaxne.memory.check_fits`)."""
+    from .memory import check_fits
+
+    n = t1 / every + 1
+    check_fits(8.0 * n * floats_per_save, "t1 / save_every",
+               f"a horizon of {t1:g} s saved every {every:g} s ({n:.3g} save points of "
+               f"{8 * floats_per_save} bytes)",
+               "shorten t1, or save less often: raise save_every ([simulation] save_every in a "
+               "scenario, SimulationOptions(save_every=...) in Python)")
+
+
 def save_grid(t1: float, every: float) -> np.ndarray:
     """``0, every, 2 every, ..., t1`` (the last interval may be shorter)."""
     n = max(1, int(math.ceil(t1 / every - 1e-9)))
@@ -217,11 +248,11 @@ def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
 
     **Returns:** a :class:`Trajectory`.
     """
-    if isinstance(t1, bool) or not (isinstance(t1, (int, float, np.floating)) and math.isfinite(t1)
-                                    and t1 > 0):
-        fail("t1", f"must be a finite positive number of seconds, got {t1!r}", "pass t1 > 0")
-    t1 = float(t1)
+    t1 = check_horizon(t1)
     opts = options or SimulationOptions(solver="heun" if loop.options.sign == "exact" else "tsit5")
+    # kept: the saved states twice (chunks, then joined) and the controls u, e re-evaluated
+    check_saved_size(t1, opts.save_every, 2 * sum(np.size(a) for a in jax.tree.leaves(y0))
+                     + 2 * np.size(y0.x))
     solver, controller, dt0, max_steps = stepping(opts, SAVES_PER_CALL * opts.save_every)
     grid = save_grid(t1, opts.save_every)
     n_save = len(grid) - 1
@@ -257,8 +288,7 @@ def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
             ys_all.append(jax.tree.map(lambda a, i=i: a[:i], ys))
             if not ok and (not bad.any() or not np.isfinite(np.asarray(xs[i])).any()):
                 status = "max_steps"
-                message = (f"max_steps = {opts.max_steps} exhausted in [{t0c:.4g}, {t1c:.4g}] s; "
-                           "raise options.max_steps, or use the fixed-step Heun solver")
+                message = stopped_message(opts, t0c, t1c)
             elif not finite[i]:
                 status = "non-finite"
                 agents = _bad_agents(jax.tree.map(lambda a, i=i: a[i], ys))
@@ -282,6 +312,19 @@ def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
     return Trajectory(ts=np.concatenate(ts_all), states=states, status=status, message=message,
                       t_fault=t_fault, fault_agents=tuple(agents), wall_time=wall, loop=loop,
                       gains=gains)
+
+
+def stopped_message(opts: SimulationOptions, t0: float, t1: float) -> str:
+    """Why a chunk's solve stopped before its end, and the fix that suits the solver."""
+    if opts.solver == "tsit5":
+        return (f"max_steps = {opts.max_steps} exhausted in [{t0:.4g}, {t1:.4g}] s (adaptive "
+                "tsit5); raise max_steps ([simulation] max_steps in a scenario, "
+                "SimulationOptions(max_steps=...) in Python), loosen rtol/atol, or use the "
+                "fixed-step solver = 'heun'")
+    return (f"the fixed-step {opts.solver} solve stopped before the end of [{t0:.4g}, {t1:.4g}] s "
+            "(max_steps does not limit fixed steps: each chunk gets every step it needs); "
+            "lower dt ([simulation] dt, SimulationOptions(dt=...)) or look at the state "
+            "before this time")
 
 
 _LOOP_KEYS = tuple(f.name for f in dataclasses.fields(LoopOptions))
@@ -331,9 +374,7 @@ def simulate(game, plants=None, coalition_graphs=None, global_graph=None, x0=Non
             y = lp.initial_state(pr.x0, xdot0)
         return simulate_loop(lp, y, pr.gains if gains is None else gains, t1, options=opts,
                              x_star=x_star, progress=progress)
-    if t1 is None or isinstance(t1, bool) or not (isinstance(t1, (int, float, np.floating))
-                                                  and math.isfinite(t1) and t1 > 0):
-        fail("t1", f"must be a finite positive number of seconds, got {t1!r}", "pass t1 > 0")
+    t1 = check_horizon(t1)
     lo = dataclasses.replace(loop or LoopOptions(), **loop_options)
     opts = options or default_options(lo)
     if saveat is not None:

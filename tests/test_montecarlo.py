@@ -226,3 +226,140 @@ def test_norm_keeps_nan_and_has_a_finite_gradient_at_zero():
     assert float(_norm(jnp.zeros(3))) == 0.0
     assert np.all(np.isfinite(np.asarray(jax.jacfwd(_norm)(jnp.zeros(3)))))
     assert np.isclose(float(_norm(jnp.array([3.0, 4.0]))), 5.0)
+
+
+def test_resume_refuses_other_problems_gains_and_keys(tmp_path, capsys):
+    """Everything that changes the results is in each chunk's configuration hash: a resume with
+    another x0, other sampling bounds, other gains from --set, or another key is refused; an int
+    seed and its key are one run; the whole key counts (PRNGKey(2**32) is not seed 0)."""
+    import jax
+
+    from jaxne.cli import main
+
+    sc = load(TINY)
+    out = tmp_path / "mc"
+    first = montecarlo(sc, 2, 5, chunk=2, t1=0.3, out=out, progress=False)
+    moved = sc.replace(x0=np.asarray(sc.x0) + 0.1)
+    for kw in (dict(problem=moved), dict(config=MCConfig(amplitude=2.0)), dict(key=jax.random.PRNGKey(2**32 + 5))):
+        args = {"problem": sc, "key": 5, **kw}
+        with pytest.raises(jaxne.JaxneError, match="different run"):
+            montecarlo(args.pop("problem"), 2, args.pop("key"), chunk=2, t1=0.3, out=out,
+                       progress=False, resume=True, **args)
+    again = montecarlo(sc, 2, jax.random.PRNGKey(5), chunk=2, t1=0.3, out=out, progress=False, resume=True)
+    assert np.array_equal(again.error, first.error)  # the key of seed 5 is seed 5's run
+    rc = main(["montecarlo", str(TINY), "--samples", "2", "--chunk", "2", "--t1", "0.3", "--seed", "5",
+               "--out", str(out), "--resume", "--quiet", "--set", "gains.alpha=2.5"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "different run" in err and err.count("\n") == 1
+    high, zero = (montecarlo(sc, 2, k, chunk=2, t1=0.3, progress=False)
+                  for k in (jax.random.PRNGKey(2**32), 0))
+    assert not np.array_equal(high.error, zero.error)
+    with pytest.raises(jaxne.JaxneError, match="seed: 9223372036854775808 does not fit in 64 bits"):
+        montecarlo(sc, 2, 2**63, chunk=2, t1=0.3, progress=False)
+    assert json.loads((out / "montecarlo_summary.json").read_text())["key"] == [0, 5]
+
+
+def test_damaged_chunk_is_named_with_the_fix(tmp_path, capsys):
+    from jaxne.cli import main
+
+    out = tmp_path / "mc"
+    argv = ["montecarlo", str(TINY), "--samples", "4", "--chunk", "2", "--t1", "0.3", "--out", str(out),
+            "--quiet"]
+    assert main(argv) == 0
+    capsys.readouterr()
+    chunk = out / "chunks" / "chunk_00001.npz"
+    good = chunk.read_bytes()
+    for damage in (good[: len(good) // 2], b"garbage" * 10):
+        chunk.write_bytes(damage)
+        assert main([*argv, "--resume"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "chunk_00001.npz: is damaged" in err and "delete it and resume" in err
+    chunk.unlink()  # the fix works: the chunk is recomputed
+    assert main([*argv, "--resume"]) == 0
+
+
+def test_second_run_into_a_locked_folder_is_refused(tmp_path):
+    """A live run's lock refuses a second run (naming its pid); a lock whose process is dead is
+    stale and taken over; the lock is gone after the run."""
+    import socket
+
+    sc = load(TINY)
+    out = tmp_path / "mc"
+    out.mkdir()
+    lock = out / ".jaxne-lock.0"
+    lock.write_text(json.dumps({"pid": os.getppid(), "host": socket.gethostname(), "process_index": 0,
+                                "process_count": 1, "config": "other"}))
+    with pytest.raises(jaxne.JaxneError, match=rf"locked by another jaxne montecarlo \(pid {os.getppid()}"):
+        montecarlo(sc, 2, 0, chunk=2, t1=0.3, out=out, progress=False)
+    assert not (out / "chunks").exists() or not list((out / "chunks").iterdir())
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    lock.write_text(json.dumps({"pid": dead.pid, "host": socket.gethostname(), "process_index": 0,
+                                "process_count": 1, "config": "other"}))
+    res = montecarlo(sc, 2, 0, chunk=2, t1=0.3, out=out, progress=False)
+    assert res.error.shape[0] == 2 and not lock.exists()
+
+
+def test_all_samples_non_finite_and_interrupted_cli(tmp_path, capsys, monkeypatch):
+    """Every sample non-finite: the CLI reports n/a instead of crashing; Ctrl-C after the first
+    chunk: one line pointing at --resume, the finished chunk kept."""
+    from jaxne import montecarlo as mc
+    from jaxne.cli import main
+
+    argv = ["montecarlo", str(TINY), "--samples", "2", "--chunk", "2", "--t1", "0.3", "--quiet"]
+    assert main([*argv, "--out", str(tmp_path / "hot"), "--set", "gains.alpha=1e8"]) == 0
+    out = capsys.readouterr().out
+    assert "2 samples, 2 non-finite" in out and "median n/a" in out and "every sample turned non-finite" in out
+    real, calls = mc.sample_batch, []
+
+    def interrupt_second(*a, **kw):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*a, **kw)
+
+    monkeypatch.setattr(mc, "sample_batch", interrupt_second)
+    argv[3] = "4"
+    assert main([*argv, "--out", str(tmp_path / "cut")]) == 130
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "interrupted" in err and "--resume" in err
+    assert [p.name for p in (tmp_path / "cut" / "chunks").glob("chunk_*")] == ["chunk_00000.npz"]
+    assert not list((tmp_path / "cut").glob(".jaxne-lock*"))
+
+
+def test_sampled_plants_get_the_inertia_check():
+    """A spread of the true parameters that makes E(x0) indefinite for some sample is refused
+    naming the sample (jaxne run checks the nominal plant the same way)."""
+    from jaxne.plants import TwoLinkArm
+    from jaxne.random_games import random_quadratic_game
+
+    game = random_quadratic_game(0, 2, 2, 1, box=False, coupling=False)
+    arm = TwoLinkArm(dict(p1=2.0, p2=1.0, p3=0.9, p4=1.0, p5=1.0))  # det E(q2 = 0) = 0.19 > 0
+    g = jaxne.Graph.from_edges(2, [(0, 1)], directed=False)
+    gg = jaxne.Graph.from_edges(2, [(0, 1), (1, 0)], directed=True)
+    pr = jaxne.Problem(game, arm, [g], gg, np.zeros((2, 2)), t1=0.3)
+    with pytest.raises(jaxne.JaxneError, match=r"config.mu_spread: sample \d+ draws plant parameters "
+                                               r"whose inertia matrix E is not positive definite"):
+        montecarlo(pr, 8, 0, chunk=8, t1=0.3, config=MCConfig(mu_spread=0.5), progress=False)
+    for bad in (dict(mu_spread=1.0), dict(noise_interval=0.0), dict(amplitude=float("nan")), dict(components=0)):
+        with pytest.raises(jaxne.JaxneError, match="config." + next(iter(bad))):
+            MCConfig(**bad)
+
+
+def test_chunk_wider_than_the_samples_is_cut(tmp_path, monkeypatch):
+    """--chunk 64 with 2 samples rolls out 2 samples, not 64 (62 of them padding), and records
+    the chunk it used."""
+    import jax
+
+    from jaxne import montecarlo as mc
+
+    widths, real = [], mc.batch_rollout
+
+    def counted(loop, y0, xs, gains, dists, *args, **kw):
+        widths.append(jax.tree.leaves(dists)[0].shape[0])
+        return real(loop, y0, xs, gains, dists, *args, **kw)
+
+    monkeypatch.setattr(mc, "batch_rollout", counted)
+    res = montecarlo(load(TINY), 2, 0, chunk=64, t1=0.3, out=tmp_path, progress=False)
+    assert widths == [2] and res.error.shape[0] == 2
+    assert json.loads((tmp_path / "montecarlo_summary.json").read_text())["chunk"] == 2

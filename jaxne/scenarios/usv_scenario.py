@@ -19,6 +19,9 @@ def _swarm(t, box_line: float):
     positions = t.get("initial_positions", ("array", (None, 2)))
     m = len(positions)
     n_iv = t.get("n_intruders", int)
+    if m < 2:
+        fail(f"{t.path}.initial_positions", f"the swarm has {m} USV{'s' if m != 1 else ''}; it needs "
+             "at least 2 (one intruder and one defender)", "list at least two initial positions")
     if not 1 <= n_iv < m:
         fail(f"{t.path}.n_intruders", f"must be between 1 and {m - 1} (the swarm has {m} USVs), got {n_iv}",
              "list intruders first, then at least one defender")
