@@ -53,9 +53,9 @@ def _run(args) -> int:
             done.append(sc.name)
     except KeyboardInterrupt:
         left = [sc.name for sc in problems[len(done):]]
-        raise _Interrupted(f"{left[0]} was stopped before its files were written (an earlier run in "
-                           f"{pathlib.Path(args.out) / left[0]} is kept as it was)"
-                           + (f"; finished: {', '.join(done)}" if done else "")) from None
+        raise _Interrupted(f"{left[0]} was stopped before its files were written; "
+                           f"{pathlib.Path(args.out) / left[0]} is as it was before this run"
+                           + (f" (finished: {', '.join(done)})" if done else "")) from None
     return 0
 
 
@@ -112,7 +112,7 @@ def _check_montecarlo_flags(args) -> None:
     for flag, value, low in (("--samples", args.samples, 1), ("--chunk", args.chunk, 1),
                              ("--num-processes", args.num_processes, 1)):
         if value < low:
-            fail(flag, f"must be at least {low}, got {value}", f"pass {flag} {max(low, 1)} or more")
+            fail(flag, f"must be at least {low}, got {value}", f"pass {flag} {low} or more")
     if args.cpu_devices is not None and args.cpu_devices < 1:
         fail("--cpu-devices", f"must be at least 1, got {args.cpu_devices}",
              "pass --cpu-devices N >= 1, or leave it out (one device per core)")

@@ -28,7 +28,7 @@ def physical_memory() -> int | None:
 
 def gib(nbytes: float) -> str:
     """``nbytes`` as ``"373 GiB"`` (3 significant digits, the unit that suits)."""
-    for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
+    for unit, size in (("PiB", 2**50), ("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
         if nbytes >= size:
             return f"{nbytes / size:.3g} {unit}"
     return f"{nbytes / 2**10:.3g} KiB"

@@ -25,14 +25,8 @@ samples, chunk, horizon) is refused. While a run writes into a folder it holds i
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
-import os
-import pathlib
-import tempfile
 import time
-import zipfile
 
 import diffrax
 import equinox as eqx
@@ -41,10 +35,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from .chunks import FIELDS, as_key, config_hash, load_chunk, save_chunk
 from .disturbances import Sinusoids, SquareWaves
 from .dynamics import stack_plants
 from .errors import fail
-from .files import atomic_path, atomic_write_json, output_folder, readable
+from .files import atomic_path, atomic_write_json, output_folder
 from .integrate import rollout
 from .lock import folder_lock
 from .memory import check_fits
@@ -54,11 +49,8 @@ from .provenance import provenance
 from .results import montecarlo_dataset
 from .simulate import check_horizon, save_grid, stepping
 
-__all__ = ["MCConfig", "MCDisturbance", "MCResult", "as_key", "batch_rollout", "montecarlo", "nominal_mu",
+__all__ = ["MCConfig", "MCDisturbance", "MCResult", "batch_rollout", "montecarlo", "nominal_mu",
            "sample_batch", "sample_inputs", "sample_mesh", "sample_rollout", "setup", "statistics"]
-
-_FIELDS = ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")
-
 
 @dataclasses.dataclass(frozen=True)
 class MCConfig:
@@ -205,69 +197,6 @@ def statistics(ts, error, effort, peak_u, d_hat, mu_error, finite) -> dict:
     }
 
 
-def _text(value) -> str:
-    """A value as text for the configuration hash: floats to 10 significant digits (the same on
-    every machine of a multi-process run), with the shape."""
-    if value is None:
-        return "None"
-    a = np.asarray(value)
-    if a.dtype.kind in "fc":
-        return ",".join(f"{v:.10g}" for v in a.ravel().tolist()) + str(a.shape)
-    return str(a.tolist())
-
-
-def _problem_fingerprint(problem, x_star) -> list:
-    """What makes the samples' results: the initial state, the plants (kind and nominal
-    parameters), the graphs, the constraints, the costs (their values and pseudo-gradient at
-    ``x0``) and the reference NE."""
-    game = problem.game
-    x0 = jnp.asarray(problem.x0, dtype=float)
-    plants = stack_plants(problem.plants, game.n)
-    graphs = (problem.coalition_graphs, problem.global_graph)
-    return [str(game.coalitions), _text(x0), str(jax.tree.structure(plants)),
-            [_text(a) for a in jax.tree.leaves(plants)], str(jax.tree.structure(graphs)),
-            [_text(a) for a in jax.tree.leaves(graphs)],
-            [_text(getattr(game, k)) for k in ("local_A", "local_b", "coupling_A", "coupling_b")],
-            _text(game.cost(x0)), _text(game.pseudo_gradient(x0)), _text(x_star)]
-
-
-def _config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains, x_star) -> str:
-    """The hash every chunk file records: a resumed run must match it in everything that changes
-    the results (problem, gains, loop and solver options, sampling bounds, key, samples, chunk,
-    horizon)."""
-    blob = json.dumps({"raw": problem.raw, "source": problem.source, "n": n_samples, "key": key_words,
-                       "t1": t1, "chunk": chunk, "cfg": dataclasses.asdict(cfg),
-                       "gains": gains.to_dict(), "loop": problem.loop.to_dict(),
-                       "options": dataclasses.asdict(problem.options),
-                       "problem": _problem_fingerprint(problem, x_star)},
-                      sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-def as_key(key):
-    """``(key, seed, words)`` for ``key`` (an integer seed, a raw ``uint32`` key or a typed
-    ``jax.random.key``): the key to fold sample indices into, the seed (``None`` for a key) and
-    the key's whole data as a list of ints (what the chunk files record)."""
-    if isinstance(key, (bool, np.bool_)):
-        fail("key", f"expected an integer seed or a jax.random key, got {key!r}", "pass --seed S")
-    if isinstance(key, (int, np.integer)):
-        seed = int(key)
-        if not -2**63 <= seed < 2**63:
-            fail("seed", f"{seed} does not fit in 64 bits", "pass a seed between -2**63 and 2**63 - 1")
-        key = jax.random.PRNGKey(seed)
-        return key, seed, [int(w) for w in np.asarray(key).ravel()]
-    dtype = getattr(key, "dtype", None)
-    if dtype is None:
-        fail("key", f"expected an integer seed or a jax.random key, got {type(key).__name__}",
-             "pass an integer or jax.random.PRNGKey(seed)")
-    typed = jnp.issubdtype(dtype, jax.dtypes.prng_key)
-    data = np.asarray(jax.random.key_data(key) if typed else key)
-    if (typed and key.shape != ()) or (not typed and (data.dtype != np.uint32 or data.shape != (2,))):
-        fail("key", f"expected one key (a uint32 array of shape (2,) or a typed key), got shape "
-             f"{tuple(np.shape(key))} and dtype {dtype}", "pass jax.random.PRNGKey(seed)")
-    return (key if typed else jnp.asarray(data)), None, [int(w) for w in data.ravel()]
-
-
 def setup(problem, t1: float, cfg: MCConfig, x_star):
     """``(loop, y0, x_star)`` for sampled rollouts of ``problem``: the loop carries a template
     disturbance of the sampled kind (each sample swaps in its own, and its own plant ``mu``)."""
@@ -321,34 +250,6 @@ def sample_mesh(devices):
         return Mesh(np.array(devices), ("samples",), axis_types=(AxisType.Auto,))
     except (ImportError, TypeError):  # older jax: Auto is the default
         return Mesh(np.array(devices), ("samples",))
-
-
-def _save_chunk(path: pathlib.Path, arrays: dict, meta: dict) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, **arrays, meta=json.dumps(meta, sort_keys=True))
-        readable(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _load_chunk(path: pathlib.Path, expect: dict):
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            arrays = {k: z[k] for k in _FIELDS}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, TypeError) as exc:
-        fail(str(path), f"is damaged or not a chunk file ({type(exc).__name__}: {exc})",
-             "delete it and resume (--resume recomputes the missing chunk)")
-    if not isinstance(meta, dict) or {k: meta.get(k) for k in expect} != expect:
-        got = {k: meta.get(k) for k in expect} if isinstance(meta, dict) else meta
-        fail(str(path), f"was written by a different run ({got})",
-             "use another --out folder, or the same problem, gains, options, seed, samples, chunk "
-             "and t1")
-    return arrays
 
 
 @eqx.filter_jit
@@ -424,7 +325,7 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
     pi = jax.process_index() if process_index is None else process_index
     pc = jax.process_count() if process_count is None else process_count
     meta_common = {"seed": seed, "key": key_words, "n_samples": n_samples, "chunk": chunk, "t1": t1,
-                   "config": _config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains, x_star)}
+                   "config": config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains)}
     expect = {k: v for k, v in meta_common.items() if k != "seed"}  # an int seed or its key: one run
     if out is None:
         return _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, sharding, width,
@@ -449,9 +350,9 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
                 path = cdir / f"chunk_{k:05d}.npz"
                 if not path.exists():
                     return None  # another process has not written it yet
-                results[k] = _load_chunk(path, {**expect, "chunk_index": k})
+                results[k] = load_chunk(path, {**expect, "chunk_index": k})
         result = _aggregate(results, n_chunks, ts)
-        _save_chunk(out / "montecarlo.npz", {"ts": result.ts, **{f: getattr(result, f) for f in _FIELDS}},
+        save_chunk(out / "montecarlo.npz", {"ts": result.ts, **{f: getattr(result, f) for f in FIELDS}},
                     meta_common)
         prov = provenance(problem)
         with atomic_path(out / "montecarlo.nc") as tmp:  # the per-sample series, for xarray
@@ -487,7 +388,7 @@ def _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, shardin
         path = None if cdir is None else cdir / f"chunk_{k:05d}.npz"
         lo, hi = k * chunk, min((k + 1) * chunk, n_samples)
         if path is not None and path.exists():
-            results[k] = _load_chunk(path, {**expect, "chunk_index": k})
+            results[k] = load_chunk(path, {**expect, "chunk_index": k})
             bar.update(1)
             continue
         idx = list(range(lo, hi)) + [hi - 1] * (width - (hi - lo))  # pad by repeating the last
@@ -495,10 +396,10 @@ def _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, shardin
         _check_sampled_plants(loop, y0.x, mus, idx)
         dists, mus = jax.device_put((dists, mus), sharding)
         res = batch_rollout(loop, y0, xs, gains, dists, mus, ts, t1, options)
-        arrays = {f: np.asarray(res[f])[: hi - lo] for f in _FIELDS}
+        arrays = {f: np.asarray(res[f])[: hi - lo] for f in FIELDS}
         results[k] = arrays
         if path is not None:
-            _save_chunk(path, arrays, {**meta_common, "chunk_index": k,
+            save_chunk(path, arrays, {**meta_common, "chunk_index": k,
                                        "samples": [lo, hi], "process": pi})
         if on_chunk is not None:
             on_chunk(k, arrays)
@@ -512,7 +413,7 @@ def _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, shardin
 
 
 def _aggregate(results: dict, n_chunks: int, ts) -> MCResult:
-    arrays = {f: np.concatenate([results[k][f] for k in range(n_chunks)]) for f in _FIELDS}
+    arrays = {f: np.concatenate([results[k][f] for k in range(n_chunks)]) for f in FIELDS}
     tsn = np.asarray(ts)
     arrays["finite"] = arrays["finite"].astype(bool)
     stats = statistics(tsn, arrays["error"], arrays["effort"], arrays["peak_u"].reshape(-1),

@@ -256,7 +256,11 @@ def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
     """Run one problem end to end (:func:`analyse`, simulate, :func:`summarise`, :func:`write`).
 
     ``overrides`` (the ``--set`` values the problem was loaded with) and ``argv`` (the command
-    line) go into the summary's ``provenance`` with the wall time of each phase.
+    line) go into the summary's ``provenance`` with the wall time of each phase. ``t1`` and the
+    size of the saved trajectory are checked before any work; the files are written into a
+    temporary folder beside ``out`` that replaces ``out`` whole at the end
+    (:func:`jaxne.files.staged_folder`): an interrupted run leaves ``out`` as it was. A final
+    state that cannot be certified is recorded (``certificate.final_state.failed``), not fatal.
 
     **Returns:** the summary dict (also written to ``out/summary.json``).
     """

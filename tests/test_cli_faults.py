@@ -60,7 +60,7 @@ def test_interrupted_or_failed_run_keeps_the_previous_folder_whole(tmp_path, cap
     real = plots.plot_all
 
     for fault, rc, match in ((KeyboardInterrupt(), 130, r"interrupted \(Ctrl-C\): tiny was stopped before "
-                              r"its files were written \(an earlier run in .* is kept as it was\)"),
+                              r"its files were written; .*tiny is as it was before this run"),
                              (OSError(28, "No space left on device", "error.png"), 2,
                               r"error: error.png: No space left on device. Fix:")):
         def half_drawn(traj, game, folder, fault=fault, **kw):
@@ -136,7 +136,7 @@ def test_horizons_are_numbers_and_must_fit_in_memory(tmp_path):
     with pytest.raises(ValidationError, match="t1: must be"):
         run_scenario(pr, t1=float("inf"), out=tmp_path / "inf", progress=False)
     assert not (tmp_path / "inf").exists()
-    big = r"t1 / save_every: a horizon of 1e\+12 s saved every 0.1 s .* needs about .* TiB of memory.*Fix: shorten t1"
+    big = r"t1 / save_every: a horizon of 1e\+12 s saved every 0.1 s .* needs about .* PiB of memory.*Fix: shorten t1"
     with pytest.raises(ValidationError, match=big):
         pr.simulate(t1=1e12, progress=False)
     with pytest.raises(ValidationError, match=big):
