@@ -19,7 +19,7 @@ from . import metrics, theory
 from .assumptions import check_assumptions
 from .certificate import certify
 from .errors import JaxneError
-from .files import atomic_write_json, staged_folder
+from .files import atomic_write_json, output_folder, staged_folder
 from .oracle import solve_ne
 from .provenance import Phases, provenance
 from .simulate import check_horizon, check_saved_size
@@ -232,7 +232,6 @@ def write(out, problem, traj, analysis: Analysis, summary: dict, *,
           phases: Phases | None = None) -> list[str]:
     """Write ``trajectory.nc`` (:func:`jaxne.results.save_trajectory`, with the summary's
     provenance), the figures and ``summary.json`` (with the file names) into ``out``."""
-    from .files import output_folder
     from .plots import plot_all
 
     out = output_folder(out)
@@ -266,6 +265,7 @@ def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
     """
     gains = gains or problem.gains
     t1 = None if t1 is None else check_horizon(t1)
+    output_folder(out, "out", create=False)  # a file is never replaced by the run's folder
     n, r = problem.game.n, problem.game.r  # the saved states (about n^2 r + 6 n r numbers) and u, e
     check_saved_size(t1 or float(problem.t1), float(problem.options.save_every), 2 * (n * n * r + 6 * n * r)
                      + 2 * n * r)

@@ -136,6 +136,10 @@ def test_horizons_are_numbers_and_must_fit_in_memory(tmp_path):
     with pytest.raises(ValidationError, match="t1: must be"):
         run_scenario(pr, t1=float("inf"), out=tmp_path / "inf", progress=False)
     assert not (tmp_path / "inf").exists()
+    text = TINY.read_text()
+    with pytest.raises(ValidationError, match=r"out: .*tiny.toml is a file"):
+        run_scenario(pr, t1=0.1, out=TINY, progress=False)  # a file is never swapped for a folder
+    assert TINY.read_text() == text
     big = r"t1 / save_every: a horizon of 1e\+12 s saved every 0.1 s .* needs about .* PiB of memory.*Fix: shorten t1"
     with pytest.raises(ValidationError, match=big):
         pr.simulate(t1=1e12, progress=False)
