@@ -99,6 +99,7 @@ def config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains) -> str:
 
 
 def save_chunk(path: pathlib.Path, arrays: dict, meta: dict) -> None:
+    """Write ``arrays`` and ``meta`` (as JSON) to the ``.npz`` file ``path`` atomically."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz")
     os.close(fd)
     try:
@@ -110,7 +111,9 @@ def save_chunk(path: pathlib.Path, arrays: dict, meta: dict) -> None:
         raise
 
 
-def load_chunk(path: pathlib.Path, expect: dict):
+def load_chunk(path: pathlib.Path, expect: dict) -> dict:
+    """The :data:`FIELDS` arrays of the chunk file ``path``; a one-line error when it is damaged
+    (delete it and resume) or its metadata differs from ``expect`` (another run's file)."""
     try:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
