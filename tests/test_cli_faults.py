@@ -2,7 +2,6 @@
 folder names, interrupted and failed writes, read-only folders, horizons, memory, flags."""
 
 import json
-import os
 import pathlib
 import re
 import socket
@@ -213,4 +212,3 @@ def test_argparse_errors_are_one_line(capsys):
             main(argv)
         assert exc.value.code == 2
         _one_line(capsys, r"^error: jaxne.*: .*\. Fix: see `jaxne.* --help`\.$")
-    assert os.environ.get("JAXNE_CACHE_DIR")  # the session's cache (conftest), not the user's

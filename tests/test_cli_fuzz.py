@@ -18,6 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from jaxne.cli import main
+from jaxne.distributed import parse_address
 
 TINY = str(pathlib.Path(__file__).with_name("data") / "tiny.toml")
 
@@ -33,7 +34,7 @@ def _reached(*args, **kwargs):
 INTS = ["0", "1", "1", "2", "2", "3", "4", "-1", "-2", "1000000000000", "9223372036854775808", "2.5", "abc"]
 FLOATS = ["0", "0.2", "0.2", "0.5", "1", "2", "-1", "1e-9", "1e12", "nan", "inf", "-inf", "1e308", "abc", ""]
 COORDINATORS = ["127.0.0.1:1", "localhost:12355", "bad", ":", "127.0.0.1:", "host:99999", "[::1]:5",
-                "nohost.invalid:80", "a:b:c"]
+                "a:b:c"]  # no unresolvable names: a DNS lookup may be slow
 RARE = ["--bogus", "-h"]  # argparse's own exits, drawn now and then
 
 
@@ -105,8 +106,7 @@ def test_random_argument_lists_give_status_0_or_2_and_one_line(data, places, mon
     monkeypatch.setattr("jaxne.run.analyse", _reached)  # run: after its t1 and memory checks
     monkeypatch.setattr("jaxne.oracle.solve_ne", _reached)  # montecarlo: after every argument check
     monkeypatch.setattr("jaxne.theory.gain_bounds", _reached)  # tune: after the CLI's checks
-    monkeypatch.setattr("jaxne.distributed.connect", lambda address, *a: (
-        __import__("jaxne.distributed").distributed.parse_address(address), _reached()))
+    monkeypatch.setattr("jaxne.distributed.connect", lambda address, *a: (parse_address(address), _reached()))
     argv = _argv(data.draw, places)
     err, out = io.StringIO(), io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
