@@ -208,7 +208,10 @@ def test_the_validation_guard_accepts_only_steps_the_exact_loop_agrees_with():
 
 
 @pytest.mark.parametrize("kw, field", [({"learning_rate": 0.0}, "learning_rate"), ({"steps": -1}, "steps"),
-                                       ({"batch": 0}, "batch"), ({"t1": 0.0}, "t1")])
+                                       ({"batch": 0}, "batch"), ({"t1": 0.0}, "t1"),
+                                       ({"t1": True}, "t1"), ({"t1": 1e12}, "t1 / save_every"),
+                                       ({"gains": "alpha,omega"}, "gains"),
+                                       ({"peak_limit": -1.0}, "peak_limit")])
 def test_tune_refuses_bad_settings_naming_the_field(kw, field):
     with pytest.raises(jaxne.errors.ValidationError, match=field):
         tune(load(TINY), **kw)

@@ -47,6 +47,7 @@ from ..dynamics import GAIN_NAMES, Gains
 from ..errors import fail
 from ..montecarlo import MCConfig, sample_batch
 from ..progress import progress_bar
+from ..simulate import check_horizon, check_saved_size
 from .loss import (
     HELDOUT_OFFSET,
     VALIDATION_OFFSET,
@@ -137,7 +138,10 @@ def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: floa
     optimiser: the gains go back to the previous candidate and later steps are halved.
     """
     validation = heldout if validation is None else validation
+    t1 = check_horizon(t1)
     _check(steps, batch, t1, learning_rate, heldout, validation, peak_limit)
+    # the saved outputs of a training batch: error, effort, peak per save point and sample
+    check_saved_size(t1, float(problem.options.save_every), 3 * max(batch, heldout, validation))
     names = check_names(gains, GAIN_NAMES)
     cfg = config or problem.sampling or MCConfig()
     seed = int(key)
