@@ -21,7 +21,8 @@ EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
 def test_paper_scenario_has_every_printed_value():
     sc = load("usv-paper")
     raw = sc.raw
-    assert sc.gains.to_dict() == {"alpha": 3.0, "beta": 13.0, "gamma": 3.0, "kappa": 19.0}
+    assert sc.gains.to_dict() == {"alpha": 3.0, "beta": 13.0, "gamma": 3.0, "kappa": 19.0,
+                                  "sigma": 1.0}  # sigma = 1: the printed (LagMulti)
     assert raw["red"]["intruder_weights"] == [0.01, 5.0, 1.0, 20.0]
     assert raw["blue"]["defender_weights"] == [2.0, 5.0, 10.0, 1.0, 3.0]
     assert raw["red"]["attack_angles_deg"] == [120.0, 60.0]
