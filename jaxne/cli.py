@@ -259,7 +259,7 @@ def parser() -> argparse.ArgumentParser:
                     help="which gains to tune, comma-separated (the others keep the scenario's)")
     tu.add_argument("--peak-limit", type=float, default=None, metavar="U",
                     help="largest peak control allowed on every held-out sample (None: the "
-                    "scenario gains' own held-out peak)")
+                    "scenario gains' own held-out peak plus 0.1 %%)")
     tu.add_argument("--sensitivity", action="store_true",
                     help="first write d(loss)/d(log p) for every gain and loop parameter "
                     "(sensitivity.json, sensitivity.png)")

@@ -235,7 +235,8 @@ def test_cli_tune_writes_gains_sensitivity_and_pareto(tmp_path, capsys):
     for k in ("paper", "theory", "tuned"):
         assert {"heldout_loss", "time_to_1e-3", "peak_control"} <= set(doc["evaluation"][k])
     assert doc["evaluation"]["paper"]["gains"]["sigma"] == 2.0  # the --set value is the start
-    assert doc["peak_limit"] == doc["evaluation"]["paper"]["peak_control"]  # default limit
+    paper_peak = doc["evaluation"]["paper"]["peak_control"]  # the default limit, + 0.1 %
+    assert doc["peak_limit"] == paper_peak * (1 + jaxne.tune.PEAK_SLACK)
     assert doc["evaluation"]["tuned"]["peak_control"] <= doc["peak_limit"]
     assert doc["rollouts_used"]["total"] == sum(doc["rollouts_used"][k] for k in
                                                 ("training", "validation", "heldout"))

@@ -27,9 +27,10 @@ from .loss import (
 )
 from .pareto import front_loss, pareto
 from .sensitivity import COLUMNS, PARAMETER_NAMES, PartsAndPeak, sensitivity
-from .train import TuneResult, default_optimizer, tune
+from .train import PEAK_SLACK, TuneResult, default_optimizer, tune
 
-__all__ = ["BatchLoss", "COLUMNS", "DefaultLoss", "HELDOUT_OFFSET", "PARAMETER_NAMES",
+__all__ = ["PEAK_SLACK", "BatchLoss", "COLUMNS", "DefaultLoss", "HELDOUT_OFFSET",
+           "PARAMETER_NAMES",
            "PART_NAMES", "PartsAndPeak", "TuneResult", "VALIDATION_OFFSET", "default_loss",
            "default_optimizer",
            "evaluate_gains", "front_loss", "loss_and_gradient", "loss_parts", "pareto",

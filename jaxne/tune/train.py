@@ -58,7 +58,14 @@ from .loss import (
     training_loss,
 )
 
-__all__ = ["TuneResult", "tune", "default_optimizer", "normalise_by_global_norm"]
+__all__ = ["PEAK_SLACK", "TuneResult", "tune", "default_optimizer", "normalise_by_global_norm"]
+
+#: The default peak limit is the problem's own largest held-out peak times ``1 + PEAK_SLACK``.
+#: A peak is the largest ``||u_a||`` on the save grid (every ``save_every``, 0.5 s on the
+#: shipped scenarios): a sampled maximum whose own resolution is far coarser than 0.1 %, while
+#: a limit of exactly the problem's peak rejected every step of sparse-arms (seed 5) because
+#: sigma = 1.1 moved one validation sample's peak from 16.2442 to 16.2479 (+0.02 %).
+PEAK_SLACK = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,7 +135,8 @@ def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: floa
     smooth sign used in training; ``effort_weight``, ``peak_weight``; ``heldout`` and
     ``validation`` (default ``heldout``) sample counts; ``gains``: which to tune (default all
     five, ``alpha, beta, gamma, kappa, sigma``; e.g. ``"alpha,sigma"``); ``peak_limit`` ``U``
-    (default the problem's gains' largest held-out peak control); ``config``
+    (default the problem's gains' largest held-out peak control, plus :data:`PEAK_SLACK`);
+    ``config``
     (:class:`jaxne.montecarlo.MCConfig`); ``theory_gains`` (Theorem 1's, scored alongside);
     ``guard``: accept a step only when the exact-sgn validation loss does not rise (see the
     module docstring; ``False`` accepts every finite step).
@@ -149,12 +157,17 @@ def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: floa
                  peak_weight=peak_weight, loss=loss)
     paper_eval, refs = evaluate_gains(problem, problem.gains, samples=heldout, peak_limit=peak_limit,
                                       **score)
+    if peak_limit is None:  # the problem's own peak, to the resolution of a sampled peak
+        refs["peak"] *= 1.0 + PEAK_SLACK
     limit = refs["peak"]
     # the limit on the validation set: the user's U, or the problem's own peak on those samples
     val0, val_refs = evaluate_gains(problem, problem.gains, samples=validation,
                                     first=VALIDATION_OFFSET, peak_limit=peak_limit,
                                     refs={"effort": refs["effort"], "tracking": refs["tracking"],
                                           "peak": None}, **score)
+    if peak_limit is None:
+        val_refs["peak"] *= 1.0 + PEAK_SLACK
+        val0["within_peak_limit"] = bool(val0["finite"])
     used = {"heldout": heldout, "validation": validation, "training": 0}
 
     sc = fixed_step(problem, sign="tanh", epsilon=epsilon)
