@@ -22,8 +22,7 @@ import numpy as np
 from .dynamics import ClosedLoop, Gains, LoopOptions, LoopState
 from .errors import fail
 from .graphs import validate_graphs
-from .simulate import (SimulationOptions, Trajectory, as_gains, as_options, check_horizon,
-                       simulate_loop)
+from .simulate import SimulationOptions, Trajectory, as_gains, as_options, check_horizon, simulate_loop
 
 __all__ = ["Problem", "Scene"]
 

@@ -8,8 +8,8 @@
    relative to the problem's gains on the same sample, :class:`jaxne.tune.BatchLoss`), on a
    fresh minibatch of random disturbances and plants each step, with the smooth sign
    ``tanh(e/epsilon)`` and forward-mode derivatives (``jax.jacfwd`` through
-   ``diffrax.ForwardMode``: with five parameters the cheapest mode, about 5x a forward pass against 6-7x for checkpointed reverse mode,
-   DESIGN.md), by optax: normalised gradient descent with momentum
+   ``diffrax.ForwardMode``: with five parameters the cheapest mode, about 5x a forward pass
+   against 6-7x for checkpointed reverse mode, DESIGN.md), by optax: normalised gradient descent with momentum
    (:func:`default_optimizer`; why not adam is said there). A penalty needs no projection (the
    feasible set in gain space is not known in closed form) and its gradient is the
    derivative of the peak itself, so the optimiser learns which gains move the peak.
