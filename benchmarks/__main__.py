@@ -78,10 +78,10 @@ def main(argv=None):
              + ":", "",
              "| benchmark | value |", "|---|---|",
              f"| 12 USVs, adaptive (tanh), jaxne Tsit5 vs scipy RK45 over {u['t1']} s, after "
-             f"compilation | {u['speedup_vs_scipy']:.0f}x ({u['jaxne_s']:.3f} s vs {u['scipy_s']:.1f} s; "
+             f"compilation | {u['speedup_vs_scipy']:.0f}x ({u['jaxne_s']:.3f} s vs {u['scipy_s']:.3f} s; "
              f"final states differ by {u['final_state_max_rel_difference']:.1e} relative) |",
              f"| 12 USVs, exact sgn, Heun steps per second, jaxne vs numpy loop | "
-             f"{u['speedup_fixed_step']:.0f}x ({u['jaxne_steps_per_s']:.0f} vs "
+             f"{u['speedup_fixed_step']:.1f}x ({u['jaxne_steps_per_s']:.0f} vs "
              f"{u['numpy_steps_per_s']:.1f}) |",
              f"| compile time (12 USVs, Tsit5) | {u['compile_s']:.1f} s |",
              f"| 12 USVs, exact sgn, Heun: `simulate` vs a hand-written lax.scan loop, per step "

@@ -3,7 +3,7 @@
 - adaptive, smooth sign (tanh): diffrax Tsit5 + PID against scipy RK45, the same tolerances,
   the same horizon; the final states must agree;
 - fixed step, exact sgn: Heun steps per second, jaxne against a plain numpy loop of Heun on
-  the baseline's right-hand side;
+  the baseline's right-hand side (vectorised over agents, disturbance in numpy);
 - compile time, measured separately (first call minus a second, compiled, call).
 """
 
@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 import jaxne
-from jaxne.baseline import NumpyClosedLoop, NumpyUSV, quadratic_model
+from jaxne.baseline import NumpyClosedLoop, NumpyUSV, numpy_disturbance, quadratic_model
 from jaxne.plants.usv import USV_PARAM_NAMES
 from jaxne.scenarios import load
 
@@ -27,11 +27,10 @@ def baseline(sc, sign):
     for i, g in enumerate(sc.coalition_graphs):
         s = game.coalition_starts[i]
         Lc[s:s + g.n, s:s + g.n] = g.laplacian()
-    dist = sc.disturbance
     base = NumpyClosedLoop(H, h0, game.coalitions, Lc, sc.global_graph.laplacian(), game.local_A,
                            game.local_b, game.coupling_A, game.coupling_b, NumpyUSV(mu),
                            tuple(sc.gains.to_dict()[k] for k in ("alpha", "beta", "gamma", "kappa")),
-                           lambda t: np.asarray(dist(t)), epsilon=sc.epsilon,
+                           numpy_disturbance(sc.disturbance), epsilon=sc.epsilon,
                            cost_scale=sc.cost_scale, sign=sign)
     n, z = game.n, np.zeros
     x0 = np.asarray(sc.x0)
@@ -66,7 +65,7 @@ def adaptive(t1: float = 1.0, rtol: float = 1e-6, atol: float = 1e-8) -> dict:
             "final_state_max_rel_difference": float(np.abs(x_jax - x_scipy).max() / np.abs(x_scipy).max())}
 
 
-def fixed_step(steps_jax: int = 20_000, steps_numpy: int = 200, dt: float = 1e-3) -> dict:
+def fixed_step(steps_jax: int = 20_000, steps_numpy: int = 2_000, dt: float = 1e-3) -> dict:
     """Heun steps per second with the exact sgn: jaxne against a plain numpy loop."""
     sc = load("usv-monotone")
     t1 = steps_jax * dt

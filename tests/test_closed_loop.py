@@ -6,8 +6,8 @@ import pytest
 from conftest import point_mass_problem
 
 import jaxne
-from jaxne.baseline import NumpyClosedLoop, NumpyUSV, quadratic_model
-from jaxne.disturbances import NoDisturbance, paper_disturbance
+from jaxne.baseline import NumpyClosedLoop, NumpyUSV, numpy_disturbance, quadratic_model
+from jaxne.disturbances import NoDisturbance, Sinusoids, SquareWaves, paper_disturbance
 from jaxne.dynamics import ClosedLoop, Gains
 from jaxne.plants import USV3DOF, TwoLinkArm
 from jaxne.plants.usv import USV_PARAM_NAMES
@@ -40,7 +40,7 @@ def test_matches_independent_scipy_implementation():
     Lc = np.kron(np.eye(2), cg[0].laplacian())
     base = NumpyClosedLoop(H, h0, game.coalitions, Lc, gg.laplacian(), game.local_A, game.local_b,
                            game.coupling_A, game.coupling_b, NumpyUSV(mu), (3.0, 13.0, 3.0, 19.0),
-                           lambda t: np.asarray(dist(t)), epsilon=eps, cost_scale=c)
+                           numpy_disturbance(dist), epsilon=eps, cost_scale=c)
     z = np.zeros
     y0 = base.pack(dict(x=x0, xd=z((4, 3)), mu=z((4, 10)), dh=z(4), eta=z((4, 3)), th=z((4, 3)),
                         om=z((4, 6)), lam=z((4, 1)), rho=z((4, 1)), xi=z((4, 4, 3)), zeta=z((4, 4, 3)),
@@ -58,6 +58,69 @@ def test_matches_independent_scipy_implementation():
     # jaxne's padded tracker equals the baseline's full one on each coalition's members
     lam_b = np.stack([base.unpack(sol.y[:, k])["lam"] for k in range(len(ts))])
     assert np.abs(np.asarray(traj.states.lam[1:]) - lam_b).max() <= 1e-6 * max(1, np.abs(lam_b).max())
+
+
+def test_vectorised_baseline_equals_the_loop_reference():
+    """jaxne.baseline's array right-hand side computes what the first release's Python loop over
+    agents (tests/baseline_loop_reference.py) computes, to 1e-12, at random states, times, games
+    (3 coalitions of unequal sizes, box and coupling constraints), graphs and plants, both signs."""
+    from baseline_loop_reference import LoopClosedLoop, LoopUSV
+
+    rng = np.random.default_rng(7)
+    n, r, q, p = 7, 3, 2, 2
+    coalitions = [[0, 1], [2, 3, 4], [5, 6]]
+    H, h0 = rng.normal(size=(n, n * r, n * r)), rng.normal(size=(n, n * r))
+    Lc = np.zeros((n, n))
+    for members in coalitions:
+        W = np.triu(rng.uniform(0.5, 2.0, (len(members),) * 2), 1)
+        W = W + W.T
+        Lc[np.ix_(members, members)] = np.diag(W.sum(1)) - W
+    A = rng.uniform(size=(n, n)) * (rng.uniform(size=(n, n)) < 0.4)
+    np.fill_diagonal(A, 0.0)
+    Lg = np.diag(A.sum(1)) - A
+    B, b = rng.normal(size=(n, q, r)), rng.normal(size=(n, q))
+    G, g = rng.normal(size=(n, p, r)), rng.normal(size=(n, p))
+    mu = np.array([jaxne.plants.TABLE_I[k] for k in USV_PARAM_NAMES]) * rng.uniform(0.5, 1.5, 10)
+    gains = tuple(rng.uniform(1.0, 20.0, 4))
+    dist = Sinusoids(*(rng.uniform(0.1, 2.0, (n, r, 2)) for _ in range(3)))
+    for t in (0.0, 3.7, 400.0):
+        assert np.allclose(numpy_disturbance(dist)(t), np.asarray(dist(t)), rtol=1e-12, atol=1e-12)
+    for sign in ("tanh", "exact"):
+        kw = dict(epsilon=0.07, cost_scale=0.3, sign=sign)
+        new = NumpyClosedLoop(H, h0, coalitions, Lc, Lg, B, b, G, g, NumpyUSV(mu), gains,
+                              numpy_disturbance(dist), **kw)
+        old = LoopClosedLoop(H, h0, coalitions, Lc, Lg, B, b, G, g, LoopUSV(mu), gains,
+                             lambda t: np.asarray(dist(t)), **kw)
+        size = sum(int(np.prod(shape)) for _, shape in new.shapes)
+        for _ in range(4):
+            y, t = rng.normal(size=size) * 2.0, rng.uniform(0, 50)
+            ref = old.rhs(t, y)
+            assert np.abs(new.rhs(t, y) - ref).max() <= 1e-12 * np.abs(ref).max()
+    # the plant alone, on a stack of agents: the regressor's expression and the acceleration
+    usv, ref = NumpyUSV(mu), LoopUSV(mu)
+    x, xd, yh, yt, u, d = rng.normal(size=(6, n, 3)) * 3.0
+    U, known = usv.regressor(x, xd, yh, yt)
+    acc = usv.acceleration(x, xd, u, d)
+    for a in range(n):
+        Ua, ka = ref.regressor(x[a], xd[a], yh[a], yt[a])
+        assert np.allclose(U[a], Ua, rtol=0, atol=1e-12 * np.abs(Ua).max())
+        assert np.allclose(known[a], ka, rtol=0, atol=1e-12 * np.abs(ka).max())
+        assert np.allclose(acc[a], ref.acceleration(x[a], xd[a], u[a], d[a]), rtol=1e-12, atol=1e-14)
+        assert np.allclose(usv.expression(mu, x, xd, yh, yt)[a], ref.expression(mu, x[a], xd[a], yh[a], yt[a]),
+                           rtol=1e-12, atol=1e-12)
+
+
+def test_numpy_disturbance_equals_jaxnes():
+    """The baseline's numpy square waves and zero disturbance take jaxne's values (sinusoids:
+    in the test above), and any other callable is used as it is."""
+    rng = np.random.default_rng(2)
+    cases = [SquareWaves(*(rng.uniform(0.1, 2.0, (3, 2)) for _ in range(3))), NoDisturbance(3, 2),
+             lambda t: np.full((3, 2), t)]
+    for dist in cases:
+        f = numpy_disturbance(dist)
+        for t in (0.0, 0.37, 12.5, 400.0):
+            want = np.asarray(dist(t))
+            assert f(t).shape == want.shape and np.allclose(f(t), want, rtol=1e-12, atol=1e-12)
 
 
 def test_consensus_invariants_along_trajectory():
