@@ -41,7 +41,7 @@ def _g(v, f=".3g"):
 
 def arms_table() -> str:
     rows = ["| generator seed | paper: held-out loss | tuned: held-out loss | ratio | peak control, "
-            "tuned / paper | time to 1e-3, paper / tuned (s) | "
+            "tuned / paper | final relative error (median), paper / tuned | "
             "tuned gains (alpha, beta, gamma, kappa, sigma) |",
             "|---|---|---|---|---|---|---|"]
     seed_of = lambda p: int(p.parent.name.split("-")[-1])
@@ -52,24 +52,27 @@ def arms_table() -> str:
         ratio = p["heldout_loss"] / t["heldout_loss"] if t["heldout_loss"] else None
         peak = t["peak_control"] / p["peak_control"] if t["peak_control"] else None
         rows.append(f"| {seed_of(path)} | {_g(p['heldout_loss'])} | {_g(t['heldout_loss'])} | "
-                    f"{_g(ratio, '.2f')}x | {_g(peak, '.3f')} | {_g(p['time_to_1e-3'], '.0f')} / "
-                    f"{_g(t['time_to_1e-3'], '.0f')} | "
+                    f"{_g(ratio, '.2f')}x | {_g(peak, '.3f')} | {_g(p['final_relative_error'], '.2g')} / "
+                    f"{_g(t['final_relative_error'], '.2g')} | "
                     + ", ".join(_g(g.get(k)) for k in ("alpha", "beta", "gamma", "kappa", "sigma")) + " |")
     return "\n".join(rows)
 
 
 def grid_table() -> str:
+    from jaxne.tune import PEAK_SLACK
+
     r = json.loads((ROOT / "benchmarks" / "results.json").read_text()).get("tune_vs_grid")
     if not r:
         return "(no tune_vs_grid entry in benchmarks/results.json yet: run python -m benchmarks.tune_vs_grid)"
     tg, gg = r["tuned_gains"] or {}, r["grid_best_gains"] or {}
     return "\n".join([
         f"On `{r['scenario']}` over {r['t1']:g} s, {r['heldout_samples']} held-out samples, peak limit "
-        f"{r['peak_limit']:.4g} (the paper's gains' held-out peak):", "",
+        f"{r['peak_limit']:.4g} (the paper's gains' held-out peak + 0.1 %):", "",
         "| | held-out loss | peak control | sample-rollouts | wall time (s) "
         "| gains (alpha, beta, gamma, kappa, sigma) |",
         "|---|---|---|---|---|---|",
-        f"| paper | {_g(r['paper_loss'])} | {_g(r['peak_limit'], '.4g')} | - | - | 3, 13, 3, 19, 1 |",
+        f"| paper | {_g(r['paper_loss'])} | {_g(r['peak_limit'] / (1 + PEAK_SLACK), '.4g')} | - | - "
+        "| 3, 13, 3, 19, 1 |",
         f"| best of the 3^4 grid (selected on the held-out samples; {r['grid_feasible_points']} of 81 "
         f"within the limit, {r['grid_non_finite_points']} non-finite) | {_g(r['grid_best_loss'])} | "
         f"{_g(r['grid_best_peak_control'], '.4g')} | {r['grid_rollouts']} | {r['grid_wall_s']:.0f} | "
