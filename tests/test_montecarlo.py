@@ -330,17 +330,34 @@ def test_all_samples_non_finite_and_interrupted_cli(tmp_path, capsys, monkeypatc
 def test_sampled_plants_get_the_inertia_check():
     """A spread of the true parameters that makes E(x0) indefinite for some sample is refused
     naming the sample (jaxne run checks the nominal plant the same way)."""
-    from jaxne.plants import TwoLinkArm
+    from jaxne.plants import ELPlant, TwoLinkArm
     from jaxne.random_games import random_quadratic_game
 
+    class LooseArm(TwoLinkArm):
+        """A two-link arm that does not say which parameters are physical (a user's plant
+        without parameters_valid): Monte Carlo's sampling cannot avoid bad draws, the check must
+        refuse them (TwoLinkArm's own rule makes sampling halve such a draw instead)."""
+
+        def parameters_valid(self, mu):
+            return ELPlant.parameters_valid(self, mu)
+
     game = random_quadratic_game(0, 2, 2, 1, box=False, coupling=False)
-    arm = TwoLinkArm(dict(p1=2.0, p2=1.0, p3=0.9, p4=1.0, p5=1.0))  # det E(q2 = 0) = 0.19 > 0
+    arm = LooseArm(dict(p1=2.0, p2=1.0, p3=0.9, p4=1.0, p5=1.0))  # det E(q2 = 0) = 0.19 > 0
     g = jaxne.Graph.from_edges(2, [(0, 1)], directed=False)
     gg = jaxne.Graph.from_edges(2, [(0, 1), (1, 0)], directed=True)
     pr = jaxne.Problem(game, arm, [g], gg, np.zeros((2, 2)), t1=0.3)
     with pytest.raises(jaxne.JaxneError, match=r"config.mu_spread: sample \d+ draws plant parameters "
                                                r"whose inertia matrix E is not positive definite"):
         montecarlo(pr, 8, 0, chunk=8, t1=0.3, config=MCConfig(mu_spread=0.5), progress=False)
+    # the arm's own rule: the same draws are halved until physical, and nothing is refused
+    tight = pr.replace(plants=TwoLinkArm(dict(p1=2.0, p2=1.0, p3=0.9, p4=1.0, p5=1.0)))
+    import jax
+
+    from jaxne.montecarlo import sample_batch
+
+    _, mus = sample_batch(tight, jax.random.PRNGKey(0), range(8), 0.3, MCConfig(mu_spread=0.5))
+    mu = {k: np.asarray(v) for k, v in mus.items()}
+    assert np.all(mu["p1"] * mu["p2"] - mu["p2"] ** 2 - mu["p3"] ** 2 > 0)
     for bad in (dict(mu_spread=1.0), dict(noise_interval=0.0), dict(amplitude=float("nan")), dict(components=0)):
         with pytest.raises(jaxne.JaxneError, match="config." + next(iter(bad))):
             MCConfig(**bad)
