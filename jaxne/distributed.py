@@ -3,8 +3,10 @@
 ``jax.distributed.initialize`` blocks in C++ while it looks for the coordinator (Ctrl-C does
 not reach Python) and, when its time runs out, aborts the process with a C++ stack trace.
 :func:`connect` first checks the address, then (on processes other than 0) waits in Python,
-interruptible, until the coordinator's port answers, and only then calls ``initialize`` with
-the same ``timeout``: an unreachable coordinator is a one-line error after ``timeout`` seconds.
+interruptible, until the coordinator's port answers as a gRPC server does (the HTTP/2 preface
+gets a SETTINGS frame back), and only then calls ``initialize`` with the same ``timeout``: an
+unreachable coordinator, or a port where something else listens, is a one-line error after
+``timeout`` seconds.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import time
 
 from .errors import fail
 
-__all__ = ["connect", "parse_address"]
+__all__ = ["connect", "parse_address", "speaks_grpc"]
 
 
 def parse_address(text: str, flag: str = "--coordinator") -> tuple[str, int]:
@@ -31,13 +33,38 @@ def parse_address(text: str, flag: str = "--coordinator") -> tuple[str, int]:
     return host, int(port)
 
 
+#: The HTTP/2 client preface and an empty SETTINGS frame: a gRPC server (the JAX coordination
+#: service) answers with a SETTINGS frame of its own.
+_H2_HELLO = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+
+
+def speaks_grpc(sock: socket.socket, timeout: float) -> bool:
+    """Whether the peer on ``sock`` answers the HTTP/2 preface with a SETTINGS frame, as a gRPC
+    server does (``jax.distributed.initialize`` aborts the process in C++ when what answers on
+    the coordinator's port is not one)."""
+    sock.settimeout(max(timeout, 0.05))
+    try:
+        sock.sendall(_H2_HELLO)
+        head = b""
+        while len(head) < 9:
+            chunk = sock.recv(9 - len(head))
+            if not chunk:
+                return False
+            head += chunk
+    except OSError:
+        return False
+    return head[3] == 0x04  # frame type SETTINGS
+
+
 def _wait_for(host: str, port: int, timeout: float, flag: str) -> None:
     deadline = time.monotonic() + timeout
     while True:
         left = deadline - time.monotonic()
         try:
-            with socket.create_connection((host, port), timeout=max(min(left, 2.0), 0.05)):
-                return
+            with socket.create_connection((host, port), timeout=max(min(left, 2.0), 0.05)) as sock:
+                if speaks_grpc(sock, min(max(left, 0.05), 2.0)):
+                    return
+                reason = "something answers there, but not a JAX coordinator (no HTTP/2 reply)"
         except OSError as exc:
             reason = exc.strerror or str(exc) or type(exc).__name__
         if time.monotonic() + 0.25 >= deadline:

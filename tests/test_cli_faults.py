@@ -204,6 +204,31 @@ def test_unreachable_coordinator_is_a_one_line_error_after_the_timeout(tmp_path,
     assert rc == 2 and 0.5 <= time.monotonic() - start < 10
     _one_line(capsys, rf"--coordinator: no coordinator answered at 127.0.0.1:{port} within 0.6 s .*"
                       r"Fix: start process 0")
+    # something else listens there (a web server, or a sandbox that accepts every connection):
+    # before, JAX's initialize aborted the process in C++ after its timeout
+    import threading
+
+    with socket.socket() as srv:
+        srv.bind(("127.0.0.1", 0))
+        srv.listen(8)
+        port = srv.getsockname()[1]
+
+        def answer():
+            for _ in range(50):
+                try:
+                    conn, _ = srv.accept()
+                except OSError:
+                    return
+                with conn:
+                    conn.recv(64)
+                    conn.sendall(b"HTTP/1.0 400 Bad Request\r\n\r\n")
+
+        threading.Thread(target=answer, daemon=True).start()
+        rc = main(["montecarlo", str(TINY), "--samples", "2", "--out", str(tmp_path / "mc2"), "--quiet",
+                   "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", "1",
+                   "--coordinator-timeout", "0.6"])
+    assert rc == 2
+    _one_line(capsys, r"--coordinator: no coordinator answered .* not a JAX coordinator .*Fix: start process 0")
 
 
 def test_argparse_errors_are_one_line(capsys):

@@ -74,7 +74,8 @@ def test_monte_carlo(tmp_path):
 
 @pytest.mark.xdist_group("test_tune")  # the same held-out evaluation as test_tune.py
 def test_tune_gains(tmp_path):
-    res = _load("tune_gains").main(1, 1, 0.2, tmp_path, custom_loss=True, scenario=TINY)
+    # no training step: the example's scoring, files and figures (training: tests/test_tune.py)
+    res = _load("tune_gains").main(0, 1, 0.2, tmp_path, custom_loss=True, scenario=TINY)
     assert set(res.evaluation) >= {"paper", "tuned"}
     saved = json.loads((tmp_path / "tuned_gains.json").read_text())
     assert set(saved["gains"]) == {"alpha", "beta", "gamma", "kappa", "sigma"}

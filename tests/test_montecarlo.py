@@ -240,7 +240,9 @@ def test_resume_refuses_other_problems_gains_and_keys(tmp_path, capsys):
     out = tmp_path / "mc"
     first = montecarlo(sc, 2, 5, chunk=2, t1=0.3, out=out, progress=False)
     moved = sc.replace(x0=np.asarray(sc.x0) + 0.1)
-    for kw in (dict(problem=moved), dict(config=MCConfig(amplitude=2.0)), dict(key=jax.random.PRNGKey(2**32 + 5))):
+    # the API's gains= (the problem's tables unchanged: only the gains entry of the hash differs)
+    for kw in (dict(problem=moved), dict(config=MCConfig(amplitude=2.0)), dict(key=jax.random.PRNGKey(2**32 + 5)),
+               dict(gains=jaxne.Gains(alpha=6.0)), dict(gains=jaxne.Gains(sigma=2.0))):
         args = {"problem": sc, "key": 5, **kw}
         with pytest.raises(jaxne.JaxneError, match="different run"):
             montecarlo(args.pop("problem"), 2, args.pop("key"), chunk=2, t1=0.3, out=out,

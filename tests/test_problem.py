@@ -79,7 +79,9 @@ def test_every_verb_runs_on_a_user_problem(tmp_path):
     assert stats["samples"] == 2 and stats["non_finite"] == 0
     tu = tmp_path / "tune"
     # two held-out samples at t1 = 0.3: the Monte Carlo batch above, compiled once for both
-    assert main(["tune", str(CUSTOM), "--steps", "1", "--batch", "1", "--t1", "0.3", "--heldout", "2",
+    # the verb without a training step (training on a user problem: tests/test_tune.py, whose
+    # tiny problem is a python-kind scenario too)
+    assert main(["tune", str(CUSTOM), "--steps", "0", "--batch", "1", "--t1", "0.3", "--heldout", "2",
                  "--out", str(tu), "--quiet"]) == 0
     doc = json.loads((tu / "tuned_gains.json").read_text())
     assert doc["scenario"] == "custom-game" and set(doc["gains"]) == set(GAIN_NAMES)
