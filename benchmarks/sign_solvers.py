@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import equinox as eqx
 import numpy as np
 
 import jaxne
@@ -31,8 +30,9 @@ def main(t1: float = 20.0):
     for sign, solver, dt in cases:
         opts = jaxne.SimulationOptions(solver=solver, dt=dt, rtol=1e-6, atol=1e-8, save_every=t1 / 4,
                                        chunks=1, max_steps=400_000)
-        warm = eqx.tree_at(lambda o: o.save_every, opts, min(t1, 0.5) / 4)  # same shapes as below
-        sc.simulate(t1=min(t1, 0.5), sign=sign, options=warm, progress=False)  # compile
+        # compile: the same options (save_every and max_steps are part of the program), a
+        # short horizon (simulate runs every horizon on one compiled chunk)
+        sc.simulate(t1=min(t1, 0.5), sign=sign, options=opts, progress=False)
         t = time.perf_counter()
         tr = sc.simulate(t1=t1, sign=sign, options=opts, x_star=ne.x, progress=False)
         wall = time.perf_counter() - t
