@@ -113,3 +113,19 @@ def test_readme_measured_remarks_match_their_sources():
     bound = float(np.linalg.norm(np.asarray(paper_disturbance(12).bound()), axis=-1).max())
     quoted = float(re.search(r"exceeds its bound \(([0-9.]+) for the paper's\)", text).group(1))
     assert f"{bound:.2g}" == f"{quoted:g}", bound
+
+
+def test_readme_tuning_tables_are_the_saved_runs():
+    """The README's tuning tables that come from saved runs (docs/tuning/*, results.json
+    tune_vs_grid) are what docs/make_tuning.py writes from those files: not typed."""
+    import importlib.util
+    import pathlib
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("make_tuning", root / "docs" / "make_tuning.py")
+    mk = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mk)
+    text = (root / "README.md").read_text()
+    for name in ("tuning-arms", "tuning-grid", "tuning-sensitivity"):
+        block = text.split(f"<!-- {name} -->", 1)[1].split(f"<!-- /{name} -->", 1)[0]
+        assert block.strip() == mk.BLOCKS[name]().strip(), name
