@@ -22,10 +22,16 @@ def tuning_figures(history, out, *, name="", peak_limit=None) -> list[str]:
     skipped = [h["step"] for h in history if h.get("skipped")]
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(steps, loss, "o-", color="#003366", ms=3, label="minibatch loss (smooth sign)")
-    val = [(h["step"], h.get("validation_loss")) for h in history if h.get("validation_loss")]
+    val = [(h["step"], h["validation_loss"]) for h in history
+           if h.get("validation_loss") and not h.get("rejected")]
     if val:
         ax.plot(*zip(*val), "s--", color="#316745", ms=3,
-                label="validation loss after the step (exact sgn)")
+                label="validation loss after an accepted step (exact sgn)")
+    bad = [(h["step"], h["validation_loss"]) for h in history
+           if h.get("validation_loss") and h.get("rejected")]
+    if bad:
+        ax.plot(*zip(*bad), "x", color="#be1e2d", ms=6, ls="none",
+                label="rejected proposal (validation loss rose or peak over the limit)")
     for s in skipped:
         ax.axvline(s, color="#be1e2d", ls=":", lw=1)
     if skipped:
