@@ -89,13 +89,13 @@ def pareto_figure(front: dict, path, *, name="") -> str:
     pts = [p for p in front["points"] if p["heldout_loss"] is not None]
     if pts:
         ax.plot([p["peak_control"] for p in pts], [p["heldout_loss"] for p in pts], "o-",
-                color="#003366", label="tuned under each limit")
+                color="#003366", label="tuned under each limit", zorder=4)  # above the star
     for p in front["points"]:
         ax.axvline(p["peak_limit"], color="#003366", ls=":", lw=0.7)
     ax.plot([], [], color="#003366", ls=":", lw=0.7, label="peak limits")
     pa = front["paper"]
-    ax.plot([pa["peak_control"]], [pa["heldout_loss"]], "*", ms=13, color="#be1e2d",
-            label="problem's gains (paper)")
+    ax.plot([pa["peak_control"]], [pa["heldout_loss"]], "*", ms=16, color="#be1e2d", alpha=0.6,
+            label="problem's gains (paper)", zorder=3)
     th = front.get("theory")
     notes = []
     if th and th.get("heldout_loss") is not None:
