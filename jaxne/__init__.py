@@ -25,7 +25,12 @@ from . import theory as theory  # noqa: E402
 from . import trig as trig  # noqa: E402
 from .certificate import Certificate as Certificate  # noqa: E402
 from .certificate import certify as certify  # noqa: E402
+from .dynamics import Actuators as Actuators  # noqa: E402
 from .dynamics import ClosedLoop as ClosedLoop  # noqa: E402
+from .dynamics import Communication as Communication  # noqa: E402
+from .dynamics import Control as Control  # noqa: E402
+from .dynamics import Realism as Realism  # noqa: E402
+from .dynamics import Sensing as Sensing  # noqa: E402
 from .dynamics import Gains as Gains  # noqa: E402
 from .dynamics import LoopOptions as LoopOptions  # noqa: E402
 from .dynamics import LoopState as LoopState  # noqa: E402
@@ -46,9 +51,14 @@ from .simulate import simulate as simulate  # noqa: E402
 __version__ = "0.1.0"
 
 __all__ = [
+    "Actuators",
     "Certificate",
     "ClosedLoop",
     "CoalitionGame",
+    "Communication",
+    "Control",
+    "Realism",
+    "Sensing",
     "Gains",
     "Graph",
     "JaxneError",

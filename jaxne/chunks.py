@@ -85,16 +85,20 @@ def problem_fingerprint(problem) -> list:
             [(_text(game.cost(x)), _text(game.pseudo_gradient(x))) for x in (x0, x0 + 1.0)]]
 
 
-def config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains) -> str:
+def config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains, sweep=None) -> str:
     """The hash every chunk file records: a resumed run must match it in everything that changes
     the results (problem, gains, loop and solver options, sampling bounds, key, samples, chunk,
     horizon)."""
-    blob = json.dumps({"raw": problem.raw, "source": problem.source, "n": n_samples, "key": key_words,
-                       "t1": t1, "chunk": chunk, "cfg": dataclasses.asdict(cfg),
-                       "gains": gains.to_dict(), "loop": problem.loop.to_dict(),
-                       "options": dataclasses.asdict(problem.options),
-                       "problem": problem_fingerprint(problem)},
-                      sort_keys=True, default=str)
+    data = {"raw": problem.raw, "source": problem.source, "n": n_samples, "key": key_words,
+            "t1": t1, "chunk": chunk, "cfg": dataclasses.asdict(cfg),
+            "gains": gains.to_dict(), "loop": problem.loop.to_dict(),
+            "options": dataclasses.asdict(problem.options),
+            "problem": problem_fingerprint(problem)}
+    if not problem.realism.ideal:  # absent for the ideal loop: earlier runs' hashes stay valid
+        data["realism"] = problem.realism.to_dict()
+    if sweep is not None:
+        data["sweep"] = sweep
+    blob = json.dumps(data, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -168,14 +168,18 @@ class Graph(eqx.Module):
         """Number of stored arrows (an undirected edge counts twice)."""
         return int(self.senders.shape[0])
 
-    def laplacian_apply(self, v: Float[Array, "n ..."]) -> Float[Array, "n ..."]:
+    def laplacian_apply(self, v: Float[Array, "n ..."],
+                        received: Float[Array, "E ..."] | None = None) -> Float[Array, "n ..."]:
         """``(L (x) I) v``: row ``q`` is ``sum_p a_qp (v_q - v_p)`` over arrows ``p -> q``.
 
         ``v`` has the node axis first and any trailing shape. One gather and one segment sum;
-        no dense matrix.
+        no dense matrix. ``received`` (one row per arrow): the sender's value as its receiver
+        holds it, used instead of ``v_p`` (sampled, lossy communication,
+        :class:`jaxne.Communication`); ``None``: the current values.
         """
         w = self.weights.reshape((-1,) + (1,) * (v.ndim - 1)).astype(v.dtype)
-        diff = w * (v[self.receivers] - v[self.senders])
+        sent = v[self.senders] if received is None else received
+        diff = w * (v[self.receivers] - sent)
         return jax.ops.segment_sum(diff, self.receivers, num_segments=self.n)
 
     def adjacency(self) -> np.ndarray:

@@ -59,11 +59,15 @@ class Substepped(diffrax.AbstractSolver):
     linear). No error estimate: fixed steps only. Reverse-mode derivatives go through the
     inner loop (it has a static trip count); forward mode too.
 
-    **Arguments:** ``solver`` (``diffrax.Heun()`` or ``diffrax.Euler()``), ``substeps`` (>= 1).
+    **Arguments:** ``solver`` (``diffrax.Heun()`` or ``diffrax.Euler()``), ``substeps`` (>= 1),
+    ``jump`` (optional ``jump(t, y, args, h) -> y``, applied before every substep: the sample
+    instants of a loop beyond the ideal model, :meth:`jaxne.dynamics.ClosedLoop.sample`;
+    :func:`rollout` sets it).
     """
 
     solver: diffrax.AbstractSolver
     substeps: int = eqx.field(static=True)
+    jump: Callable | None = None
     term_structure: ClassVar = diffrax.AbstractTerm
     interpolation_cls: ClassVar[Callable[..., diffrax.LocalLinearInterpolation]] = (
         diffrax.LocalLinearInterpolation)
@@ -91,6 +95,8 @@ class Substepped(diffrax.AbstractSolver):
 
         def body(i, y):
             t = t0 + i * h
+            if self.jump is not None:
+                y = self.jump(t, y, args, h)
             k1 = terms.vf(t, y, args)
             if not heun:
                 return _axpy(h, k1, y)
@@ -124,6 +130,23 @@ def _concrete(v) -> float | None:
         return float(v)
     except (TypeError, jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
         return None
+
+
+def _with_jump(loop: ClosedLoop, solver, dt, with_cost: bool):
+    """``(solver, dt0)`` that apply ``loop.sample`` before every fixed step."""
+    from .errors import fail
+
+    if with_cost:
+        jump = lambda t, z, args, h: (loop.sample(t, z[0], args, h), z[1])
+    else:
+        jump = loop.sample
+    if isinstance(solver, Substepped):
+        return eqx.tree_at(lambda s: s.jump, solver, jump, is_leaf=lambda v: v is None), dt
+    if isinstance(solver, _FIXED):
+        return Substepped(solver, 1, jump), dt
+    fail("simulation.solver", f"sampled effects (control, communication, sensing) need a "
+         f"fixed-step solver, got {type(solver).__name__}",
+         "set simulation.solver = 'heun' (or 'euler'); with sign = 'tanh' too")
 
 
 def rollout(loop: ClosedLoop, y0: LoopState, gains: Gains, *, t1, dt=1e-3, t0=0.0,
@@ -182,6 +205,8 @@ def rollout(loop: ClosedLoop, y0: LoopState, gains: Gains, *, t1, dt=1e-3, t0=0.
         term = diffrax.ODETerm(field)
         dt_sample = jax.eval_shape(lambda: running_cost(t0, y0, loop.outputs(t0, y0, gains), gains))
         state0 = (y0, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), dt_sample))
+    if loop.realism.sampled:
+        solver, dt = _with_jump(loop, solver, dt, running_cost is not None)
     kw = {} if progress_meter is None else {"progress_meter": progress_meter}
     return diffrax.diffeqsolve(term, solver, t0, t1, dt, state0, args=gains, saveat=saveat,
                                stepsize_controller=stepsize_controller, adjoint=adjoint,

@@ -49,8 +49,8 @@ from .provenance import provenance
 from .results import montecarlo_dataset
 from .simulate import check_horizon, save_grid, stepping
 
-__all__ = ["MCConfig", "MCDisturbance", "MCResult", "batch_rollout", "montecarlo", "nominal_mu",
-           "sample_batch", "sample_inputs", "sample_mesh", "sample_rollout", "setup", "statistics"]
+__all__ = ["MCConfig", "MCDisturbance", "MCResult", "SweepResult", "batch_rollout", "montecarlo", "nominal_mu",
+           "sample_batch", "sample_inputs", "sample_mesh", "sample_rollout", "setup", "statistics", "sweep"]
 
 @dataclasses.dataclass(frozen=True)
 class MCConfig:
@@ -221,9 +221,13 @@ def setup(problem, t1: float, cfg: MCConfig, x_star):
     return loop, y0, jnp.asarray(x_star)
 
 
-def sample_rollout(loop, y0, x_star, gains, dist, mu, ts, t1: float, options, *, adjoint=None) -> dict:
+def sample_rollout(loop, y0, x_star, gains, dist, mu, ts, t1: float, options, *, adjoint=None,
+                   stream=None, realism=None) -> dict:
     """One sample on the problem's own solver (:func:`jaxne.simulate.stepping`): the loop with
     disturbance ``dist`` and true parameters ``mu``, the integrated effort accumulated along it.
+    ``stream``: the sample's index, mixed into the random draws of the loop's sampled effects
+    (dropouts, sensing noise: :class:`jaxne.Realism`); ``realism``: other values of the
+    loop's :class:`jaxne.Realism` (a swept setting, :func:`sweep`).
 
     **Returns:** ``error`` ``(T,)`` relative error at ``ts``, ``effort`` ``(T,)``, ``peak_u``,
     ``d_hat`` ``(n,)`` and ``mu_error`` ``(n,)`` at ``t1``, and ``finite`` (every output finite
@@ -231,6 +235,11 @@ def sample_rollout(loop, y0, x_star, gains, dist, mu, ts, t1: float, options, *,
     tuning passes ``ForwardMode``.
     """
     lp = loop.with_plant_parameters(mu).with_disturbance(dist)
+    if realism is not None:
+        lp = lp.with_realism(realism)
+    if stream is not None:
+        lp = lp.with_realism(eqx.tree_at(lambda R: R.stream, lp.realism,
+                                         jnp.asarray(stream, jnp.uint32)))
 
     def save(t, z, args):
         y, eff = z
@@ -252,10 +261,18 @@ def sample_rollout(loop, y0, x_star, gains, dist, mu, ts, t1: float, options, *,
 
 
 @eqx.filter_jit
-def batch_rollout(loop, y0, x_star, gains, dists, mus, ts, t1: float, options, *, adjoint=None):
-    """:func:`sample_rollout` vmapped over a leading sample axis of ``dists`` and ``mus``."""
-    f = lambda d, m: sample_rollout(loop, y0, x_star, gains, d, m, ts, t1, options, adjoint=adjoint)
-    return jax.vmap(f)(dists, mus)
+def batch_rollout(loop, y0, x_star, gains, dists, mus, ts, t1: float, options, *, adjoint=None,
+                  streams=None, settings=None):
+    """:func:`sample_rollout` vmapped over a leading sample axis of ``dists`` and ``mus`` (and
+    of ``streams``, the samples' indices, and ``settings``, a ``(gains, realism)`` pair with a
+    leading axis, when given: a swept setting)."""
+    if settings is None:
+        f = lambda d, m, s: sample_rollout(loop, y0, x_star, gains, d, m, ts, t1, options,
+                                           adjoint=adjoint, stream=s)
+        return jax.vmap(f)(dists, mus, streams)
+    f = lambda d, m, s, gr: sample_rollout(loop, y0, x_star, gr[0], d, m, ts, t1, options,
+                                           adjoint=adjoint, stream=s, realism=gr[1])
+    return jax.vmap(f)(dists, mus, streams, settings)
 
 
 def sample_mesh(devices):
@@ -409,8 +426,9 @@ def _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, shardin
         idx = list(range(lo, hi)) + [hi - 1] * (width - (hi - lo))  # pad by repeating the last
         dists, mus = sample_batch(problem, key, idx, t1, cfg)
         _check_sampled_plants(loop, y0.x, mus, idx)
-        dists, mus = jax.device_put((dists, mus), sharding)
-        res = batch_rollout(loop, y0, xs, gains, dists, mus, ts, t1, options)
+        streams = jnp.asarray(idx, jnp.uint32)
+        dists, mus, streams = jax.device_put((dists, mus, streams), sharding)
+        res = batch_rollout(loop, y0, xs, gains, dists, mus, ts, t1, options, streams=streams)
         arrays = {f: np.asarray(res[f])[: hi - lo] for f in FIELDS}
         results[k] = arrays
         if path is not None:
@@ -434,3 +452,89 @@ def _aggregate(results: dict, n_chunks: int, ts) -> MCResult:
     stats = statistics(tsn, arrays["error"], arrays["effort"], arrays["peak_u"].reshape(-1),
                        arrays["d_hat"], arrays["mu_error"], arrays["finite"])
     return MCResult(ts=tsn, stats=stats, **arrays)
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepResult:
+    """A Monte Carlo study at each value of one setting: ``results[i]`` (an :class:`MCResult`)
+    at ``values[i]``, every value on the same samples (common random numbers)."""
+
+    setting: str
+    values: list
+    results: list
+
+    def rows(self) -> list[dict]:
+        """Per value: the final relative error's median and 10-90 % band, the median time to
+        1e-2 (``None`` when fewer than half the samples get there) and the share that does."""
+        out = []
+        for v, res in zip(self.values, self.results):
+            fin = res.error[:, -1]
+            fin = np.where(res.finite, fin, np.inf)
+            t2 = np.where(res.finite, time_to(res.ts, res.error, 1e-2), np.nan)
+            reached = np.isfinite(t2)
+            def q(a, p):
+                v = float(np.quantile(a, p))
+                return v if np.isfinite(v) else None
+
+            out.append({"value": v, "samples": int(len(fin)), "non_finite": int((~res.finite).sum()),
+                        "final_error_q10": q(fin, 0.1), "final_error_median": q(fin, 0.5),
+                        "final_error_q90": q(fin, 0.9),
+                        "time_to_1e-2_median": (float(np.median(np.where(reached, t2, np.inf)))
+                                                if reached.mean() >= 0.5 else None),
+                        "reached_1e-2_share": float(reached.mean())})
+        return out
+
+
+def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | None = None,
+          config: MCConfig | None = None, chunk: int = 64, progress: bool = True) -> SweepResult:
+    """Monte Carlo of ``problem`` at every value of one numeric setting, batched: each chunk of
+    samples runs at every value in **one** vmapped rollout (values x samples wide).
+
+    ``setting`` is a dotted key as ``--set`` names it: ``gains.NAME`` or a setting of the loop
+    beyond the ideal model (:func:`jaxne.dynamics.realism.with_setting`: ``communication.dropout``,
+    ``actuators.limit``, ``control.period``, ``sensing.noise``, ...). Every value runs on the same
+    samples (disturbances, plants, dropout patterns and noise draws: common random numbers, so
+    differences between values are the setting's). A setting that changes the compiled program
+    (which effects are on, the delay, a mode, a seed) cannot be batched and is refused.
+    """
+    from .oracle import solve_ne
+
+    values = list(values)
+    if not values:
+        fail("values", "the sweep has no values", f"give {setting} at least one value")
+    variants = [problem.with_setting(setting, v) for v in values]
+    pairs = [(p.gains, p.realism) for p in variants]
+    if len({jax.tree.structure(pr) for pr in pairs}) > 1:
+        fail(setting, "changes the compiled program (which effects are on, a mode, the delay or a "
+             "seed), so its values cannot share one batch", "sweep a numeric setting, or run "
+             "each value on its own with --set")
+    base = variants[0]
+    n_samples, chunk = int(n_samples), max(1, min(int(chunk), int(n_samples)))
+    key, _, _ = as_key(key)
+    t1 = check_horizon(base.t1 if t1 is None else t1, "t1", "pass --t1 T > 0")
+    cfg = config or base.sampling or MCConfig()
+    ts = jnp.asarray(save_grid(t1, float(base.options.save_every)))
+    loop, y0, xs = setup(base, t1, cfg, solve_ne(base.game).x)
+    stacked = jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x, float) for x in a]), *pairs)
+    V = len(values)
+    per_value: list[list[dict]] = [[] for _ in values]
+    n_chunks = -(-n_samples // chunk)
+    bar = progress_bar(n_chunks, f"sweep {setting}", "chunk", progress)
+    for k in range(n_chunks):
+        lo, hi = k * chunk, min((k + 1) * chunk, n_samples)
+        idx = list(range(lo, hi))
+        dists, mus = sample_batch(base, key, idx, t1, cfg)
+        _check_sampled_plants(loop, y0.x, mus, idx)
+        W = len(idx)
+        tile = lambda a: jnp.concatenate([a] * V)  # value-major: value v, sample s at v W + s
+        dists_t, mus_t = jax.tree.map(tile, dists), jax.tree.map(tile, mus)
+        settings = jax.tree.map(lambda a: jnp.repeat(a, W, axis=0), stacked)
+        streams = tile(jnp.asarray(idx, jnp.uint32))
+        res = batch_rollout(loop, y0, xs, base.gains, dists_t, mus_t, ts, t1, base.options,
+                            streams=streams, settings=settings)
+        for v in range(V):
+            per_value[v].append({f: np.asarray(res[f])[v * W:(v + 1) * W] for f in FIELDS})
+        bar.update(1)
+    bar.close()
+    results = [_aggregate(dict(enumerate(chunks)), n_chunks, ts) for chunks in per_value]
+    return SweepResult(setting=setting, values=values, results=results)

@@ -19,7 +19,7 @@ import dataclasses
 import equinox as eqx
 import numpy as np
 
-from .dynamics import ClosedLoop, Gains, LoopOptions, LoopState
+from .dynamics import ClosedLoop, Gains, LoopOptions, LoopState, Realism
 from .errors import fail
 from .graphs import validate_graphs
 from .simulate import SimulationOptions, Trajectory, as_gains, as_options, check_horizon, simulate_loop
@@ -63,7 +63,9 @@ class Problem(eqx.Module):
     (default horizon, s), ``scene`` (:class:`Scene`, for figures), ``config`` (the resolved
     scenario tables when loaded from TOML, for reports), ``source`` (where it came from),
     ``sampling`` (a :class:`jaxne.montecarlo.MCConfig`: how Monte Carlo and tuning draw this
-    problem's random disturbances and plants; ``None``: the defaults).
+    problem's random disturbances and plants; ``None``: the defaults), ``realism``
+    (:class:`jaxne.Realism`: actuator limits, sampled control, lossy sampled communication,
+    noisy sensing; default none, the ideal loop).
 
     Checked when built: types, ``x0``'s shape, ``t1 > 0``, the graphs (Assumption 4).
     """
@@ -84,6 +86,7 @@ class Problem(eqx.Module):
     config: dict | None = None
     source: dict | None = None
     sampling: object = None
+    realism: Realism = eqx.field(default_factory=Realism)
 
     def __post_init__(self):
         if isinstance(self.gains, dict):  # a dict of gain names: the paper's gains, replaced
@@ -100,7 +103,7 @@ class Problem(eqx.Module):
             fail("problem.game", f"expected a jaxne.CoalitionGame, got {type(self.game).__name__}",
                  "build the game with jaxne.CoalitionGame(...)")
         for field, cls in (("gains", Gains), ("loop", LoopOptions), ("options", SimulationOptions),
-                           ("scene", Scene)):
+                           ("scene", Scene), ("realism", Realism)):
             v = getattr(self, field)
             if not isinstance(v, cls):
                 fail(f"problem.{field}", f"expected a jaxne.{cls.__name__}, got {type(v).__name__}",
@@ -110,6 +113,10 @@ class Problem(eqx.Module):
             fail("problem.name", f"must be a non-empty string, got {self.name!r}", "name the problem")
         self.game.check_point(self.x0, "x0")
         validate_graphs(self.game, self.coalition_graphs, self.global_graph)
+        self.realism.check(self.game.r, self.options.dt)
+        if self.realism.sampled and self.options.solver == "tsit5":
+            fail("simulation.solver", "sampled effects (control, communication, sensing) need a "
+                 "fixed-step solver, got 'tsit5'", "set simulation.solver = 'heun' (or 'euler')")
 
     # ------------------------------------------------------------------ verbs
     def build(self, *, loop: LoopOptions | None = None, disturbance=None) -> tuple[ClosedLoop, LoopState]:
@@ -117,7 +124,7 @@ class Problem(eqx.Module):
         (``loop``/``disturbance`` override the problem's for this build)."""
         cl = ClosedLoop(self.game, self.plants, self.coalition_graphs, self.global_graph,
                         self.disturbance if disturbance is None else disturbance,
-                        self.loop if loop is None else loop)
+                        self.loop if loop is None else loop, self.realism)
         return cl, cl.initial_state(self.x0)
 
     def replace(self, **changes) -> Problem:
@@ -133,6 +140,19 @@ class Problem(eqx.Module):
         if lo:
             changes["loop"] = dataclasses.replace(changes.get("loop", self.loop), **lo)
         return dataclasses.replace(self, **changes)
+
+    def with_setting(self, key: str, value) -> Problem:
+        """A copy with one dotted setting changed, as ``--set`` names it: ``gains.NAME`` or a
+        setting of the loop beyond the ideal model (``communication.dropout``,
+        ``actuators.limit``, ``control.period``, ``sensing.noise``, ...:
+        :func:`jaxne.dynamics.realism.with_setting`). What a sweep varies."""
+        from .dynamics.realism import with_setting
+
+        table, _, field = key.partition(".")
+        if table == "gains":
+            return self.replace(gains={field: value})
+        return self.replace(realism=with_setting(self.realism, key, value, r=self.game.r,
+                                                 dt=self.options.dt))
 
     def simulate(self, *, t1: float | None = None, gains: Gains | None = None, x_star=None,
                  progress: bool = True, options: SimulationOptions | None = None,
@@ -154,7 +174,8 @@ class Problem(eqx.Module):
         lo = self.loop.to_dict()
         return {"solver": o.solver, "dt": o.dt, "rtol": o.rtol, "atol": o.atol,
                 "save_every": o.save_every, "chunks": o.chunks, **lo,
-                "epsilon": lo["epsilon"] if lo["sign"] == "tanh" else None, "t1": self.t1}
+                "epsilon": lo["epsilon"] if lo["sign"] == "tanh" else None, "t1": self.t1,
+                "realism": self.realism.to_dict()}
 
     # ----------------------------------------------- the old Scenario's names
     @property

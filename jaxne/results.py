@@ -71,6 +71,10 @@ def trajectory_dataset(traj, game, *, x_star=None, attrs: dict | None = None):
                  {"long_name": "control input u (EL_controller a)", "units": "plant units"})
     data["e"] = (("time", "agent", "coord"), np.asarray(e, dtype=float),
                  {"long_name": "tracking error e = xdot - theta + (x - eta)", "units": "plant units / s"})
+    if traj.loop is not None or (traj.saved_outputs is not None and traj.saved_outputs.tau is not None):
+        data["tau"] = (("time", "agent", "coord"), np.asarray(traj.inputs(), dtype=float),
+                       {"long_name": "applied physical input tau (plant input coordinates, after "
+                        "the actuator limits)", "units": "plant units"})
     if x_star is not None:
         xs = np.asarray(x_star, dtype=float).reshape(n, r)
         data["x_star"] = (("agent", "coord"), xs, {"long_name": "reference NE x* (oracle)",
@@ -119,7 +123,8 @@ def load_trajectory(path):
             ds = ds.load()
         states = LoopState(**{name: np.asarray(ds[name].values) for name in _FIELDS})
         a = ds.attrs
-        saved = LoopOutputs(u=np.asarray(ds["u"].values), e=np.asarray(ds["e"].values))
+        saved = LoopOutputs(u=np.asarray(ds["u"].values), e=np.asarray(ds["e"].values),
+                            tau=np.asarray(ds["tau"].values) if "tau" in ds else None)
         gains = Gains(**json.loads(a["gains"]))
         status, message = str(a["status"]), str(a["message"])
     except Exception as exc:  # noqa: BLE001 - any reader failure means the same to the user

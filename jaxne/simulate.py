@@ -153,6 +153,20 @@ class Trajectory(eqx.Module):
         out = _outputs(self.loop, jnp.asarray(self.ts), self.states, self.gains)
         return out.u, out.e
 
+    def inputs(self) -> Float[Array, "T n r"]:
+        """The physical input applied to each plant at the saved times, after the actuator
+        limits (:class:`jaxne.Actuators`), in the plant's own input coordinates
+        (:meth:`jaxne.plants.ELPlant.physical_input`: the USV's body-frame surge force, sway
+        force and yaw moment; an arm's joint torques). With sampled control it is the command
+        held over the step that ends at the saved time. A trajectory read from a file returns
+        the saved ones."""
+        if self.saved_outputs is not None and self.saved_outputs.tau is not None:
+            return self.saved_outputs.tau
+        if self.loop is None:
+            fail("trajectory", "this trajectory has no loop and no saved inputs",
+                 "re-run it with this jaxne (its files store the inputs as 'tau')")
+        return _inputs(self.loop, jnp.asarray(self.ts), self.states, self.gains)
+
     def save(self, path, game, *, x_star=None, attrs: dict | None = None):
         """Write this trajectory of ``game`` to a netCDF file (:func:`jaxne.results.save_trajectory`)."""
         from .results import save_trajectory
@@ -163,6 +177,15 @@ class Trajectory(eqx.Module):
 @eqx.filter_jit
 def _outputs(loop, ts, states, gains):
     return jax.vmap(loop.outputs, in_axes=(0, 0, None))(ts, states, gains)
+
+
+@eqx.filter_jit
+def _inputs(loop, ts, states, gains):
+    out = jax.vmap(loop.outputs, in_axes=(0, 0, None))(ts, states, gains)
+    if out.tau is not None:
+        return out.tau
+    phys = lambda p, x, u: p.physical_input(x, u)
+    return jax.vmap(lambda x, u: jax.vmap(phys)(loop.plant, x, u))(states.x, out.u)
 
 
 def stepping(o: SimulationOptions, span: float):

@@ -10,6 +10,11 @@ from .gradient_tracking import track_coalition_gradient as track_coalition_gradi
 from .multipliers import coupling_multiplier_consensus as coupling_multiplier_consensus
 from .multipliers import local_multiplier_flow as local_multiplier_flow
 from .options import LoopOptions as LoopOptions
+from .realism import Actuators as Actuators
+from .realism import Communication as Communication
+from .realism import Control as Control
+from .realism import Realism as Realism
+from .realism import Sensing as Sensing
 from .state import GAIN_NAMES as GAIN_NAMES
 from .state import LOOP_FACTOR_NAMES as LOOP_FACTOR_NAMES
 from .state import PAPER_GAIN_NAMES as PAPER_GAIN_NAMES

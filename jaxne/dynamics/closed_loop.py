@@ -25,6 +25,7 @@ from .controller import adaptive_el_controller
 from .gradient_tracking import track_coalition_gradient
 from .multipliers import coupling_multiplier_consensus, local_multiplier_flow
 from .options import LoopOptions
+from .realism import Held, Realism, draw_key, sample_index, saturate
 from .state import Gains, LoopState
 
 __all__ = ["ClosedLoop", "LoopOutputs", "stack_plants"]
@@ -116,11 +117,15 @@ class LoopOutputs(eqx.Module):
     """What the loop computes besides its derivative, at one ``(t, y)``.
 
     - ``u``: the control inputs of (EL_controller a), EL coordinates, ``(n, r)``;
-    - ``e``: the tracking errors ``e = x' - xhat'`` of (EL_controller d), ``(n, r)``.
+    - ``e``: the tracking errors ``e = x' - xhat'`` of (EL_controller d), ``(n, r)``;
+    - ``tau``: beyond the ideal loop (:class:`jaxne.Realism`), the physical input applied after
+      the actuator limits, in the plant's own input coordinates, ``(n, r)``; ``None`` in the
+      ideal loop, where it is ``plant.physical_input(x, u)``.
     """
 
     u: Float[Array, "n r"]
     e: Float[Array, "n r"]
+    tau: Float[Array, "n r"] | None = None
 
 
 class ClosedLoop(eqx.Module):
@@ -130,7 +135,9 @@ class ClosedLoop(eqx.Module):
     ``coalition_graphs`` (one undirected connected graph per coalition, local indices);
     ``global_graph`` (strongly connected digraph over all agents); ``disturbance`` (a callable
     ``d(t) -> (n, r)``, physical frame; default none); ``options``
-    (:class:`jaxne.dynamics.LoopOptions`: the sign, initial estimates, ``cost_scale``, ...).
+    (:class:`jaxne.dynamics.LoopOptions`: the sign, initial estimates, ``cost_scale``, ...);
+    ``realism`` (:class:`jaxne.Realism`: actuator limits, sampled control, lossy sampled
+    communication, noisy sensing; default none of them, the ideal loop).
 
     A pure function of ``(t, y, gains)`` (diffrax's ``f(t, y, args)``): every array it holds
     (plant parameters, disturbance, constraint data) is a pytree leaf, so a loop can be
@@ -153,9 +160,11 @@ class ClosedLoop(eqx.Module):
     quad_H: jax.Array | None
     quad_h: jax.Array | None
     options: LoopOptions = eqx.field(static=True)
+    realism: Realism
 
     def __init__(self, game: CoalitionGame, plants, coalition_graphs: Sequence[Graph],
-                 global_graph: Graph, disturbance=None, options: LoopOptions | None = None):
+                 global_graph: Graph, disturbance=None, options: LoopOptions | None = None,
+                 realism: Realism | None = None):
         from ..disturbances import NoDisturbance
 
         validate_graphs(game, coalition_graphs, global_graph)
@@ -170,6 +179,12 @@ class ClosedLoop(eqx.Module):
             fail("options", f"expected a jaxne.LoopOptions, got {type(options).__name__}",
                  "pass options=jaxne.LoopOptions(...)")
         self.options = options
+        realism = Realism() if realism is None else realism
+        if not isinstance(realism, Realism):
+            fail("realism", f"expected a jaxne.Realism, got {type(realism).__name__}",
+                 "pass realism=jaxne.Realism(actuators=..., ...)")
+        realism.check(r)
+        self.realism = realism
         self.game = game
         self.coalition_graph = Graph.disjoint_union(list(coalition_graphs))
         self.global_graph = global_graph
@@ -215,6 +230,11 @@ class ClosedLoop(eqx.Module):
         """The same loop under another disturbance ``d(t) -> (n, r)``."""
         return eqx.tree_at(lambda lo: lo.disturbance, self, disturbance)
 
+    def with_realism(self, realism: Realism) -> ClosedLoop:
+        """The same loop with other :class:`jaxne.Realism` values (of the same structure when
+        the initial state is reused: the same effects on, the same delay)."""
+        return eqx.tree_at(lambda lo: lo.realism, self, realism)
+
     # ------------------------------------------------------------ state
     def initial_state(self, x0, xdot0=None) -> LoopState:
         """The initial :class:`LoopState` at plant configuration ``x0`` (and velocity ``xdot0``,
@@ -246,7 +266,41 @@ class ClosedLoop(eqx.Module):
                       theta=z((n, r)), omega=z((n, q)), lam=z((n, p)), rho=z((n, p)),
                       xi=z((n, m, r)), zeta=z((n, m, r)), s=jnp.asarray(s))
         self.check_inertia(y.x)
-        return jax.tree.map(lambda a: jnp.asarray(np.asarray(a, dtype=np.float64)), y)
+        y = jax.tree.map(lambda a: jnp.asarray(np.asarray(a, dtype=np.float64)), y)
+        return y if not self.realism.sampled else eqx.tree_at(
+            lambda st: st.held, y, self.initial_held(y), is_leaf=lambda v: v is None)
+
+    def messages(self, y: LoopState) -> dict:
+        """What every agent sends (:class:`jaxne.Communication`): its row of ``s`` (with
+        ``s_pp = eta_p``) over the global digraph; ``xi``, ``zeta``, ``P_+(lambda)``, ``rho``
+        over its coalition's graph."""
+        return {"s": y.estimates(), "xi": y.xi, "zeta": y.zeta, "pl": jax.nn.relu(y.lam),
+                "rho": y.rho}
+
+    def _arrows(self, name: str):
+        return self.global_graph if name == "s" else self.coalition_graph
+
+    def initial_held(self, y: LoopState) -> Held:
+        """The held values at ``t0``: no sample taken yet (clocks at -1), zero command and
+        noise, every receiver holding its neighbours' initial messages."""
+        R, n, r = self.realism, self.game.n, self.game.r
+        z = lambda a: jnp.zeros_like(a)
+        kw = {}
+        clock = {}
+        if R.control is not None:
+            clock["control"] = jnp.array(-1.0)
+            kw.update(tau=z(y.x), dmu=z(y.mu_hat), dd=z(y.d_hat))
+        if R.sensing is not None:
+            clock["sensing"] = jnp.array(-1.0)
+            kw.update(noise_x=jnp.zeros((n, r)), noise_xd=jnp.zeros((n, r)))
+        if R.communication is not None:
+            clock["communication"] = jnp.array(-1.0)
+            msg = self.messages(y)
+            kw["received"] = {k: v[self._arrows(k).senders] for k, v in msg.items()}
+            D = R.communication.delay + 1
+            if D > 1:
+                kw["buffer"] = {k: jnp.broadcast_to(v, (D,) + v.shape) for k, v in msg.items()}
+        return Held(clock=clock, **kw)
 
     def check_inertia(self, x) -> None:
         """Raise a :class:`jaxne.errors.ValidationError` naming the agents whose ``E(x)`` is not
@@ -280,21 +334,19 @@ class ClosedLoop(eqx.Module):
 
     def field_and_outputs(self, t, y: LoopState, gains: Gains) -> tuple[LoopState, LoopOutputs]:
         """``(dy/dt, outputs)`` at ``(t, y)`` in one evaluation: every block of the paper."""
+        if not self.realism.ideal:
+            return self._realistic_field(t, y, gains)
         o = self.options
         S = y.estimates()
         grad_in = self.tracker_inputs(S, factor=gains.loop_factor("cost_scale"))
-        xi_own = jnp.take_along_axis(y.xi, self.own_slot[:, None, None], axis=1)[:, 0]
-        deta, dtheta = jax.vmap(ne_seeking_auxiliary, in_axes=(0,) * 8 + (None,))(
-            y.eta, y.theta, xi_own, y.lam, y.omega, self.B, self.b, self.G, gains.alpha)
+        deta, dtheta = self._auxiliary(y, gains)
         domega = local_multiplier_flow(y.eta, y.theta, y.omega, self.B, self.b)
         dlam, drho = coupling_multiplier_consensus(y.eta, y.lam, y.rho, self.G, self.g,
                                                    self.coalition_graph, gains.sigma)
         dxi, dzeta = track_coalition_gradient(y.xi, y.zeta, grad_in, self.coalition_graph,
                                               gains.beta)
         ds = estimate_actions(S, self.global_graph, gains.kappa)
-        f_eps, f_ad = gains.loop_factor("epsilon"), gains.loop_factor("adaptation_gain")
-        sign = _sign(o.sign, o.epsilon if f_eps is None else o.epsilon * f_eps)
-        adaptation = o.adaptation_gain if f_ad is None else o.adaptation_gain * f_ad
+        sign, adaptation = self._sign_and_adaptation(gains)
 
         def agent(plant, x, xd, eta, theta, dth, mu_hat, d_hat, d):
             u, dmu, dd, e = adaptive_el_controller(plant, x, xd, eta, theta, dth, mu_hat, d_hat,
@@ -307,6 +359,146 @@ class ClosedLoop(eqx.Module):
         dy = LoopState(x=y.xdot, xdot=xdd, mu_hat=dmu, d_hat=dd, eta=deta, theta=dtheta,
                        omega=domega, lam=dlam, rho=drho, xi=dxi, zeta=dzeta, s=ds)
         return dy, LoopOutputs(u=u, e=e)
+
+    def _auxiliary(self, y: LoopState, gains: Gains):
+        """(AuxSys) for every agent: ``(eta', vartheta')``."""
+        xi_own = jnp.take_along_axis(y.xi, self.own_slot[:, None, None], axis=1)[:, 0]
+        return jax.vmap(ne_seeking_auxiliary, in_axes=(0,) * 8 + (None,))(
+            y.eta, y.theta, xi_own, y.lam, y.omega, self.B, self.b, self.G, gains.alpha)
+
+    def _sign_and_adaptation(self, gains: Gains):
+        o = self.options
+        f_eps, f_ad = gains.loop_factor("epsilon"), gains.loop_factor("adaptation_gain")
+        sign = _sign(o.sign, o.epsilon if f_eps is None else o.epsilon * f_eps)
+        return sign, (o.adaptation_gain if f_ad is None else o.adaptation_gain * f_ad)
+
+    def _command(self, y: LoopState, dtheta, gains: Gains):
+        """(EL_controller) on what the controller measures (``x``, ``x'`` plus the held sensing
+        noise): ``(tau_command, mu_hat', d_hat', e)``, ``tau`` in the plants' input coordinates,
+        the adaptive rates zeroed where anti-windup holds them."""
+        h, R = y.held, self.realism
+        x, xd = y.x, y.xdot
+        if R.sensing is not None:
+            x, xd = x + h.noise_x, xd + h.noise_xd
+        sign, adaptation = self._sign_and_adaptation(gains)
+
+        def agent(plant, x, xd, eta, theta, dth, mu_hat, d_hat):
+            u, dmu, dd, e = adaptive_el_controller(plant, x, xd, eta, theta, dth, mu_hat, d_hat,
+                                                   gains.gamma, sign, adaptation)
+            return plant.physical_input(x, u), dmu, dd, e
+
+        tau, dmu, dd, e = jax.vmap(agent)(self.plant, x, xd, y.eta, y.theta, dtheta, y.mu_hat,
+                                          y.d_hat)
+        A = R.actuators
+        if A is not None and A.anti_windup:  # conditional integration
+            free = ~jnp.any(jnp.abs(tau) > A.limit, axis=-1)
+            dmu, dd = jnp.where(free[:, None], dmu, 0.0), jnp.where(free, dd, 0.0)
+        return tau, dmu, dd, e
+
+    def _realistic_field(self, t, y: LoopState, gains: Gains):
+        """The field beyond the ideal loop (:mod:`jaxne.dynamics.realism`): held messages in the
+        consensus terms, the held or live command through the actuator limits."""
+        R, h = self.realism, y.held
+        rec = None if R.communication is None else h.received
+        S = y.estimates()
+        grad_in = self.tracker_inputs(S, factor=gains.loop_factor("cost_scale"))
+        deta, dtheta = self._auxiliary(y, gains)
+        domega = local_multiplier_flow(y.eta, y.theta, y.omega, self.B, self.b)
+        dlam, drho = coupling_multiplier_consensus(
+            y.eta, y.lam, y.rho, self.G, self.g, self.coalition_graph, gains.sigma,
+            None if rec is None else (rec["pl"], rec["rho"]))
+        dxi, dzeta = track_coalition_gradient(y.xi, y.zeta, grad_in, self.coalition_graph,
+                                              gains.beta,
+                                              None if rec is None else (rec["xi"], rec["zeta"]))
+        ds = estimate_actions(S, self.global_graph, gains.kappa, None if rec is None else rec["s"])
+        tau, dmu, dd, e = self._command(y, dtheta, gains)
+        if R.control is not None:  # zero-order hold of the sampled controller
+            tau, dmu, dd = h.tau, h.dmu, h.dd
+        if R.actuators is not None:
+            tau = saturate(tau, R.actuators)
+        d = self.disturbance(t)
+
+        def plant_step(plant, x, xd, tau_a, d_a):
+            u = plant.input_map(x) @ tau_a
+            return plant.acceleration(x, xd, u, d_a), u
+
+        xdd, u = jax.vmap(plant_step)(self.plant, y.x, y.xdot, tau, d)
+        held_rate = None if h is None else jax.tree.map(jnp.zeros_like, h)
+        dy = LoopState(x=y.xdot, xdot=xdd, mu_hat=dmu, d_hat=dd, eta=deta, theta=dtheta,
+                       omega=domega, lam=dlam, rho=drho, xi=dxi, zeta=dzeta, s=ds, held=held_rate)
+        return dy, LoopOutputs(u=u, e=e, tau=tau)
+
+    def sample(self, t, y: LoopState, gains: Gains, h) -> LoopState:
+        """The discrete update at time ``t`` (``h``: the step): every sampled effect whose sample
+        instant is due takes its sample (sensing, then communication, then control), the rest
+        of the state unchanged. The identity for the ideal loop. What a rollout applies before
+        every step (:class:`jaxne.Substepped`)."""
+        R = self.realism
+        if not R.sampled:
+            return y
+        held = y.held
+
+        def due(name, period, update, hd):
+            k = sample_index(t, period, h)
+            return jax.lax.cond(k > hd.clock[name], lambda a: update(a, k), lambda a: a, hd)
+
+        if R.sensing is not None:
+            sn = R.sensing
+            per = sn.period if sn.period is not None else (
+                R.control.period if R.control is not None else h)
+
+            def sense(hd, k):
+                k1, k2 = jax.random.split(draw_key(sn.seed, R.stream, k))
+                shape = hd.noise_x.shape
+                return eqx.tree_at(lambda a: (a.noise_x, a.noise_xd, a.clock), hd,
+                                   (jax.random.normal(k1, shape) * sn.noise,
+                                    jax.random.normal(k2, shape) * sn.noise_rate,
+                                    hd.clock | {"sensing": k}))
+
+            held = due("sensing", per, sense, held)
+        if R.communication is not None:
+            cm = R.communication
+            msg = self.messages(y)
+
+            def communicate(hd, k):
+                buf = hd.buffer
+                if buf is not None:  # push this period's messages; deliver the d-old ones
+                    D = cm.delay + 1
+                    slot = jnp.mod(k, D).astype(jnp.int32)
+                    buf = {n_: b.at[slot].set(msg[n_]) for n_, b in buf.items()}
+                    old = jnp.mod(k - cm.delay, D).astype(jnp.int32)
+                    sent = {n_: b[old] for n_, b in buf.items()}
+                else:
+                    sent = msg
+                key = draw_key(cm.seed, R.stream, k)
+                keys = {"s": jax.random.fold_in(key, 0), "coalition": jax.random.fold_in(key, 1)}
+                arrive = {}
+                for which, graph in (("s", self.global_graph), ("coalition", self.coalition_graph)):
+                    E = graph.senders.shape[0]
+                    arrive[which] = jax.random.uniform(keys[which], (E,)) >= cm.dropout
+                rec = {}
+                for n_, v in sent.items():
+                    graph = self._arrows(n_)
+                    ok = arrive["s" if n_ == "s" else "coalition"]
+                    new = v[graph.senders]
+                    rec[n_] = jnp.where(ok.reshape((-1,) + (1,) * (new.ndim - 1)), new,
+                                        hd.received[n_])
+                return eqx.tree_at(lambda a: (a.received, a.buffer, a.clock), hd,
+                                   (rec, buf, hd.clock | {"communication": k}),
+                                   is_leaf=lambda v: v is None)
+
+            held = due("communication", cm.period, communicate, held)
+        if R.control is not None:
+            y_now = eqx.tree_at(lambda st: st.held, y, held)
+
+            def control(hd, k):
+                _, dtheta = self._auxiliary(y_now, gains)
+                tau, dmu, dd, _ = self._command(y_now, dtheta, gains)
+                return eqx.tree_at(lambda a: (a.tau, a.dmu, a.dd, a.clock), hd,
+                                   (tau, dmu, dd, hd.clock | {"control": k}))
+
+            held = due("control", R.control.period, control, held)
+        return eqx.tree_at(lambda st: st.held, y, held)
 
     def __call__(self, t, y: LoopState, gains: Gains) -> LoopState:
         """The vector field ``dy/dt`` (diffrax signature ``f(t, y, args)``)."""

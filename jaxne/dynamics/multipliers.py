@@ -19,7 +19,8 @@ def local_multiplier_flow(eta: Float[Array, "n r"], theta: Float[Array, "n r"],
 
 def coupling_multiplier_consensus(eta: Float[Array, "n r"], lam: Float[Array, "n p"],
                                   rho: Float[Array, "n p"], G: Float[Array, "n p r"],
-                                  g: Float[Array, "n p"], coalition_graph, sigma=1.0):
+                                  g: Float[Array, "n p"], coalition_graph, sigma=1.0,
+                                  received=None):
     """(LagMulti) second and third lines, over each coalition's graph ``G_i``:
 
     ``lambda' = -lambda + P_+(lambda) + G eta - g - sigma L rho - sigma L P_+(lambda)``,
@@ -28,11 +29,15 @@ def coupling_multiplier_consensus(eta: Float[Array, "n r"], lam: Float[Array, "n
 
     ``sigma`` is jaxne's consensus gain (:class:`jaxne.Gains`, not in the paper): 1 is the
     printed law, bit for bit (each product by 1.0 is exact and the sums keep their order).
+    ``received``: ``(P_+(lambda), rho)`` of the senders as the receivers hold them, one row per
+    arrow (:class:`jaxne.Communication`).
 
     **Returns:** ``(lambda', rho')``.
     """
+    pl_in, rho_in = (None, None) if received is None else received
     pl = jax.nn.relu(lam)
-    L_pl = coalition_graph.laplacian_apply(pl)
+    L_pl = coalition_graph.laplacian_apply(pl, pl_in)
     Geta = jax.numpy.einsum("apr,ar->ap", G, eta)
     L_pl = sigma * L_pl
-    return -lam + pl + Geta - g - sigma * coalition_graph.laplacian_apply(rho) - L_pl, L_pl
+    L_rho = coalition_graph.laplacian_apply(rho, rho_in)
+    return -lam + pl + Geta - g - sigma * L_rho - L_pl, L_pl

@@ -132,7 +132,9 @@ class LoopState(eqx.Module):
     - ``xi``, ``zeta``: gradient tracker ``(n, m_max, r)``; ``xi[a, j]`` is agent ``a``'s
       estimate of its coalition's gradient with respect to the coalition's ``j``-th member;
     - ``s``: action estimates ``(n, n, r)``; ``s[p, l]`` is agent ``p``'s estimate of
-      ``eta_l``; the diagonal is unused (``s_{p,p} = eta_p``, see :meth:`estimates`).
+      ``eta_l``; the diagonal is unused (``s_{p,p} = eta_p``, see :meth:`estimates`);
+    - ``held``: what sampled effects hold between sample instants
+      (:class:`jaxne.dynamics.realism.Held`), ``None`` for the ideal loop.
     """
 
     x: Float[Array, "n r"]
@@ -147,6 +149,7 @@ class LoopState(eqx.Module):
     xi: Float[Array, "n m r"]
     zeta: Float[Array, "n m r"]
     s: Float[Array, "n n r"]
+    held: object = None
 
     def estimates(self) -> Float[Array, "... n n r"]:
         """``s`` with its diagonal set to ``eta`` (``chi_p`` of (TrackGrad) is row ``p``)."""

@@ -72,6 +72,11 @@ class ELPlant(eqx.Module):
         """``S(x)``: physical input and disturbance to EL coordinates (identity by default)."""
         return jnp.eye(self.dof)
 
+    def physical_input(self, x: Float[Array, " r"], u: Float[Array, " r"]) -> Float[Array, " r"]:
+        """``S(x)^{-1} u``: an EL-coordinate input in the plant's own input coordinates (what
+        actuator limits bound, :class:`jaxne.Actuators`); its inverse is ``S(x) tau``."""
+        return small_solve(self.input_map(x), u)
+
     def parameters_valid(self, mu: dict):
         """Whether parameters ``mu`` (entries of any common shape) describe a physical plant:
         ``True`` by default; a plant whose parameters are coupled (the two-link arm's

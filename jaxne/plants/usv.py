@@ -204,6 +204,11 @@ class USV3DOF(ELPlant):
         """``S(x) = Psi(phi)``: body-frame thrust and disturbance into the EL frame (TransMartixUSV)."""
         return rotation(x[2])
 
+    def physical_input(self, x, u):
+        """``Psi(phi)^T u``: the body-frame surge force, sway force and yaw moment."""
+        s, c = sincos(x[2])
+        return _rot_T(c, s, u)
+
     # ------------------------------------------------ matrix-free forms used by the closed loop
     def _coriolis_terms(self, mu, nu):
         """``Pi(nu)``'s two entries ``c_pi = -(m22 delta + m23 theta)`` and ``a = m11 rho``."""

@@ -5,6 +5,10 @@
 the horizon ``t1`` and the loop options (:class:`jaxne.LoopOptions`: ``sign``, ``epsilon``,
 ``eta0``, ``estimates0``, ``cost_scale``, ``adaptation_gain``, ``mu_hat0``, ``d_hat0``).
 A key that is absent keeps the base value (the Problem's own, or the defaults).
+
+``[actuators]``, ``[control]``, ``[communication]`` and ``[sensing]`` switch on the loop's
+departures from the ideal model (:class:`jaxne.Realism`); a table that is absent keeps the
+base's effect (off by default).
 """
 
 from __future__ import annotations
@@ -12,12 +16,12 @@ from __future__ import annotations
 import dataclasses
 import types
 
-from ..dynamics import GAIN_NAMES, Gains, LoopOptions
+from ..dynamics import GAIN_NAMES, Actuators, Communication, Control, Gains, LoopOptions, Realism, Sensing
 from ..errors import JaxneError, fail
 from ..simulate import SimulationOptions, check_options
 from .tables import Table
 
-__all__ = ["read_gains", "read_simulation"]
+__all__ = ["read_gains", "read_realism", "read_simulation"]
 
 _NUMERIC = {"solver": str, "dt": float, "rtol": float, "atol": float, "save_every": float,
             "chunks": int, "max_steps": int, "divergence_factor": float}
@@ -58,3 +62,43 @@ def read_simulation(top: Table, *, options: SimulationOptions | None, loop: Loop
     except JaxneError as exc:  # name the file's table, not the Python field
         raise type(exc)(str(exc).replace("loop.", "simulation.", 1)) from exc
     return SimulationOptions(**values), new_loop, t1
+
+
+def _per_coordinate(t: Table, key: str, r: int, default=dataclasses.MISSING):
+    """One number per input coordinate (a single number is used for every coordinate)."""
+    v = t.data.get(key, None)
+    if key in t.data and not isinstance(v, list):
+        return [t.get(key, float)] * r
+    out = t.get(key, ("array", (r,)), default)
+    return out if out is None or out is dataclasses.MISSING else out.tolist()
+
+
+def read_realism(top: Table, base: Realism, r: int, dt: float) -> Realism:
+    """``[actuators]`` (``limit`` one per input coordinate, ``mode``, ``anti_windup``),
+    ``[control]`` (``period``), ``[communication]`` (``period``, default ``dt``; ``dropout``,
+    ``delay``, ``seed``) and ``[sensing]`` (``noise`` one per coordinate of ``x``,
+    ``noise_rate``, ``period``, ``seed``) over ``base``; errors name the table's key."""
+    parts = {}
+    for name in ("actuators", "control", "communication", "sensing"):
+        if name not in top.data:
+            top.asked.add(name)
+            parts[name] = getattr(base, name)
+            continue
+        t = top.table(name)
+        if name == "actuators":
+            mode = t.get("mode", str, "clip")
+            parts[name] = Actuators(_per_coordinate(t, "limit", r), mode,
+                                    t.get("anti_windup", bool, False))
+        elif name == "control":
+            parts[name] = Control(t.get("period", float))
+        elif name == "communication":
+            parts[name] = Communication(t.get("period", float, dt), t.get("dropout", float, 0.0),
+                                        t.get("delay", int, 0), t.get("seed", int, 0))
+        else:
+            parts[name] = Sensing(_per_coordinate(t, "noise", r, [0.0] * r),
+                                  _per_coordinate(t, "noise_rate", r, None),
+                                  t.get("period", float, None), t.get("seed", int, 0))
+        t.done()
+    realism = Realism(**parts)
+    realism.check(r, dt)
+    return realism

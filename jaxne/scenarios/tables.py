@@ -71,6 +71,10 @@ class Table:
 
 def convert(value, kind, name):
     """``value`` as ``kind`` or a :class:`ValidationError` naming ``name``."""
+    if kind is bool:
+        if not isinstance(value, bool):
+            fail(name, f"expected true or false, got {value!r}", "write true or false")
+        return value
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             fail(name, f"expected a number, got {value!r}", "write a number")
