@@ -29,11 +29,11 @@ from .dynamics import Actuators as Actuators  # noqa: E402
 from .dynamics import ClosedLoop as ClosedLoop  # noqa: E402
 from .dynamics import Communication as Communication  # noqa: E402
 from .dynamics import Control as Control  # noqa: E402
-from .dynamics import Realism as Realism  # noqa: E402
-from .dynamics import Sensing as Sensing  # noqa: E402
 from .dynamics import Gains as Gains  # noqa: E402
 from .dynamics import LoopOptions as LoopOptions  # noqa: E402
 from .dynamics import LoopState as LoopState  # noqa: E402
+from .dynamics import Realism as Realism  # noqa: E402
+from .dynamics import Sensing as Sensing  # noqa: E402
 from .errors import JaxneError as JaxneError  # noqa: E402
 from .game import CoalitionGame as CoalitionGame  # noqa: E402
 from .graphs import Graph as Graph  # noqa: E402

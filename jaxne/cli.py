@@ -79,6 +79,8 @@ def _montecarlo(args) -> int:
     _check_montecarlo_flags(args)
     output_folder(args.out, create=False)
     use_all_cpu_cores(args.cpu_devices)
+    if args.sweep is not None:
+        return _sweep(args)
     if args.coordinator:
         connect(args.coordinator, args.num_processes, args.process_id, args.coordinator_timeout)
     sc = load(args.scenario, args.overrides)
@@ -103,6 +105,45 @@ def _montecarlo(args) -> int:
         print("warning: every sample turned non-finite: no statistics of the finite ones (see "
               "montecarlo_summary.json)")
     print(f"wrote {args.out}/montecarlo.npz, montecarlo_summary.json, " + ", ".join(figs))
+    return 0
+
+
+def _sweep(args) -> int:
+    import tomllib
+
+    from .errors import fail
+    from .files import atomic_write_json, output_folder
+    from .plots import sweep_figure
+    from .provenance import provenance
+    from .scenarios import load
+    from .sweeps import sweep
+
+    key, sep, text = args.sweep.partition("=")
+    try:
+        values = tomllib.loads(f"v = [{text}]")["v"] if sep else None
+    except tomllib.TOMLDecodeError:
+        values = None
+    if not key or not values or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                        for v in values):
+        fail("--sweep", f"bad sweep {args.sweep!r}", "write KEY=V1,V2,... with numbers, e.g. "
+             "--sweep communication.dropout=0,0.3,0.6")
+    if args.resume or args.coordinator:
+        fail("--sweep", "a sweep runs in one process and keeps no chunk files",
+             "leave out --resume and --coordinator")
+    sc = load(args.scenario, args.overrides)
+    res = sweep(sc, key.strip(), values, args.samples, args.seed, chunk=args.chunk, t1=args.t1,
+                progress=not args.quiet)
+    out = output_folder(args.out, "out")
+    atomic_write_json(out / "sweep.json", {"scenario": sc.name, "setting": res.setting,
+                                           "samples": args.samples, "seed": args.seed,
+                                           "rows": res.rows(), "provenance": provenance(sc)})
+    sweep_figure([res], out / "sweep.png", name=sc.name)
+    fmt = lambda v: "n/a" if v is None else f"{v:.3g}"  # noqa: E731
+    for r in res.rows():
+        print(f"{res.setting} = {r['value']}: final relative error median "
+              f"{fmt(r['final_error_median'])} (10-90 %: {fmt(r['final_error_q10'])} - "
+              f"{fmt(r['final_error_q90'])}), {r['non_finite']} non-finite")
+    print(f"wrote {out}/sweep.json, sweep.png")
     return 0
 
 
@@ -244,6 +285,10 @@ def parser() -> argparse.ArgumentParser:
                     help="seconds to wait for the coordinator (process 0) and the other processes")
     mc.add_argument("--cpu-devices", type=int, default=None,
                     help="CPU devices to shard over (None: one per core)")
+    mc.add_argument("--sweep", default=None, metavar="KEY=V1,V2,...",
+                    help="run every value of one numeric setting (gains.NAME, "
+                    "communication.dropout, actuators.limit, ...) on the same samples, batched in "
+                    "one call per chunk; writes sweep.json and sweep.png")
     tu = _verb(sub, "tune", "tune the gains by gradient through rollouts, within a peak-control limit")
     _scenario_flags(tu)
     tu.add_argument("--steps", type=int, default=25, help="optimiser steps")

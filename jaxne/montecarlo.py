@@ -49,8 +49,9 @@ from .provenance import provenance
 from .results import montecarlo_dataset
 from .simulate import check_horizon, save_grid, stepping
 
-__all__ = ["MCConfig", "MCDisturbance", "MCResult", "SweepResult", "batch_rollout", "montecarlo", "nominal_mu",
-           "sample_batch", "sample_inputs", "sample_mesh", "sample_rollout", "setup", "statistics", "sweep"]
+__all__ = ["MCConfig", "MCDisturbance", "MCResult", "aggregate", "batch_rollout",
+           "check_sampled_plants", "montecarlo", "nominal_mu", "sample_batch", "sample_inputs",
+           "sample_mesh", "sample_rollout", "setup", "statistics"]
 
 @dataclasses.dataclass(frozen=True)
 class MCConfig:
@@ -292,7 +293,7 @@ def _sample_inertias(loop, x, mus):
     return jax.vmap(one)(mus)
 
 
-def _check_sampled_plants(loop, x0, mus, indices) -> None:
+def check_sampled_plants(loop, x0, mus, indices) -> None:
     """Refuse sampled plant parameters whose inertia matrix is not positive definite at ``x0``
     (the check ``jaxne run`` makes of the nominal plant)."""
     E = np.asarray(_sample_inertias(loop, x0, mus))
@@ -383,7 +384,7 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
                 if not path.exists():
                     return None  # another process has not written it yet
                 results[k] = load_chunk(path, {**expect, "chunk_index": k})
-        result = _aggregate(results, n_chunks, ts)
+        result = aggregate(results, n_chunks, ts)
         save_chunk(out / "montecarlo.npz", {"ts": result.ts, **{f: getattr(result, f) for f in FIELDS}},
                     meta_common)
         prov = provenance(problem)
@@ -425,7 +426,7 @@ def _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, shardin
             continue
         idx = list(range(lo, hi)) + [hi - 1] * (width - (hi - lo))  # pad by repeating the last
         dists, mus = sample_batch(problem, key, idx, t1, cfg)
-        _check_sampled_plants(loop, y0.x, mus, idx)
+        check_sampled_plants(loop, y0.x, mus, idx)
         streams = jnp.asarray(idx, jnp.uint32)
         dists, mus, streams = jax.device_put((dists, mus, streams), sharding)
         res = batch_rollout(loop, y0, xs, gains, dists, mus, ts, t1, options, streams=streams)
@@ -441,11 +442,11 @@ def _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, shardin
         bar.set_postfix(samples_per_s=f"{done_samples / (time.perf_counter() - start):.2f}")
     bar.close()
     if cdir is None:
-        return _aggregate(results, len(mine), ts)
+        return aggregate(results, len(mine), ts)
     return results
 
 
-def _aggregate(results: dict, n_chunks: int, ts) -> MCResult:
+def aggregate(results: dict, n_chunks: int, ts) -> MCResult:
     arrays = {f: np.concatenate([results[k][f] for k in range(n_chunks)]) for f in FIELDS}
     tsn = np.asarray(ts)
     arrays["finite"] = arrays["finite"].astype(bool)
@@ -453,88 +454,3 @@ def _aggregate(results: dict, n_chunks: int, ts) -> MCResult:
                        arrays["d_hat"], arrays["mu_error"], arrays["finite"])
     return MCResult(ts=tsn, stats=stats, **arrays)
 
-
-@dataclasses.dataclass(frozen=True)
-class SweepResult:
-    """A Monte Carlo study at each value of one setting: ``results[i]`` (an :class:`MCResult`)
-    at ``values[i]``, every value on the same samples (common random numbers)."""
-
-    setting: str
-    values: list
-    results: list
-
-    def rows(self) -> list[dict]:
-        """Per value: the final relative error's median and 10-90 % band, the median time to
-        1e-2 (``None`` when fewer than half the samples get there) and the share that does."""
-        out = []
-        for v, res in zip(self.values, self.results):
-            fin = res.error[:, -1]
-            fin = np.where(res.finite, fin, np.inf)
-            t2 = np.where(res.finite, time_to(res.ts, res.error, 1e-2), np.nan)
-            reached = np.isfinite(t2)
-            def q(a, p):
-                v = float(np.quantile(a, p))
-                return v if np.isfinite(v) else None
-
-            out.append({"value": v, "samples": int(len(fin)), "non_finite": int((~res.finite).sum()),
-                        "final_error_q10": q(fin, 0.1), "final_error_median": q(fin, 0.5),
-                        "final_error_q90": q(fin, 0.9),
-                        "time_to_1e-2_median": (float(np.median(np.where(reached, t2, np.inf)))
-                                                if reached.mean() >= 0.5 else None),
-                        "reached_1e-2_share": float(reached.mean())})
-        return out
-
-
-def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | None = None,
-          config: MCConfig | None = None, chunk: int = 64, progress: bool = True) -> SweepResult:
-    """Monte Carlo of ``problem`` at every value of one numeric setting, batched: each chunk of
-    samples runs at every value in **one** vmapped rollout (values x samples wide).
-
-    ``setting`` is a dotted key as ``--set`` names it: ``gains.NAME`` or a setting of the loop
-    beyond the ideal model (:func:`jaxne.dynamics.realism.with_setting`: ``communication.dropout``,
-    ``actuators.limit``, ``control.period``, ``sensing.noise``, ...). Every value runs on the same
-    samples (disturbances, plants, dropout patterns and noise draws: common random numbers, so
-    differences between values are the setting's). A setting that changes the compiled program
-    (which effects are on, the delay, a mode, a seed) cannot be batched and is refused.
-    """
-    from .oracle import solve_ne
-
-    values = list(values)
-    if not values:
-        fail("values", "the sweep has no values", f"give {setting} at least one value")
-    variants = [problem.with_setting(setting, v) for v in values]
-    pairs = [(p.gains, p.realism) for p in variants]
-    if len({jax.tree.structure(pr) for pr in pairs}) > 1:
-        fail(setting, "changes the compiled program (which effects are on, a mode, the delay or a "
-             "seed), so its values cannot share one batch", "sweep a numeric setting, or run "
-             "each value on its own with --set")
-    base = variants[0]
-    n_samples, chunk = int(n_samples), max(1, min(int(chunk), int(n_samples)))
-    key, _, _ = as_key(key)
-    t1 = check_horizon(base.t1 if t1 is None else t1, "t1", "pass --t1 T > 0")
-    cfg = config or base.sampling or MCConfig()
-    ts = jnp.asarray(save_grid(t1, float(base.options.save_every)))
-    loop, y0, xs = setup(base, t1, cfg, solve_ne(base.game).x)
-    stacked = jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x, float) for x in a]), *pairs)
-    V = len(values)
-    per_value: list[list[dict]] = [[] for _ in values]
-    n_chunks = -(-n_samples // chunk)
-    bar = progress_bar(n_chunks, f"sweep {setting}", "chunk", progress)
-    for k in range(n_chunks):
-        lo, hi = k * chunk, min((k + 1) * chunk, n_samples)
-        idx = list(range(lo, hi))
-        dists, mus = sample_batch(base, key, idx, t1, cfg)
-        _check_sampled_plants(loop, y0.x, mus, idx)
-        W = len(idx)
-        tile = lambda a: jnp.concatenate([a] * V)  # value-major: value v, sample s at v W + s
-        dists_t, mus_t = jax.tree.map(tile, dists), jax.tree.map(tile, mus)
-        settings = jax.tree.map(lambda a: jnp.repeat(a, W, axis=0), stacked)
-        streams = tile(jnp.asarray(idx, jnp.uint32))
-        res = batch_rollout(loop, y0, xs, base.gains, dists_t, mus_t, ts, t1, base.options,
-                            streams=streams, settings=settings)
-        for v in range(V):
-            per_value[v].append({f: np.asarray(res[f])[v * W:(v + 1) * W] for f in FIELDS})
-        bar.update(1)
-    bar.close()
-    results = [_aggregate(dict(enumerate(chunks)), n_chunks, ts) for chunks in per_value]
-    return SweepResult(setting=setting, values=values, results=results)

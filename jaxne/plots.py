@@ -22,7 +22,7 @@ from .metrics import time_to
 DPI = 110
 
 __all__ = ["COALITION_COLOURS", "battlefield", "error_plot", "finish", "montecarlo_figures", "plot_all",
-           "tuning_figures"]
+           "sweep_figure", "tuning_figures"]
 
 COALITION_COLOURS = ["#be1e2d", "#003366", "#316745", "#d08c00", "#6a3d9a"]
 
@@ -274,3 +274,50 @@ def tuning_figures(history, out, *, name="", peak_limit=None) -> list[str]:
     from .tune.figures import tuning_figures as figures
 
     return figures(history, out, name=name, peak_limit=peak_limit)
+
+
+def sweep_figure(sweeps, path, *, name="", labels=None) -> str:
+    """One column per swept setting (:class:`jaxne.montecarlo.SweepResult`): the final relative
+    error (median and 10-90 % band over samples, log scale) and the time to 1e-2 (median over
+    the samples that get there; none drawn where fewer than half do) against the setting."""
+    sweeps = list(sweeps)
+    fig, axes = plt.subplots(2, len(sweeps), figsize=(3.6 * len(sweeps), 6), squeeze=False)
+    for j, sw in enumerate(sweeps):
+        rows = sw.rows()
+        x = np.array([float(np.ravel(r["value"])[0]) for r in rows])
+        big = lambda v: np.inf if v is None else v  # noqa: E731 - non-finite samples
+        lo, med, hi = (np.array([big(r[k]) for r in rows]) for k in
+                       ("final_error_q10", "final_error_median", "final_error_q90"))
+        top, bottom = axes[0, j], axes[1, j]
+        shown = np.isfinite(med)
+        top.fill_between(x, np.where(np.isfinite(lo), lo, np.nan), np.where(np.isfinite(hi), hi, 1e3),
+                         color="#003366", alpha=0.2, label="10-90 %")
+        top.plot(x[shown], med[shown], "o-", color="#003366", label="median")
+        for xi in x[~shown]:
+            top.axvline(xi, color="#be1e2d", ls="--", lw=1)
+        top.set_yscale("log")
+        top.axhline(1e-2, color="0.5", ls=":", lw=1)
+        label = (labels or {}).get(sw.setting, sw.setting)
+        top.set_title(label, fontsize=9)
+        top.set_ylabel("final relative error")
+        top.grid(alpha=0.3, which="both")
+        if j == 0:
+            top.legend(fontsize=8)
+        t2 = np.array([np.nan if r["time_to_1e-2_median"] is None else r["time_to_1e-2_median"]
+                       for r in rows])
+        bottom.plot(x, t2, "s-", color="#316745")
+        for xi, r in zip(x, rows):
+            if r["time_to_1e-2_median"] is None:
+                bottom.axvline(xi, color="#be1e2d", ls="--", lw=1)
+        bottom.set_xlabel(label, fontsize=9)
+        bottom.set_ylabel("time to 1e-2 (s, median)")
+        bottom.grid(alpha=0.3)
+        if x.min() > 0 and x.max() / x.min() > 20:
+            top.set_xscale("log")
+            bottom.set_xscale("log")
+    fig.suptitle(f"{name}: where the algorithm stops converging (red dashes: median never "
+                 "below 1e-2, or non-finite)", fontsize=10)
+    fig.tight_layout()
+    atomic_savefig(fig, pathlib.Path(path), dpi=DPI)
+    plt.close(fig)
+    return pathlib.Path(path).name

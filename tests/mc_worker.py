@@ -9,6 +9,8 @@ import sys
 import numpy as np
 
 TINY = pathlib.Path(__file__).with_name("data") / "tiny.toml"
+#: the sharded test's second run: lossy communication and noisy sensing
+REALISM = {"communication.dropout": 0.3, "sensing.noise": [0.02, 0.02, 0.005]}
 
 
 def main():
@@ -27,6 +29,10 @@ def main():
         assert len(jax.devices()) == 4, jax.devices()
         a = montecarlo(sc, 8, 3, chunk=8, t1=0.3, progress=False)
         np.savez(out, **{f: getattr(a, f) for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")})
+        # and beyond the ideal model: dropouts and sensing noise drawn per sample index
+        b = montecarlo(load(TINY, REALISM), 8, 3, chunk=8, t1=0.3, progress=False)
+        np.savez(out.replace(".npz", "-realism.npz"),
+                 **{f: getattr(b, f) for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")})
         print(json.dumps({"devices": len(jax.devices())}))
     elif mode == "distributed":
         res = montecarlo(sc, 4, 5, chunk=1, t1=0.3, out=out, progress=False)

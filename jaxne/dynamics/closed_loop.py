@@ -336,7 +336,6 @@ class ClosedLoop(eqx.Module):
         """``(dy/dt, outputs)`` at ``(t, y)`` in one evaluation: every block of the paper."""
         if not self.realism.ideal:
             return self._realistic_field(t, y, gains)
-        o = self.options
         S = y.estimates()
         grad_in = self.tracker_inputs(S, factor=gains.loop_factor("cost_scale"))
         deta, dtheta = self._auxiliary(y, gains)

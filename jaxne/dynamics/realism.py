@@ -45,8 +45,6 @@ switched on, the saturation's form, anti-windup and the delay are static.
 
 from __future__ import annotations
 
-import math
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp

@@ -1,0 +1,134 @@
+"""A swept setting in one batched call against the settings run one by one (issue 16).
+
+``python -m benchmarks.realism_sweep``: on usv-monotone with lossy communication, V values of
+the dropout probability times S samples each. Both sides run compiled rollouts of the same
+loop on the same samples, in one process, compilation excluded (each program is called once
+before timing):
+
+- **one by one**: for each value, one call of width S (``jaxne.montecarlo.batch_rollout``
+  with the loop's ``Realism`` at that value: the values are pytree leaves, so every value
+  reuses one compiled program), as a competent user sweeping with the API would;
+- **batched**: one call of width V x S with the setting vmapped alongside the samples (what
+  ``jaxne.montecarlo.sweep`` and ``jaxne montecarlo --sweep`` do).
+
+Reported per sample, for S = 1 (a sweep of single rollouts) and S = 4; the results agree to
+1e-12. Writes ``results.json`` ``realism_sweep``.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxne  # noqa: F401  (float64)
+from jaxne.montecarlo import MCConfig, batch_rollout, sample_batch
+from jaxne.montecarlo import setup as mc_setup
+from jaxne.oracle import solve_ne
+from jaxne.scenarios import load
+from jaxne.simulate import save_grid
+
+HERE = pathlib.Path(__file__).resolve().parent
+VALUES = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
+
+
+def compare(samples: int, t1: float = 2.0, repeats: int = 3) -> dict:
+    """Time V values x ``samples`` samples one value at a time and as one batch."""
+    base = load("usv-monotone", {"communication.dropout": 0.0})
+    variants = [base.with_setting("communication.dropout", v) for v in VALUES]
+    cfg = MCConfig()
+    loop, y0, xs = mc_setup(base, t1, cfg, solve_ne(base.game).x)
+    ts = jnp.asarray(save_grid(t1, float(base.options.save_every)))
+    dists, mus = sample_batch(base, jax.random.PRNGKey(0), range(samples), t1, cfg)
+    streams = jnp.arange(samples, dtype=jnp.uint32)
+    V = len(VALUES)
+    pairs = jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x, float) for x in a]),
+                         *[(p.gains, p.realism) for p in variants])
+
+    def one(i):
+        lp = loop.with_realism(variants[i].realism)
+        return jax.block_until_ready(batch_rollout(lp, y0, xs, base.gains, dists, mus, ts, t1,
+                                                   base.options, streams=streams))
+
+    tile = lambda a: jnp.concatenate([a] * V)  # noqa: E731
+    big = (jax.tree.map(tile, dists), jax.tree.map(tile, mus), tile(streams),
+           jax.tree.map(lambda a: jnp.repeat(a, samples, axis=0), pairs))
+
+    def batched():
+        d, m, s, g = big
+        return jax.block_until_ready(batch_rollout(loop, y0, xs, base.gains, d, m, ts, t1,
+                                                   base.options, streams=s, settings=g))
+
+    one(0), batched()  # compile both
+    seq_runs, bat_runs = [], []
+    for _ in range(repeats):  # interleaved, so that a burst of load hits both sides
+        t = time.perf_counter()
+        seq = [one(i) for i in range(V)]
+        seq_runs.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        bat = batched()
+        bat_runs.append(time.perf_counter() - t)
+    diff = max(float(np.abs(np.asarray(bat["error"][i * samples:(i + 1) * samples])
+                            - np.asarray(seq[i]["error"])).max()) for i in range(V))
+    t_seq, t_bat = float(np.median(seq_runs)), float(np.median(bat_runs))
+    n = V * samples
+    return {"values": V, "samples_per_value": samples, "t1": t1, "one_by_one_s": t_seq,
+            "batched_s": t_bat, "one_by_one_runs_s": seq_runs, "batched_runs_s": bat_runs,
+            "per_sample_one_by_one_s": t_seq / n, "per_sample_batched_s": t_bat / n,
+            "per_sample_ratio": t_seq / t_bat, "max_abs_difference": diff}
+
+
+def readme_block(entry: dict) -> str:
+    """The README's table, from ``results.json`` ``realism_sweep``."""
+    lines = [f"On `{entry['scenario']}` over {entry['rows'][0]['t1']:g} s, sweeping "
+             f"`{entry['setting']}` ({entry['devices']} {entry['backend']} devices, "
+             f"{entry['date']}):", "",
+             "| values x samples | one by one (ms per sample) | batched (ms per sample) | ratio "
+             "| max difference |", "|---|---|---|---|---|"]
+    for r in entry["rows"]:
+        lines.append(f"| {r['values']} x {r['samples_per_value']} | "
+                     f"{r['per_sample_one_by_one_s'] * 1e3:.1f} | {r['per_sample_batched_s'] * 1e3:.1f} | "
+                     f"{r['per_sample_ratio']:.1f}x | {r['max_abs_difference']:.0e} |")
+    return "\n".join(lines)
+
+
+def write_readme(entry: dict) -> None:
+    path = HERE.parent / "README.md"
+    text = path.read_text()
+    head, rest = text.split("<!-- realism-sweep -->", 1)
+    _, tail = rest.split("<!-- /realism-sweep -->", 1)
+    path.write_text(f"{head}<!-- realism-sweep -->\n\n{readme_block(entry)}\n\n"
+                    f"<!-- /realism-sweep -->{tail}")
+
+
+def main(argv=None):
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--readme", action="store_true",
+                    help="only write the README table from results.json (no measuring)")
+    args = ap.parse_args(argv)
+    out = HERE / "results.json"
+    data = json.loads(out.read_text()) if out.exists() else {}
+    if args.readme:
+        write_readme(data["realism_sweep"])
+        return
+    rows = [compare(s) for s in (1, 4)]
+    data["realism_sweep"] = {"scenario": "usv-monotone", "setting": "communication.dropout",
+                             "rows": rows, "backend": jax.default_backend(),
+                             "devices": len(jax.local_devices()),
+                             "date": time.strftime("%Y-%m-%d")}
+    out.write_text(json.dumps(data, indent=1))
+    for r in rows:
+        print(f"{r['values']} values x {r['samples_per_value']} samples: one by one "
+              f"{r['per_sample_one_by_one_s'] * 1e3:.1f} ms/sample, batched "
+              f"{r['per_sample_batched_s'] * 1e3:.1f} ms/sample: {r['per_sample_ratio']:.1f}x "
+              f"(max difference {r['max_abs_difference']:.1e})")
+
+
+if __name__ == "__main__":
+    main()

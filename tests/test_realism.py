@@ -1,0 +1,220 @@
+"""Beyond the ideal model (jaxne.Realism): off is the ideal loop bit for bit; limits hold;
+sampled control converges to the continuous loop as its period shrinks; dropouts, delays and
+noise follow their laws and do not depend on chunking or sharding; a sweep is the one-by-one runs."""
+
+import pathlib
+import platform
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jaxlib
+import numpy as np
+import pytest
+
+import jaxne
+from jaxne.errors import ValidationError
+from jaxne.montecarlo import montecarlo
+from jaxne.scenarios import load
+from jaxne.sweeps import sweep
+
+DATA = pathlib.Path(__file__).with_name("data")
+TINY = DATA / "tiny.toml"
+FIELDS = ("x", "xdot", "mu_hat", "d_hat", "eta", "theta", "omega", "lam", "rho", "xi", "zeta", "s")
+
+
+_SAMPLE = eqx.filter_jit(jaxne.ClosedLoop.sample)
+
+
+def _sampler(loop):
+    """``loop.sample`` compiled once (the time traced, not a static Python float)."""
+    return lambda t, y, gains, h: _SAMPLE(loop, jnp.asarray(t), y, gains, h)
+
+
+@eqx.filter_jit
+def _period(loop, gains, y, k):
+    """One communication period ``k``: new messages (``eta`` shifted by ``k + 1``), then the
+    sample; returns the state before and after and what each arrow's sender sent."""
+    y1 = eqx.tree_at(lambda s: s.eta, y, y.eta + (k + 1.0))
+    y2 = loop.sample(k * 1e-3, y1, gains, 1e-3)
+    return y1, y2, loop.messages(y1)["s"][loop.global_graph.senders]
+
+
+def _final(problem, t1=0.5, **kw):
+    return problem.simulate(t1=t1, progress=False, **kw)
+
+
+def test_every_effect_off_is_the_loop_before_realism_existed():
+    """tests/data/ideal_loop_before_realism.npz was written by the commit before jaxne.Realism
+    (the tiny problem, 0.5 s): the loop with every effect off gives the same states and controls,
+    bit for bit on the jax that wrote the file (to 1e-9 relative on another jax: XLA may
+    reassociate differently)."""
+    ref = np.load(DATA / "ideal_loop_before_realism.npz")
+    traj = _final(load(TINY))
+    assert traj.loop.realism.ideal and traj.states.held is None
+    same = str(ref["versions"]) == f"jax {jax.__version__} jaxlib {jaxlib.__version__} {platform.machine()}"
+    now = {k: np.asarray(getattr(traj.states, k)) for k in FIELDS} | {"u": np.asarray(traj.controls()[0])}
+    for k, v in now.items():
+        if same:
+            assert np.array_equal(v, ref[k]), k
+        else:
+            assert np.allclose(v, ref[k], rtol=1e-9, atol=1e-12), k
+
+
+LIMITS = {"actuators.limit": [15.0, 15.0, 1.5]}
+
+
+def test_applied_inputs_never_exceed_the_limits_and_the_limits_bind():
+    traj = _final(load(TINY, LIMITS))
+    tau = np.asarray(traj.inputs())  # body-frame surge force, sway force, yaw moment
+    lim = np.array([15.0, 15.0, 1.5])
+    assert np.all(np.abs(tau) <= lim * (1 + 1e-12))
+    assert np.abs(tau).max(axis=(0, 1))[0] > 0.9 * lim[0]  # the surge limit is reached
+    ideal = np.asarray(_final(load(TINY)).inputs())
+    assert np.all(np.abs(ideal).max(axis=(0, 1)) > 1.5 * lim)  # without limits: larger commands
+    # the applied EL input is S(x) tau: the rotation of the body-frame input
+    u = np.asarray(traj.controls()[0])
+    phi = np.asarray(traj.x)[..., 2]
+    c, s = np.cos(phi), np.sin(phi)
+    assert np.allclose(u[..., 0], c * tau[..., 0] - s * tau[..., 1], atol=1e-9)
+    assert np.allclose(u[..., 2], tau[..., 2], atol=1e-12)
+
+
+def test_smooth_saturation_is_odd_monotone_below_the_limit_and_the_identity_near_zero():
+    a = jaxne.Actuators([2.0, 0.5], mode="smooth")
+    tau = jnp.linspace(-50, 50, 2001)[:, None] * jnp.ones(2)
+    out = np.asarray(jaxne.dynamics.realism.saturate(tau, a))
+    assert np.all(np.abs(out) <= [2.0, 0.5]) and np.all(np.diff(out, axis=0) >= -1e-15)  # XLA's tanh: ulps
+    assert np.all(np.abs(out[900:1101]) < [2.0, 0.5])  # |tau| <= 5: strictly inside the limit
+    assert np.allclose(out, -out[::-1]) and np.allclose(out[1000:1001] , 0.0)
+    small = jnp.array([[1e-4, 1e-4]])
+    assert np.allclose(jaxne.dynamics.realism.saturate(small, a), small, rtol=1e-7)
+
+
+def test_anti_windup_stops_the_adaptive_laws_while_saturated():
+    """Conditional integration: with the limit binding, d_hat and mu_hat integrate less."""
+    wind = _final(load(TINY, LIMITS))
+    aw = _final(load(TINY, LIMITS | {"actuators.anti_windup": True}))
+    assert float(aw.states.d_hat[-1].sum()) < float(wind.states.d_hat[-1].sum())
+    assert float(jnp.abs(aw.states.mu_hat[-1]).sum()) < float(jnp.abs(wind.states.mu_hat[-1]).sum())
+
+
+def test_sampled_control_approaches_the_continuous_loop_as_its_period_shrinks():
+    base = load(TINY)
+    ideal = np.asarray(_final(base, t1=1.0).x[-1])
+    x0 = np.asarray(base.x0)
+    diffs = []
+    for period in (4e-3, 2e-3, 1e-3):  # dt = 1e-3
+        x = np.asarray(_final(load(TINY, {"control.period": period}), t1=1.0).x[-1])
+        diffs.append(np.linalg.norm(x - ideal) / np.linalg.norm(ideal - x0))
+    assert diffs[0] > diffs[1] > diffs[2] and diffs[2] < 1e-3, diffs
+
+
+#: control, communication and sensing on: one compiled program for the next two tests
+SAMPLED = {"control.period": 1e-3, "communication.period": 1e-3, "sensing.noise": [0.0, 0.0, 0.0]}
+
+
+def test_sampling_every_step_without_loss_or_noise_stays_close_to_the_ideal_loop():
+    ideal = np.asarray(_final(load(TINY), t1=1.0).x[-1])
+    x = np.asarray(_final(load(TINY, SAMPLED), t1=1.0).x[-1])
+    assert np.linalg.norm(x - ideal) / np.linalg.norm(ideal) < 1e-3
+
+
+def test_dropouts_and_noise_do_not_depend_on_where_a_horizon_is_cut():
+    """What simulate's chunks do: one rollout over [0, 0.4] equals [0, 0.2] then [0.2, 0.4]."""
+    import diffrax
+
+    pr = load(TINY, SAMPLED | {"communication.dropout": 0.4, "sensing.noise": [0.05, 0.05, 0.01],
+                               "control.period": 2e-3})
+    loop, y0 = pr.build()
+    solver = jaxne.Substepped(diffrax.Heun(), 100)
+    go = lambda y, a, b: jax.tree.map(lambda v: v[-1], jaxne.rollout(  # noqa: E731
+        loop, y, pr.gains, t0=jnp.asarray(a), t1=jnp.asarray(b), dt=0.1, solver=solver,
+        max_steps=16).ys)
+    whole = go(y0, 0.0, 0.4)
+    cut = go(go(y0, 0.0, 0.2), 0.2, 0.4)
+    for a, b in zip(jax.tree.leaves(whole), jax.tree.leaves(cut)):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    assert float(whole.held.clock["communication"]) == 399.0  # a sample every step
+
+
+def _comm_loop(dropout=0.0, delay=0):
+    pr = load(TINY, {"communication.period": 1e-3, "communication.dropout": dropout,
+                     "communication.delay": delay})
+    loop, y0 = pr.build()
+    return pr, loop, y0
+
+
+def test_dropout_rate_and_a_lost_packet_keeps_the_last_value():
+    """Each arrow delivers with probability 1 - p per period; a lost packet leaves the held value."""
+    pr, loop, y = _comm_loop(dropout=0.3)
+    arrived = arrows = 0
+    for k in range(200):
+        y1, y, sent = _period(loop, pr.gains, y, jnp.asarray(k, float))
+        now, before = np.asarray(y.held.received["s"]), np.asarray(y1.held.received["s"])
+        got = np.all(now == np.asarray(sent), axis=(1, 2))
+        assert np.all(got | np.all(now == before, axis=(1, 2)))
+        arrived, arrows = arrived + got.sum(), arrows + got.size
+    assert abs(arrived / arrows - 0.7) < 0.05
+
+
+def test_delay_delivers_the_message_sent_d_periods_earlier():
+    pr, loop, y = _comm_loop(delay=3)
+    sent = []
+    for k in range(10):
+        _, y, s = _period(loop, pr.gains, y, jnp.asarray(k, float))
+        sent.append(np.asarray(s))
+        if k >= 3:
+            assert np.array_equal(np.asarray(y.held.received["s"]), sent[k - 3]), k
+
+
+def test_noise_has_its_standard_deviation_and_is_reproducible():
+    pr = load(TINY, {"sensing.noise": [0.5, 0.5, 0.1], "sensing.noise_rate": [2.0, 2.0, 1.0]})
+    loop, y0 = pr.build()
+    sample = _sampler(loop)
+    draws = np.stack([np.asarray(sample(k * 1e-3, y0, pr.gains, 1e-3).held.noise_xd)
+                      for k in range(150)])
+    assert np.allclose(draws.reshape(-1, 3).std(axis=0), [2.0, 2.0, 1.0], rtol=0.1)
+    again = np.asarray(_sampler(pr.build()[0])(7e-3, y0, pr.gains, 1e-3).held.noise_xd)
+    assert np.array_equal(again, draws[7])
+    other = load(TINY, {"sensing.noise": [0.5, 0.5, 0.1], "sensing.noise_rate": [2.0, 2.0, 1.0],
+                        "sensing.seed": 1}).build()[0]
+    assert not np.array_equal(np.asarray(_sampler(other)(7e-3, y0, pr.gains, 1e-3).held.noise_xd),
+                              draws[7])
+
+
+def test_a_sweep_is_the_settings_run_one_by_one_on_the_same_samples():
+    base = load(TINY)
+    res = sweep(base, "communication.dropout", [0.0, 0.5], 2, 3, t1=0.3, progress=False)
+    for v, got in zip(res.values, res.results):
+        one = montecarlo(load(TINY, {"communication.dropout": v}), 2, 3, chunk=2, t1=0.3,
+                         progress=False)
+        assert np.allclose(got.error, one.error, rtol=1e-12, atol=1e-14)
+        assert np.allclose(got.peak_u, one.peak_u, rtol=1e-12)
+    assert not np.allclose(res.results[0].error, res.results[1].error)
+    assert [r["value"] for r in res.rows()] == [0.0, 0.5]
+    with pytest.raises(ValidationError, match="communication.delay"):
+        sweep(base, "communication.delay", [0, 2], 1, 0, t1=0.1, progress=False)
+
+
+def test_bad_settings_name_the_field():
+    with pytest.raises(ValidationError, match=r"communication\.dropout"):
+        load(TINY, {"communication.dropout": 1.0})
+    with pytest.raises(ValidationError, match=r"actuators\.limit.*shape"):
+        load(TINY, {"actuators.limit": [1.0, 2.0]})
+    with pytest.raises(ValidationError, match=r"control\.period.*shorter than the step"):
+        load(TINY, {"control.period": 1e-4})
+    with pytest.raises(ValidationError, match=r"actuators\.anti_windup"):
+        load(TINY, {"actuators.limit": 1.0, "actuators.anti_windup": 1})
+    with pytest.raises(ValidationError, match=r"simulation\.solver"):
+        load(TINY, {"control.period": 1e-3, "simulation.solver": "tsit5"})
+
+
+@pytest.mark.slow
+def test_usv_monotone_sampled_every_step_is_within_1e3_of_the_ideal_loop_at_20_s():
+    """Issue 16's acceptance: T_c = T_comm = dt and p = 0 on usv-monotone, 20 s."""
+    ideal = load("usv-monotone").simulate(t1=20.0, progress=False)
+    over = {"control.period": 1e-3, "communication.period": 1e-3}
+    sampled = load("usv-monotone", over).simulate(t1=20.0, progress=False)
+    a, b = np.asarray(ideal.x[-1]), np.asarray(sampled.x[-1])
+    assert np.linalg.norm(b - a) / np.linalg.norm(a) < 1e-3
