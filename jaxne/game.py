@@ -27,7 +27,9 @@ from .errors import ValidationError, fail
 
 __all__ = ["CoalitionGame", "StackedConstraints"]
 
-_QUADRATIC_CACHE: dict[int, tuple[object, bool]] = {}
+#: id(game) -> (game, is_quadratic, dF/dx at the origin): the test's own Jacobian is the exact
+#: affine model of a quadratic game, so :meth:`CoalitionGame.quadratic_model` reuses it.
+_QUADRATIC_CACHE: dict[int, tuple[object, bool, np.ndarray]] = {}
 
 CostFn = Callable[[Float[Array, "n r"]], Float[Array, " n"]]
 
@@ -314,8 +316,25 @@ class CoalitionGame(eqx.Module):
                     np.max(np.abs(J0)), np.max(np.abs(J1)), 1e-300):
                 result = False
                 break
-        _QUADRATIC_CACHE[id(self)] = (self, result)
+        _QUADRATIC_CACHE[id(self)] = (self, result, J0)
         return result
+
+    def quadratic_model(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(M, q)`` with ``F(z) = M vec(z) + q`` exactly, for a quadratic game.
+
+        ``M`` is ``dF/dx`` at the origin, the very matrix :meth:`is_quadratic` computed and
+        compared with two other points (reused, not recomputed: a Jacobian costs ``n r``
+        reverse passes); ``q = F(0)``. Raises ``ValueError`` for a game that is not quadratic,
+        and :meth:`require_finite`'s error when ``F(0)`` is not finite.
+        """
+        if not self.is_quadratic():
+            raise ValueError("quadratic_model: the game is not quadratic (its pseudo-gradient "
+                             "is not affine); use affine_model(x) for a linearisation at x")
+        M = _QUADRATIC_CACHE[id(self)][2]
+        zero = jnp.zeros((self.n, self.r))
+        q = np.asarray(self.pseudo_gradient(zero)).reshape(-1)
+        self.require_finite(zero, "x = 0 (the quadratic model's origin)", q, M)
+        return M, q
 
     # ---------------------------------------------------------- constraints
     def stacked_constraints(self) -> StackedConstraints:

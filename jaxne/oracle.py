@@ -113,7 +113,7 @@ def solve_ne(
     sc = game.stacked_constraints()
     A, c = sc.A, sc.c
     if game.is_quadratic():
-        M, q = game.affine_model(jnp.zeros((game.n, game.r)), "x = 0 (the quadratic model's origin)")
+        M, q = game.quadratic_model()
         _require_monotone(M, "")
         try:
             z, y, status = affine_vi_kkt(M, q, A, c)

@@ -122,3 +122,26 @@ def test_sparse_scaling_game_is_certified():
         assert res.certificate.monotonicity_margin > 0 and res.certificate.kkt_residual <= 1e-8
         assert random_connected_graph(n // 4, n // 8, 1).is_connected()
         assert random_strong_digraph(n, n // 2, 2).is_strongly_connected()
+
+
+def test_quadratic_model_is_the_linearisation_at_the_origin():
+    """solve_ne takes a quadratic game's model from is_quadratic's own Jacobian at 0 instead of
+    differentiating again: the same matrix, hence the same NE and certificate verdicts as the
+    model computed afresh."""
+    from jaxne.certificate import certify, split_multipliers
+    from jaxne.qp import affine_vi_kkt
+
+    game = random_quadratic_game(1, 9, 2, 3, p=2)
+    M, q = game.quadratic_model()
+    M0, q0 = game.affine_model(jnp.zeros((game.n, game.r)))
+    assert np.array_equal(M, M0) and np.array_equal(q, q0)
+    res = jaxne.solve_ne(game)
+    sc = game.stacked_constraints()
+    z, y, _ = affine_vi_kkt(M0, q0, sc.A, sc.c)
+    assert np.array_equal(res.x.reshape(-1), z)
+    loc, cpl = split_multipliers(game, y)
+    ref = certify(game, z.reshape(game.n, game.r), local_multipliers=loc, coupling_multipliers=cpl)
+    assert res.certificate.ok() and ref.ok() and res.certificate.scope == ref.scope == "global"
+    assert res.certificate.to_dict() == ref.to_dict()
+    with pytest.raises(ValueError, match="not quadratic"):
+        random_quadratic_game(6, 4, 1, 2, nonquadratic=0.8).quadratic_model()
