@@ -7,7 +7,8 @@ scenario: adaptive with the smooth sign, fixed-step with the exact sgn, compile 
 ``batch`` (a 256-sample Monte Carlo chunk against 256 single rollouts, and samples per second
 at batch widths 1 to 1024), ``scaling`` (12 to 768 agents: time per evaluation and per
 simulated second, memory, FLOPs against a matmul peak; ``scaling.png``), ``profile`` (the
-12-USV field block by block) and ``trig`` (float64 sin/cos, ``jnp`` against ``jaxne.trig``).
+12-USV field block by block), ``trig`` (float64 sin/cos, ``jnp`` against ``jaxne.trig``) and
+``oracle`` (``solve_ne`` with its certificate against NashOpt, :mod:`benchmarks.oracle`).
 ``python -m benchmarks.sign_solvers`` measures fixed against adaptive steps on the exact sgn.
 """
 
@@ -23,6 +24,7 @@ import jax
 import jaxne  # noqa: F401  (float64)
 
 from .batch import batch_sweep, batch_vs_sequential
+from .oracle import run as oracle_vs_nashopt
 from .profile_field import profile
 from .rollout import per_step
 from .scaling import plot, scaling
@@ -66,6 +68,7 @@ def main(argv=None):
     results["trig"] = compare_trig(10_000, 2) if args.quick else compare_trig()
     # the A/B recompiles the rollouts (about 40 s even at --quick sizes): full runs only
     results["trig"]["batch"] = None if args.quick else batch_effect(samples, t1, 8, reference=b)
+    results["oracle"] = oracle_vs_nashopt((12, 24), 1) if args.quick else oracle_vs_nashopt()
     plot(sc, pathlib.Path(args.out).with_name("scaling.png"))
     from jaxne.files import atomic_write_json
 
@@ -126,6 +129,12 @@ def main(argv=None):
                      f"{tb['jaxne_trig']['per_sample_single_s'] * 1e3:.1f} (ratio "
                      f"{tb['jnp']['per_sample_ratio']:.1f}x vs "
                      f"{tb['jaxne_trig']['per_sample_ratio']:.1f}x) |")
+    for r in results["oracle"]["rows"]:
+        against = (f"{r['speedup_vs_nashopt']:.2g}x NashOpt's fastest ({r['nashopt_fastest']}, "
+                   f"{r['nashopt_fastest_s']:.3f} s; answers agree to {r['max_rel_difference']:.0e})"
+                   if "speedup_vs_nashopt" in r else "NashOpt not installed")
+        lines.append(f"| oracle, {r['n']} agents: `solve_ne` with its certificate, against NashOpt | "
+                     f"{r['jaxne_s']:.3f} s; {against} |")
     table = "\n".join(lines)
     (pathlib.Path(args.out).with_suffix(".md")).write_text(table + "\n")
     if args.readme:
