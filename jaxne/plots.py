@@ -277,13 +277,18 @@ def tuning_figures(history, out, *, name="", peak_limit=None) -> list[str]:
 
 
 def sweep_figure(sweeps, path, *, name="", labels=None) -> str:
-    """One column per swept setting (:class:`jaxne.montecarlo.SweepResult`): the final relative
-    error (median and 10-90 % band over samples, log scale) and the time to 1e-2 (median over
-    the samples that get there; none drawn where fewer than half do) against the setting."""
-    sweeps = list(sweeps)
-    fig, axes = plt.subplots(2, len(sweeps), figsize=(3.6 * len(sweeps), 6), squeeze=False)
-    for j, sw in enumerate(sweeps):
-        rows = sw.rows()
+    """One column per swept setting: the final relative error (median and 10-90 % band over
+    samples, log scale) and the median time to 1e-2 (none drawn where half the samples or more
+    never get there) against the setting. ``sweeps``: :class:`jaxne.sweeps.SweepResult` objects,
+    or ``{setting: rows}`` as :meth:`~jaxne.sweeps.SweepResult.rows` writes them (re-plotting a
+    saved study)."""
+    if isinstance(sweeps, dict):
+        items = list(sweeps.items())
+    else:
+        items = [(sw.setting, sw.rows()) for sw in sweeps]
+    fig, axes = plt.subplots(2, len(items), figsize=(max(3.6 * len(items), 6.0), 6.4),
+                             squeeze=False)
+    for j, (setting, rows) in enumerate(items):
         x = np.array([float(np.ravel(r["value"])[0]) for r in rows])
         big = lambda v: np.inf if v is None else v  # noqa: E731 - non-finite samples
         lo, med, hi = (np.array([big(r[k]) for r in rows]) for k in
@@ -295,9 +300,13 @@ def sweep_figure(sweeps, path, *, name="", labels=None) -> str:
         top.plot(x[shown], med[shown], "o-", color="#003366", label="median")
         for xi in x[~shown]:
             top.axvline(xi, color="#be1e2d", ls="--", lw=1)
+        if not shown.any():
+            top.text(0.5, 0.5, "every value: the median\nsample turned non-finite", ha="center",
+                     va="center", transform=top.transAxes, fontsize=9)
         top.set_yscale("log")
         top.axhline(1e-2, color="0.5", ls=":", lw=1)
-        label = (labels or {}).get(sw.setting, sw.setting)
+        span = (x.min() - 0.05 * np.ptp(x), x.max() + 0.05 * np.ptp(x)) if np.ptp(x) > 0 else None
+        label = (labels or {}).get(setting, setting)
         top.set_title(label, fontsize=9)
         top.set_ylabel("final relative error")
         top.grid(alpha=0.3, which="both")
@@ -309,14 +318,21 @@ def sweep_figure(sweeps, path, *, name="", labels=None) -> str:
         for xi, r in zip(x, rows):
             if r["time_to_1e-2_median"] is None:
                 bottom.axvline(xi, color="#be1e2d", ls="--", lw=1)
+        if not np.any(np.isfinite(t2)):
+            bottom.text(0.5, 0.5, "no value's median\nreaches 1e-2 by t1", ha="center",
+                        va="center", transform=bottom.transAxes, fontsize=9)
+            bottom.set_yticks([])
         bottom.set_xlabel(label, fontsize=9)
         bottom.set_ylabel("time to 1e-2 (s, median)")
         bottom.grid(alpha=0.3)
         if x.min() > 0 and x.max() / x.min() > 20:
             top.set_xscale("log")
             bottom.set_xscale("log")
-    fig.suptitle(f"{name}: where the algorithm stops converging (red dashes: median never "
-                 "below 1e-2, or non-finite)", fontsize=10)
+        elif span is not None:
+            top.set_xlim(*span)
+            bottom.set_xlim(*span)
+    fig.suptitle(f"{name}: final error and time to 1e-2 against each setting\n(red dashes: "
+                 "the median never gets below 1e-2, or the samples turn non-finite)", fontsize=9)
     fig.tight_layout()
     atomic_savefig(fig, pathlib.Path(path), dpi=DPI)
     plt.close(fig)

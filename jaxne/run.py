@@ -164,6 +164,9 @@ def analyse(problem, gains=None) -> Analysis:
     if changed:
         warnings.append("numerical options differ from the printed set-up (same equations, same "
                         f"NE): {changed}")
+    if not problem.realism.ideal:
+        warnings.append("beyond the ideal model (Theorem 1 assumes the ideal loop): "
+                        f"{problem.realism.to_dict()}")
     return Analysis(x_star=x_star, reference=ref_cert, reference_unavailable=ref_reason,
                     assumptions=assump, bounds=bounds, lines=lines, warnings=warnings)
 

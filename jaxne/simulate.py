@@ -445,7 +445,8 @@ def simulate(game, plants=None, coalition_graphs=None, global_graph=None, x0=Non
 
 def _bad_agents(state: LoopState) -> tuple[int, ...]:
     bad = np.zeros(state.x.shape[0], dtype=bool)
-    for a in jax.tree.leaves(state):
+    for a in jax.tree.leaves(eqx.tree_at(lambda s: s.held, state, None,
+                                         is_leaf=lambda v: v is None)):  # agents' own states
         a = np.asarray(a)
         bad |= ~np.all(np.isfinite(a.reshape(a.shape[0], -1)), axis=1)
     return tuple(int(i) for i in np.flatnonzero(bad))

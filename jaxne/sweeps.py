@@ -35,8 +35,10 @@ class SweepResult:
     results: list
 
     def rows(self) -> list[dict]:
-        """Per value: the final relative error's median and 10-90 % band, the median time to
-        1e-2 (``None`` when fewer than half the samples get there) and the share that does."""
+        """Per value: the final relative error's median and 10-90 % band (a non-finite sample
+        counts as the largest error; ``None`` where that decides the quantile), the median time
+        to 1e-2 (``None`` when half the samples or more never get there) and the share that
+        does."""
         out = []
         for v, res in zip(self.values, self.results):
             fin = res.error[:, -1]
@@ -50,8 +52,8 @@ class SweepResult:
             out.append({"value": v, "samples": int(len(fin)), "non_finite": int((~res.finite).sum()),
                         "final_error_q10": q(fin, 0.1), "final_error_median": q(fin, 0.5),
                         "final_error_q90": q(fin, 0.9),
-                        "time_to_1e-2_median": (float(np.median(np.where(reached, t2, np.inf)))
-                                                if reached.mean() >= 0.5 else None),
+                        "time_to_1e-2_median": _finite_or_none(np.median(np.where(reached, t2,
+                                                                                  np.inf))),
                         "reached_1e-2_share": float(reached.mean())})
         return out
 
@@ -109,6 +111,12 @@ def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | Non
     bar.close()
     results = [aggregate(dict(enumerate(chunks)), n_chunks, ts) for chunks in per_value]
     return SweepResult(setting=setting, values=values, results=results)
+
+
+def _finite_or_none(v):
+    """The median time when it exists: ``None`` when half the samples or more never get there."""
+    v = float(v)
+    return v if np.isfinite(v) else None
 
 
 def _first(v):

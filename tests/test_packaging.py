@@ -6,10 +6,13 @@ import subprocess
 import sys
 import zipfile
 
+import pytest
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def test_wheel_ships_the_scenarios_and_runs_outside_the_repository(tmp_path):
+@pytest.mark.slow  # a wheel build, an install and a 12-USV run: ../shared/tools/fresh-install-check
+def test_wheel_ships_the_scenarios_and_runs_outside_the_repository(tmp_path):  # does it too
     wheels = tmp_path / "wheels"
     subprocess.run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "--no-build-isolation",
                     "-q", "-w", str(wheels)], check=True, cwd=tmp_path)

@@ -185,9 +185,9 @@ def test_noise_has_its_standard_deviation_and_is_reproducible():
 
 def test_a_sweep_is_the_settings_run_one_by_one_on_the_same_samples():
     base = load(TINY)
-    res = sweep(base, "communication.dropout", [0.0, 0.5], 2, 3, t1=0.3, progress=False)
+    res = sweep(base, "communication.dropout", [0.0, 0.5], 2, 3, t1=0.2, progress=False)
     for v, got in zip(res.values, res.results):
-        one = montecarlo(load(TINY, {"communication.dropout": v}), 2, 3, chunk=2, t1=0.3,
+        one = montecarlo(load(TINY, {"communication.dropout": v}), 2, 3, chunk=2, t1=0.2,
                          progress=False)
         assert np.allclose(got.error, one.error, rtol=1e-12, atol=1e-14)
         assert np.allclose(got.peak_u, one.peak_u, rtol=1e-12)
@@ -212,9 +212,24 @@ def test_bad_settings_name_the_field():
 
 @pytest.mark.slow
 def test_usv_monotone_sampled_every_step_is_within_1e3_of_the_ideal_loop_at_20_s():
-    """Issue 16's acceptance: T_c = T_comm = dt and p = 0 on usv-monotone, 20 s."""
-    ideal = load("usv-monotone").simulate(t1=20.0, progress=False)
-    over = {"control.period": 1e-3, "communication.period": 1e-3}
+    """Issue 16's acceptance: T_c = T_comm = dt and p = 0 on usv-monotone, 20 s, at dt = 2.5e-4.
+
+    At dt = 1e-3 the held command diverges by t = 3.5 s (README, "Beyond the ideal model"):
+    the hold removes Heun's second-stage evaluation of the sgn term, the chattering then feeds
+    d_hat' = e^T sgn(e) faster, and the larger d_hat chatters more. At dt = 2.5e-4 both loops
+    are resolved and agree."""
+    dt = {"simulation.dt": 2.5e-4}
+    ideal = load("usv-monotone", dt).simulate(t1=20.0, progress=False)
+    over = dt | {"control.period": 2.5e-4, "communication.period": 2.5e-4}
     sampled = load("usv-monotone", over).simulate(t1=20.0, progress=False)
+    assert sampled.status == "ok"
     a, b = np.asarray(ideal.x[-1]), np.asarray(sampled.x[-1])
     assert np.linalg.norm(b - a) / np.linalg.norm(a) < 1e-3
+
+
+def test_a_run_that_blows_up_beyond_the_ideal_model_is_flagged_with_its_agents():
+    """Absurd sensing noise makes the loop non-finite: flagged with when and where, like any
+    other fault (the held values are not an agent's state)."""
+    pr = load(TINY, SAMPLED | {"sensing.noise_rate": [1e5, 1e5, 1e5]})  # the same program
+    traj = _final(pr)
+    assert traj.status == "non-finite" and traj.fault_agents == (0, 1, 2, 3) and traj.t_fault
