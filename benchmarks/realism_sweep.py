@@ -33,7 +33,7 @@ from jaxne.scenarios import load
 from jaxne.simulate import save_grid
 
 HERE = pathlib.Path(__file__).resolve().parent
-VALUES = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
+VALUES = tuple(round(0.05 * k, 2) for k in range(16))  # 0 to 0.75
 
 
 def compare(samples: int, t1: float = 2.0, repeats: int = 3) -> dict:

@@ -19,12 +19,15 @@ from jaxne.plots import sweep_figure
 from jaxne.sweeps import sweep, sweep_table
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-#: setting -> (values, axis label, base overrides); a thrust limit F is [F, F, 5 F]: surge and
+#: setting (and a note) -> (values, axis label, base overrides); a thrust limit F is [F, F, 5 F]: surge and
 #: sway force (N), yaw moment (N m); the paper's gains command up to 4.4e3 N, 4.8e3 N, 2.2e4 N m
 STUDY = {
     "communication.dropout": ([0.0, 0.3, 0.6, 0.8, 0.9, 0.95], "dropout probability per packet", {}),
     "actuators.limit": ([[f, f, 5 * f] for f in (3000.0, 1000.0, 300.0, 100.0, 30.0, 10.0)],
                         "surge/sway force limit F (N; yaw moment 5F N m)", {}),
+    "actuators.limit (anti-windup)": ([[f, f, 5 * f] for f in (3000.0, 1000.0, 300.0, 100.0, 30.0, 10.0)],
+                                      "force limit F with anti-windup (N)",
+                                      {"actuators.limit": 1.0, "actuators.anti_windup": True}),
     "communication.period": ([1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3], "communication period (s)", {}),
     "sensing.noise": ([[s, s, s / 10] for s in (1e-3, 1e-2, 0.1, 0.3, 1.0, 3.0)],
                       "position noise std (m; heading: /10 rad)", {}),
@@ -46,7 +49,8 @@ def main(out=ROOT / "docs" / "robustness", samples=6, t1=300.0, only=None):
     for key, (values, _, base) in STUDY.items():
         if not only or key in only:
             problem = jaxne.scenarios.load("usv-monotone", base)
-            data["sweeps"][key] = sweep(problem, key, values, samples, 0, t1=t1).rows()
+            setting = key.split(" (")[0]
+            data["sweeps"][key] = sweep(problem, setting, values, samples, 0, t1=t1).rows()
     data["sweeps"] = {k: data["sweeps"][k] for k in STUDY}
     path.write_text(json.dumps(data, indent=1))
     sweep_figure(data["sweeps"], out / "robustness.png", labels={k: v[1] for k, v in STUDY.items()},

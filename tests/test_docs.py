@@ -129,3 +129,21 @@ def test_readme_tuning_tables_are_the_saved_runs():
     for name in ("tuning-arms", "tuning-grid", "tuning-sensitivity"):
         block = text.split(f"<!-- {name} -->", 1)[1].split(f"<!-- /{name} -->", 1)[0]
         assert block.strip() == mk.BLOCKS[name]().strip(), name
+
+
+def test_readme_robustness_and_sweep_tables_are_the_saved_runs():
+    """The "Beyond the ideal model" tables are what examples/robustness.py and
+    benchmarks/realism_sweep.py write from their saved results: not typed."""
+    import json
+    import pathlib
+
+    from benchmarks.realism_sweep import readme_block
+    from jaxne.sweeps import sweep_table
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    text = (root / "README.md").read_text()
+    block = lambda name: text.split(f"<!-- {name} -->", 1)[1].split(f"<!-- /{name} -->", 1)[0]  # noqa: E731
+    data = json.loads((root / "docs" / "robustness" / "robustness.json").read_text())
+    assert block("robustness").strip() == sweep_table(data).strip()
+    entry = json.loads((root / "benchmarks" / "results.json").read_text())["realism_sweep"]
+    assert block("realism-sweep").strip() == readme_block(entry).strip()

@@ -92,3 +92,16 @@ def test_gallery_script(tmp_path):
     finally:
         plots.DPI = 110
     assert summary["status"] == "ok" and all((tmp_path / f).exists() for f in summary["figures"])
+
+
+@pytest.mark.slow
+def test_robustness_study_at_tiny_size(tmp_path):
+    """examples/robustness.py end to end on 1 sample over 0.5 s: every sweep, the JSON, the
+    figure and a table with one row per value."""
+    mod = _load("robustness")
+    data = mod.main(tmp_path, samples=1, t1=0.5)
+    assert list(data["sweeps"]) == list(mod.STUDY) and (tmp_path / "robustness.png").exists()
+    from jaxne.sweeps import sweep_table
+
+    rows = sum(len(v[0]) for v in mod.STUDY.values())
+    assert sweep_table(data).count("\n| `") == rows
