@@ -11,8 +11,10 @@ before timing):
 - **batched**: one call of width V x S with the setting vmapped alongside the samples (what
   ``jaxne.montecarlo.sweep`` and ``jaxne montecarlo --sweep`` do).
 
-Reported per sample, for S = 1 (a sweep of single rollouts) and S = 4; the results agree to
-1e-12. Writes ``results.json`` ``realism_sweep``.
+Both sides shard a batch over the CPU devices (one per core, as ``jaxne montecarlo`` does)
+when its width divides among them: a single rollout cannot be split, a batch can. Reported
+per sample, for S = 1 (a sweep of single rollouts) and S = 4; the results agree to 1e-10.
+Writes ``results.json`` ``realism_sweep``.
 """
 
 from __future__ import annotations
@@ -24,9 +26,10 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import NamedSharding, PartitionSpec
 
 import jaxne  # noqa: F401  (float64)
-from jaxne.montecarlo import MCConfig, batch_rollout, sample_batch
+from jaxne.montecarlo import MCConfig, batch_rollout, sample_batch, sample_mesh
 from jaxne.montecarlo import setup as mc_setup
 from jaxne.oracle import solve_ne
 from jaxne.scenarios import load
@@ -49,14 +52,22 @@ def compare(samples: int, t1: float = 2.0, repeats: int = 3) -> dict:
     pairs = jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x, float) for x in a]),
                          *[(p.gains, p.realism) for p in variants])
 
+    def shard(tree, width):
+        devices = jax.local_devices()
+        if len(devices) > 1 and width % len(devices) == 0:
+            return jax.device_put(tree, NamedSharding(sample_mesh(devices), PartitionSpec("samples")))
+        return tree
+
+    dists, mus, streams = shard((dists, mus, streams), samples)
+
     def one(i):
         lp = loop.with_realism(variants[i].realism)
         return jax.block_until_ready(batch_rollout(lp, y0, xs, base.gains, dists, mus, ts, t1,
                                                    base.options, streams=streams))
 
     tile = lambda a: jnp.concatenate([a] * V)  # noqa: E731
-    big = (jax.tree.map(tile, dists), jax.tree.map(tile, mus), tile(streams),
-           jax.tree.map(lambda a: jnp.repeat(a, samples, axis=0), pairs))
+    big = shard((jax.tree.map(tile, dists), jax.tree.map(tile, mus), tile(streams),
+                 jax.tree.map(lambda a: jnp.repeat(a, samples, axis=0), pairs)), V * samples)
 
     def batched():
         d, m, s, g = big
@@ -112,6 +123,9 @@ def main(argv=None):
     ap.add_argument("--readme", action="store_true",
                     help="only write the README table from results.json (no measuring)")
     args = ap.parse_args(argv)
+    from jaxne.runtime import use_all_cpu_cores
+
+    use_all_cpu_cores(None)  # one CPU device per core, as jaxne montecarlo
     out = HERE / "results.json"
     data = json.loads(out.read_text()) if out.exists() else {}
     if args.readme:

@@ -14,11 +14,20 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import NamedSharding, PartitionSpec
 
 from .chunks import FIELDS, as_key
 from .errors import fail
 from .metrics import time_to
-from .montecarlo import MCConfig, aggregate, batch_rollout, check_sampled_plants, sample_batch, setup
+from .montecarlo import (
+    MCConfig,
+    aggregate,
+    batch_rollout,
+    check_sampled_plants,
+    sample_batch,
+    sample_mesh,
+    setup,
+)
 from .progress import progress_bar
 from .simulate import check_horizon, save_grid
 
@@ -103,6 +112,11 @@ def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | Non
         dists_t, mus_t = jax.tree.map(tile, dists), jax.tree.map(tile, mus)
         settings = jax.tree.map(lambda a, w=W: jnp.repeat(a, w, axis=0), stacked)
         streams = tile(jnp.asarray(idx, jnp.uint32))
+        devices = jax.local_devices()
+        if len(devices) > 1 and (V * W) % len(devices) == 0:  # shard as montecarlo does
+            spec = NamedSharding(sample_mesh(devices), PartitionSpec("samples"))
+            dists_t, mus_t, streams, settings = jax.device_put((dists_t, mus_t, streams, settings),
+                                                               spec)
         res = batch_rollout(loop, y0, xs, base.gains, dists_t, mus_t, ts, t1, base.options,
                             streams=streams, settings=settings)
         for v in range(V):
