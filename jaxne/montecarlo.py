@@ -447,6 +447,8 @@ def _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, shardin
 
 
 def aggregate(results: dict, n_chunks: int, ts) -> MCResult:
+    """The :class:`MCResult` of chunks ``0 .. n_chunks - 1`` (``results[k]``: chunk ``k``'s
+    per-sample arrays), joined in order, with their statistics."""
     arrays = {f: np.concatenate([results[k][f] for k in range(n_chunks)]) for f in FIELDS}
     tsn = np.asarray(ts)
     arrays["finite"] = arrays["finite"].astype(bool)
