@@ -173,7 +173,8 @@ class Problem(eqx.Module):
         o = self.options
         lo = self.loop.to_dict()
         return {"solver": o.solver, "dt": o.dt, "rtol": o.rtol, "atol": o.atol,
-                "save_every": o.save_every, "chunks": o.chunks, **lo,
+                "save_every": o.save_every, "chunks": o.chunks,
+                **({"dt_after": [list(p) for p in o.dt_after]} if o.dt_after else {}), **lo,
                 "epsilon": lo["epsilon"] if lo["sign"] == "tanh" else None, "t1": self.t1,
                 "realism": self.realism.to_dict()}
 

@@ -33,8 +33,8 @@ from .metrics import norm, relative_error
 from .progress import progress_bar
 
 __all__ = ["SAVES_PER_CALL", "SimulationOptions", "Trajectory", "as_gains", "as_options",
-           "check_horizon", "check_saved_size", "save_grid", "simulate", "simulate_loop", "stepping",
-           "stopped_message"]
+           "check_horizon", "check_saved_size", "phase_step", "save_grid", "simulate",
+           "simulate_loop", "stepping", "stopped_message"]
 
 #: Save points per compiled call: chunks never hold more, so every horizon reuses one compilation.
 SAVES_PER_CALL = 64
@@ -52,7 +52,16 @@ class SimulationOptions(eqx.Module):
     many; each holds 16 to 64 save points, fewer only when the horizon has fewer);
     ``max_steps``: per chunk for adaptive solves;
     ``divergence_factor``: stop when ``||x - x*||`` (or ``||x||``) exceeds this times its
-    initial value (plus the box scale).
+    initial value (plus the box scale);
+    ``dt_after``: a step schedule for fixed steps, ``((t_1, dt_1), (t_2, dt_2), ...)``: steps of
+    ``dt`` until ``t_1`` seconds, of ``dt_1`` from ``t_1`` to ``t_2``, and so on (default
+    ``()``: ``dt`` throughout). Each ``t_i`` lies on the save grid (a multiple of
+    ``save_every``), the ``t_i`` increase, and ``save_every`` is a whole number of every step,
+    so each phase is the plain fixed-step solution at its own step. What it is for: a loop
+    whose stability limits the step only while it is fast (``usv-monotone``: 1e-3 s while the
+    ships reach 60 m/s, 2.5e-3 s from 10 s, 1e-2 s from 250 s, measured by ``python -m
+    benchmarks.schedule``). Used by :func:`simulate` (every chunk ends at the schedule's
+    times); Monte Carlo, sweeps and tuning step at ``dt`` and refuse a schedule.
     """
 
     solver: str = "heun"
@@ -63,9 +72,18 @@ class SimulationOptions(eqx.Module):
     chunks: int = 20
     max_steps: int = 1_000_000
     divergence_factor: float = 1e3
+    dt_after: tuple = eqx.field(default=(), converter=lambda v: _as_pairs(v))
 
     def __check_init__(self):
         check_options(self, "options")
+
+
+def _as_pairs(v):
+    """``dt_after`` as a tuple of float pairs when it reads as one (else as given, for the check)."""
+    try:
+        return tuple((float(t), float(h)) for t, h in v)
+    except (TypeError, ValueError):
+        return v
 
 
 _POSITIVE = ("dt", "rtol", "atol", "save_every")
@@ -85,6 +103,37 @@ def check_options(o, prefix: str) -> None:
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= 2**31 - 1:
             fail(f"{prefix}.{key}", f"must be an integer between 1 and 2**31 - 1, got {v!r}",
                  f"set {key} to a positive integer")
+    check_schedule(getattr(o, "dt_after", ()), o, prefix)
+
+
+def check_schedule(schedule, o, prefix: str) -> tuple[tuple[float, float], ...]:
+    """``schedule`` (``dt_after`` of :class:`SimulationOptions`) as a tuple of ``(t, dt)``
+    float pairs, or a :class:`ValidationError` naming ``prefix.dt_after``."""
+    name = f"{prefix}.dt_after"
+    fix = ("write ((t_1, dt_1), ...) with increasing t_i on multiples of save_every and dt_i "
+           "dividing save_every")
+    try:
+        pairs = tuple((float(t), float(h)) for t, h in schedule)
+    except (TypeError, ValueError):
+        fail(name, f"expected pairs (t, dt), got {schedule!r}", fix)
+    if pairs and o.solver == "tsit5":
+        fail(name, "a step schedule is for fixed steps, the solver is 'tsit5'",
+             "use solver = 'heun' (or 'euler'), or drop dt_after")
+    prev = 0.0
+    for t, h in pairs:
+        if not (math.isfinite(t) and math.isfinite(h) and h > 0 and t > prev):
+            fail(name, f"needs increasing times t > 0 and steps dt > 0, got {pairs!r}", fix)
+        if not _whole(t, o.save_every) or not _whole(o.save_every, h):
+            fail(name, f"the switch at t = {t:g} s to dt = {h:g} s is off the save grid (save_every "
+                 f"= {o.save_every:g} s)", fix)
+        prev = t
+    return pairs
+
+
+def _whole(a: float, b: float) -> bool:
+    """Whether ``a`` is a whole multiple (>= 1) of ``b``, to rounding."""
+    k = round(a / b)
+    return k >= 1 and abs(k * b - a) <= 1e-9 * a
 
 
 class Trajectory(eqx.Module):
@@ -188,23 +237,48 @@ def _inputs(loop, ts, states, gains):
     return jax.vmap(lambda x, u: jax.vmap(phys)(loop.plant, x, u))(states.x, out.u)
 
 
-def stepping(o: SimulationOptions, span: float):
+def stepping(o: SimulationOptions, span: float, *, schedule: bool = False):
     """``(solver, controller, dt0, max_steps)`` for solves of at most ``span`` seconds whose
     save times lie on multiples of ``o.save_every``.
 
     Adaptive (``tsit5``): Tsit5 with a PID controller at ``o.rtol``/``o.atol``, ``o.max_steps``.
     Fixed (``heun``, ``euler``): when ``save_every`` is a whole number ``k`` of steps,
     :class:`jaxne.Substepped` over ``k`` steps (diffrax steps of ``k dt``), else the
-    plain diffrax solver at ``dt``.
+    plain diffrax solver at ``dt``. With a step schedule (``o.dt_after``; only a caller that
+    passes ``schedule=True`` and each solve's own ``dt0`` from :func:`phase_step` handles one),
+    ``k`` is the largest number of steps that every phase's save interval holds a whole number
+    of times, and ``max_steps`` suits the smallest step: one compilation serves every phase.
     """
+    if o.dt_after and not schedule:
+        fail("options.dt_after", "a step schedule is used by simulate only (its chunks end at the "
+             "schedule's times); this run steps at dt throughout",
+             "drop dt_after (SimulationOptions(dt_after=()), [simulation] dt_after) for this run")
     if o.solver == "tsit5":
         return diffrax.Tsit5(), diffrax.PIDController(rtol=o.rtol, atol=o.atol), o.dt, o.max_steps
     inner = diffrax.Heun() if o.solver == "heun" else diffrax.Euler()
+    if o.dt_after:  # every dt divides save_every (checked): k = gcd of the steps per save
+        counts = [int(round(o.save_every / h)) for h in (o.dt, *(h for _, h in o.dt_after))]
+        if not _whole(o.save_every, o.dt):
+            fail("options.dt", f"with a step schedule save_every = {o.save_every:g} s must be a "
+                 f"whole number of steps dt = {o.dt:g} s", "choose dt dividing save_every")
+        k = math.gcd(*counts)
+        small = min(h for h in (o.dt, *(h for _, h in o.dt_after)))
+        return (Substepped(inner, k), diffrax.ConstantStepSize(), k * o.dt,
+                int(math.ceil(span / (k * small))) + 16)
     k = int(round(o.save_every / o.dt))
     if k >= 1 and abs(k * o.dt - o.save_every) <= 1e-9 * o.save_every:
         return (Substepped(inner, k), diffrax.ConstantStepSize(), k * o.dt,
                 int(math.ceil(span / (k * o.dt))) + 16)
     return inner, diffrax.ConstantStepSize(), o.dt, int(math.ceil(span / o.dt)) + 16
+
+
+def phase_step(o: SimulationOptions, t: float) -> float:
+    """The fixed step of ``o``'s schedule (``dt``, then ``dt_after``) in force at time ``t``."""
+    h = o.dt
+    for ts, hs in o.dt_after:
+        if t >= ts - 1e-9 * ts:
+            h = hs
+    return h
 
 
 @eqx.filter_jit
@@ -309,11 +383,18 @@ def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
     # kept: the saved states twice (chunks, then joined) and the controls u, e re-evaluated
     check_saved_size(t1, opts.save_every, 2 * sum(np.size(a) for a in jax.tree.leaves(y0))
                      + 2 * np.size(y0.x))
-    solver, controller, dt0, max_steps = stepping(opts, SAVES_PER_CALL * opts.save_every)
+    if opts.dt_after and loop.realism.sampled:
+        fail("options.dt_after", "a step schedule with sampled effects (control, communication, "
+             "sensing) is not supported: their instants are counted in steps of dt",
+             "drop dt_after, or the sampled effects")
+    solver, controller, dt0, max_steps = stepping(opts, SAVES_PER_CALL * opts.save_every,
+                                                  schedule=True)
     grid = save_grid(t1, opts.save_every)
     n_save = len(grid) - 1
     per = min(max(-(-n_save // opts.chunks), min(MIN_SAVES_PER_CALL, n_save)), SAVES_PER_CALL)
-    n_chunks = -(-n_save // per)
+    spans = _chunk_spans(n_save, per, [int(round(t / opts.save_every)) for t, _ in opts.dt_after])
+    n_chunks = len(spans)
+    k_sub = solver.substeps if isinstance(solver, Substepped) else 1
     ref = None if x_star is None else np.asarray(loop.game.check_point(x_star, "x_star"))
     ref_arr = np.zeros(np.shape(y0.x)) if ref is None else ref
     y = y0
@@ -324,9 +405,10 @@ def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
     status, message, t_fault, agents = "ok", "completed", None, ()
     bar = progress_bar(n_chunks, "simulating", "chunk", progress)
     start = time.perf_counter()
-    for k in range(n_chunks):
-        lo, hi = k * per, min((k + 1) * per, n_save)
+    for lo, hi in spans:
         t0c, t1c = float(grid[lo]), float(grid[hi])
+        if opts.dt_after:
+            dt0 = k_sub * phase_step(opts, t0c)
         ts = grid[lo + 1: hi + 1]
         padded = np.concatenate([ts, np.full(SAVES_PER_CALL - len(ts), t1c)])
         out = _solve_chunk(loop, gains, y, np.asarray(t0c), np.asarray(t1c), padded, ref_arr,
@@ -368,6 +450,17 @@ def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
     return Trajectory(ts=np.concatenate(ts_all), states=states, status=status, message=message,
                       t_fault=t_fault, fault_agents=tuple(agents), wall_time=wall, loop=loop,
                       gains=gains)
+
+
+def _chunk_spans(n_save: int, per: int, cuts) -> list[tuple[int, int]]:
+    """Save-index ranges ``(lo, hi)`` of at most ``per`` saves covering ``0..n_save``, each
+    also ending at every cut (a step schedule's switch, in save intervals) inside the range."""
+    spans, lo = [], 0
+    while lo < n_save:
+        hi = min(lo + per, n_save, *(c for c in cuts if c > lo))
+        spans.append((lo, hi))
+        lo = hi
+    return spans
 
 
 def stopped_message(opts: SimulationOptions, t0: float, t1: float) -> str:

@@ -1,5 +1,6 @@
 """jaxne.rollout composes with jit, vmap, jacfwd and grad; simulate compiles once per problem."""
 
+
 import diffrax
 import equinox as eqx
 import jax
@@ -11,6 +12,7 @@ import jaxne
 from jaxne.disturbances import paper_disturbance
 from jaxne.plants import USV3DOF
 from jaxne.random_games import random_quadratic_game
+from jaxne.simulate import stepping
 
 
 def _problem(sign="tanh"):
@@ -131,6 +133,42 @@ def test_substepped_equals_plain_fixed_steps():
     assert 1000 < int(plain.stats["max_steps"]) <= 1000 + 17 and 2 < int(sub.stats["max_steps"]) <= 2 + 17
     with pytest.raises(TypeError, match="Heun"):
         jaxne.Substepped(diffrax.Tsit5(), 3)
+
+
+@pytest.mark.slow
+def test_step_schedule_is_plain_fixed_steps_on_each_phase():
+    """dt_after: Heun at dt = 1e-3 up to 1 s, then at 2.5e-3 s: on each phase the plain diffrax
+    Heun solution at that step, from the state saved at the switch (and not the solution at
+    1e-3 continued)."""
+    problem = _problem(sign="exact")
+    loop, y0 = problem.build()
+    opts = jaxne.SimulationOptions(solver="heun", dt=1e-3, dt_after=[[1.0, 2.5e-3]], save_every=0.5)
+    traj = problem.simulate(t1=2.0, options=opts, progress=False)
+    assert traj.status == "ok" and np.allclose(traj.ts, [0, 0.5, 1.0, 1.5, 2.0])
+    f = jnp.asarray
+
+    def plain(y, t0, dt):  # one compiled program for all three: times and step traced
+        return jaxne.rollout(loop, y, problem.gains, t0=f(t0), t1=f(t0 + 1.0), dt=f(dt),
+                             solver=diffrax.Heun(), max_steps=1016,
+                             saveat=diffrax.SaveAt(ts=f([t0 + 0.5, t0 + 1.0]))).ys.x
+
+    y1 = jax.tree.map(lambda a: f(a[2]), traj.states)
+    phases = np.concatenate([plain(y0, 0.0, 1e-3), plain(y1, 1.0, 2.5e-3)])
+    assert np.abs(np.asarray(traj.x[1:]) - phases).max() < 1e-9
+    assert np.abs(np.asarray(traj.x[3:]) - np.asarray(plain(y1, 1.0, 1e-3))).max() > 1e-9
+
+
+def test_step_schedule_is_checked_and_refused_where_it_would_be_ignored():
+    opts = jaxne.SimulationOptions(solver="heun", dt=1e-3, dt_after=[[1.0, 2.5e-3]], save_every=0.5)
+    assert opts.dt_after == ((1.0, 2.5e-3),)
+    assert stepping(opts, 32.0, schedule=True)[0].substeps == 100  # gcd of 500 and 200 steps per save
+    for bad in ([[0.7, 1e-3]], [[1.0, 3e-3]], [[1.0, 1e-3], [1.0, 2e-3]], [[1.0, -1e-3]], [1.0]):
+        with pytest.raises(jaxne.errors.ValidationError, match="dt_after"):
+            jaxne.SimulationOptions(dt_after=bad)  # off the grid, not dividing 0.5 s, not increasing, ...
+    with pytest.raises(jaxne.errors.ValidationError, match="dt_after"):
+        jaxne.SimulationOptions(solver="tsit5", dt_after=[[1.0, 2e-3]])
+    with pytest.raises(jaxne.errors.ValidationError, match="dt_after"):
+        stepping(opts, 1.0)  # Monte Carlo, sweeps, tuning: dt throughout
 
 
 def test_simulate_compiles_once_across_horizons():

@@ -1,7 +1,8 @@
 """The ``[gains]`` and ``[simulation]`` tables of a scenario file, over any Problem's values.
 
 ``[simulation]`` holds the numerical options (:class:`jaxne.SimulationOptions`: ``solver``,
-``dt``, ``rtol``, ``atol``, ``save_every``, ``chunks``, ``max_steps``, ``divergence_factor``),
+``dt``, ``rtol``, ``atol``, ``save_every``, ``chunks``, ``max_steps``, ``divergence_factor``,
+``dt_after``: a step schedule, a list of ``[t, dt]`` pairs),
 the horizon ``t1`` and the loop options (:class:`jaxne.LoopOptions`: ``sign``, ``epsilon``,
 ``eta0``, ``estimates0``, ``cost_scale``, ``adaptation_gain``, ``mu_hat0``, ``d_hat0``).
 A key that is absent keeps the base value (the Problem's own, or the defaults).
@@ -52,6 +53,8 @@ def read_simulation(top: Table, *, options: SimulationOptions | None, loop: Loop
             base = dataclasses.replace(options, solver=base.solver)
         options = base
     values = {k: sim.get(k, kind, getattr(options, k)) for k, kind in _NUMERIC.items()}
+    after = sim.get("dt_after", ("array", (None, 2)), None)
+    values["dt_after"] = options.dt_after if after is None else tuple(map(tuple, after.tolist()))
     t1 = sim.get("t1", float, dataclasses.MISSING if t1 is None else t1)
     sim.done()
     check_options(types.SimpleNamespace(**values), "simulation")
