@@ -85,3 +85,43 @@ def fixed_step(steps_jax: int = 20_000, steps_numpy: int = 2_000, dt: float = 1e
     t_np = time.perf_counter() - t
     return {"dt": dt, "jaxne_steps_per_s": steps_jax / t_jax, "numpy_steps_per_s": steps_numpy / t_np,
             "speedup_fixed_step": (steps_jax / t_jax) / (steps_numpy / t_np)}
+
+
+def adaptive_full_horizon(t1: float = 600.0, rtol: float = 1e-6, atol: float = 1e-8) -> dict:
+    """Tsit5 (jaxne) against RK45 (scipy) with the tanh sign over the full horizon ``t1``, with
+    jaxne's fixed cost per call (a call over 0.01 s: checks, set-up, transfers, a few steps)
+    apart from the whole run."""
+    import diffrax
+    import equinox as eqx
+
+    sc = load("usv-monotone")
+    opts = jaxne.SimulationOptions(solver="tsit5", dt=1e-3, rtol=rtol, atol=atol, save_every=t1,
+                                   chunks=1, max_steps=10_000_000)
+    run = lambda t: sc.simulate(t1=t, sign="tanh", options=opts, progress=False)
+    short = 0.01
+    run(short)
+    fixed = min(_timed(lambda: run(short)) for _ in range(5))
+    t = time.perf_counter()
+    tr = run(t1)
+    t_jax = time.perf_counter() - t
+    loop, y0 = sc.replace(sign="tanh").build()
+    sol = eqx.filter_jit(lambda y: jaxne.rollout(
+        loop, y, sc.gains, t1=t1, dt=1e-3, solver=diffrax.Tsit5(), max_steps=10_000_000,
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol)))(y0)
+    base, y = baseline(sc, "tanh")
+    t = time.perf_counter()
+    ref = base.solve(y, t1, [t1], rtol=rtol, atol=atol)
+    t_scipy = time.perf_counter() - t
+    x_scipy = base.unpack(ref.y[:, -1])["x"]
+    return {"t1": t1, "rtol": rtol, "atol": atol, "jaxne_s": t_jax, "scipy_s": t_scipy,
+            "jaxne_fixed_cost_per_call_s": fixed, "jaxne_steps": int(sol.stats["num_steps"]),
+            "scipy_rhs_evaluations": int(ref.nfev), "speedup_vs_scipy": t_scipy / t_jax,
+            "speedup_vs_scipy_less_fixed_cost": t_scipy / max(t_jax - fixed, 1e-12),
+            "final_state_max_rel_difference": float(np.abs(np.asarray(tr.x[-1]) - x_scipy).max()
+                                                    / np.abs(x_scipy).max())}
+
+
+def _timed(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from benchmarks.__main__ import main, update_readme
+from benchmarks.__main__ import main, results_table, update_readme
 from benchmarks.rollout import scan_heun
 from benchmarks.scaling import slope
 from benchmarks.timing import in_loop, timed
@@ -25,6 +25,16 @@ def test_timing_helpers_and_the_readme_writer(tmp_path):
     readme.write_text("intro\n<!-- results.md -->\nold\n<!-- /results.md -->\nrest\n")
     update_readme(readme, "| a | b |")
     assert readme.read_text() == "intro\n<!-- results.md -->\n| a | b |\n<!-- /results.md -->\nrest\n"
+
+
+def test_readme_table_is_the_one_written_from_results_json():
+    """The README's benchmark table is ``results_table`` of the shipped results.json (written by
+    ``python -m benchmarks --readme``, never by hand)."""
+    root = pathlib.Path(__file__).resolve().parents[1]
+    table = results_table(json.loads((root / "benchmarks" / "results.json").read_text()))
+    text = (root / "README.md").read_text()
+    start, end = "<!-- results.md -->\n", "<!-- /results.md -->"
+    assert text[text.index(start) + len(start):text.index(end)] == table + "\n"
 
 
 def test_hand_written_heun_loop_is_the_same_solution_as_simulate():
@@ -52,6 +62,10 @@ def test_benchmarks_quick(tmp_path):
     u = res["usv12"]
     assert u["speedup_vs_scipy"] > 0 and u["speedup_fixed_step"] > 0 and u["compile_s"] >= 0
     assert u["final_state_max_rel_difference"] < 1e-4  # same equations, same tolerances
+    s = u["to_1e-3"]
+    assert u["wall_to_1e-3_ratio_vs_scan"] > 0 and u["speedup_per_heun_step"] > 0
+    assert abs(s["error_ratio_at_t_full"] - 1) < 1e-2 and s["steps_to_1e-3"] < s["steps_to_1e-3_scan"]
+    assert u["full_horizon"]["adaptive"]["final_state_max_rel_difference"] < 1e-4
     assert res["rollout"]["max_abs_difference_m"] < 1e-9 and res["rollout"]["per_step_ratio_vs_scan"] > 0
     sc = res["scaling"]
     assert sc["sizes"] == [12, 24] and all(r["status"] == "ok" for r in sc["rows"])
