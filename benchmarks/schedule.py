@@ -1,18 +1,21 @@
 """The exact-sgn loop to relative error 1e-3: jaxne with a step schedule against a hand-written
 ``lax.scan`` Heun loop at dt = 1e-3, side by side, and the speed-up at the full horizon.
 
-What limits the step on ``usv-monotone`` (measured: the Jacobian of the field along the
-trajectory, and runs at larger steps): the field's largest eigenvalues are an oscillation of
-the adaptive law (``mu_hat`` against ``x'``, 70 % / 30 % of the eigenvector) whose frequency
-grows with the square of the ship speed (|lambda| = 150 at 20 m/s, 1,500 at 60 m/s, near the
-imaginary axis). Heun at dt = 1e-3 holds up to |lambda| dt of about 1.5, and so does it at
-larger steps once the ships are slower: 1.5e-3 s blows up at t = 2.7 s, but from t = 10 s
-(speeds below 35 m/s) 4e-3 s is stable and 5e-3 s is not, and from t = 250 s (below 0.5 m/s)
-1e-2 s is. The schedule used here, ``dt = 1e-3`` then ``dt_after = ((10, 2.5e-3), (250,
-1e-2))``, keeps a factor 2 from those limits. Higher-order explicit methods buy no more step
-per evaluation (RK4 is stable at 5e-3 s from t = 10 s, not at 1e-2 s: 0.8 evaluations per ms
-against Heun's 0.4 at 2.5e-3 s), and the sgn's chattering does not limit the accuracy: the
-error at 600 s is the same within 2 %.
+What limits the step on ``usv-monotone`` (measured while writing this: the Jacobian of the
+field along the dt = 1e-3 trajectory, and Heun runs at larger steps from its saved states): the
+field's largest eigenvalues are an oscillation of the adaptive law (``mu_hat`` against ``x'``,
+70 % / 30 % of the eigenvector), near the imaginary axis, whose frequency grows with the square
+of the ship speed (|lambda| = 150 at 20 m/s at t = 0.5 s, 1,500 at 59 m/s at t = 3 s, 360 at
+29 m/s at t = 30 s). Heun holds up to |lambda| dt of about 1.5: from t = 0, 1.5e-3 s turns
+non-finite at t = 2.7 s and 2e-3 s at 2 s; from t = 10 s (speeds below 35 m/s) 4e-3 s is stable
+to 110 s and 5e-3 s turns non-finite at 29 s; from t = 250 s (below 0.5 m/s) 1e-2 s is stable
+and 2e-2 s at the edge (once non-finite, once 25 % off the error curve). The schedule used
+here, ``dt = 1e-3`` then ``dt_after = ((10, 2.5e-3), (250, 1e-2))``, keeps a factor 2 from
+those limits after the transient (the transient's own 1e-3 s is the shipped step). A
+higher-order explicit method buys no more step per evaluation: RK4 is stable at 5e-3 s from
+t = 10 s and not at 1e-2 s, 0.8 evaluations per ms of simulated time against Heun's 0.5 at
+its 4e-3 s (SSP RK3 at 5e-3 s: 0.6). Nor does the sgn's chattering limit the accuracy: the
+error at 600 s is set by the loop's convergence, the same within 2 % at the larger steps.
 
 - ``to_1e3``: the same problem run to its own time of relative error 1e-3 by ``simulate``
   (schedule) and by :func:`benchmarks.rollout.scan_heun` at dt = 1e-3 (save every 0.5 s, one
