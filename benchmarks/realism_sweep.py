@@ -29,6 +29,7 @@ import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
 import jaxne  # noqa: F401  (float64)
+from jaxne.files import atomic_write_json
 from jaxne.montecarlo import MCConfig, batch_rollout, sample_batch, sample_mesh
 from jaxne.montecarlo import setup as mc_setup
 from jaxne.oracle import solve_ne
@@ -136,7 +137,7 @@ def main(argv=None):
                              "rows": rows, "backend": jax.default_backend(),
                              "devices": len(jax.local_devices()),
                              "date": time.strftime("%Y-%m-%d")}
-    out.write_text(json.dumps(data, indent=1))
+    atomic_write_json(out, data)
     for r in rows:
         print(f"{r['values']} values x {r['samples_per_value']} samples: one by one "
               f"{r['per_sample_one_by_one_s'] * 1e3:.1f} ms/sample, batched "
