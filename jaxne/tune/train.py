@@ -36,6 +36,7 @@ feasible candidate, so tuning never ends worse than where it started on the vali
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import jax
@@ -58,7 +59,8 @@ from .loss import (
     training_loss,
 )
 
-__all__ = ["PEAK_SLACK", "TuneResult", "tune", "default_optimizer", "normalise_by_global_norm"]
+__all__ = ["PEAK_SLACK", "PEAK_MARGIN", "PEAK_PROBE_STEP", "TuneResult", "tune",
+           "default_optimizer", "normalise_by_global_norm", "project_step", "secant_update"]
 
 #: The default peak limit is the problem's own largest held-out peak times ``1 + PEAK_SLACK``.
 #: A peak is the largest ``||u_a||`` on the save grid (every ``save_every``, 0.5 s on the
@@ -66,6 +68,83 @@ __all__ = ["PEAK_SLACK", "TuneResult", "tune", "default_optimizer", "normalise_b
 #: a limit of exactly the problem's peak rejected every step of sparse-arms (seed 5) because
 #: sigma = 1.1 moved one validation sample's peak from 16.2442 to 16.2479 (+0.02 %).
 PEAK_SLACK = 1e-3
+#: The projected step aims this far inside the limit (relative, in the linearised peak): the
+#: linear model of the peak is exact only to first order, and a step aimed at the limit
+#: itself would be rejected whenever the curvature points outward.
+PEAK_MARGIN = 1e-4
+#: At most this many samples' limits enter one projection (those nearest to binding): it
+#: is solved by trying active sets, ``2**MAX_BINDING`` at worst.
+MAX_BINDING = 10
+#: One-sided difference step in log-gain space for the peak model (:func:`peak_model`).
+PEAK_PROBE_STEP = 0.05
+
+
+def project_step(step, c, G, margin: float = PEAK_MARGIN, radius: float | None = None):
+    """The step closest to ``step`` that keeps every linearised peak inside the limit.
+
+    Solves ``min ||d - step||`` subject to ``c_i + G_i . d <= -margin`` for every sample
+    ``i`` (``c_i = log(peak_i / U)`` at the current gains, ``G_i`` its gradient in log-gain
+    space): where the constraints are slack ``step`` comes back unchanged; where one binds,
+    the component of ``step`` that would raise that peak is removed (a gradient-projection
+    step along the limit); where the current gains are over the limit (``c_i > -margin``)
+    the result also moves back inside (a restoration step). ``radius`` caps the length of
+    the result (default ``||step||``, the trust region the validation guard sets; none for
+    a zero step). Constraints that cannot bind within the radius are dropped, and a row of
+    ``G`` that is zero cannot be helped and is left out. The rest (a handful: one per
+    validation sample near the limit) is solved exactly, by trying active sets smallest
+    first until one meets the KKT conditions (the projection onto a convex set is unique).
+
+    **Returns:** ``(d, info)`` with ``info`` = ``{"active": samples whose constraint binds,
+    "removed": ||step - d|| before the cap, "predicted": max_i (c_i + G_i . d)}``.
+    """
+    d0 = np.asarray(step, dtype=float)
+    c, G = np.asarray(c, dtype=float), np.atleast_2d(np.asarray(G, dtype=float))
+    r = float(np.linalg.norm(d0)) if radius is None else float(radius)
+    b = -margin - c
+    norms = np.linalg.norm(G, axis=1)
+    rows = [i for i in range(len(c)) if np.isfinite(c[i]) and norms[i] > 1e-300
+            and (r == 0 or norms[i] * r > b[i])]  # else slack for every d with ||d|| <= r
+    rows = sorted(rows, key=lambda i: b[i] - norms[i] * r)[:MAX_BINDING]
+    d, active = d0.copy(), []
+    if any(G[i] @ d0 > b[i] for i in rows):
+        best = None
+        for size in range(1, len(rows) + 1):
+            for S in itertools.combinations(rows, size):
+                A = G[list(S)]
+                lam = np.linalg.pinv(A @ A.T) @ (A @ d0 - b[list(S)])
+                x = d0 - A.T @ lam
+                tol = 1e-12 * (1.0 + float(np.abs(b[list(S)]).max()))
+                if np.all(lam >= -1e-12) and all(G[i] @ x - b[i] <= tol for i in rows):
+                    best = x, [i for i, v in zip(S, lam) if v > 0]
+                    break
+            if best is not None:
+                break
+        if best is not None:
+            d, active = best
+        else:  # no step meets every linearised limit: the guard alone decides
+            active = None
+    removed = float(np.linalg.norm(d - d0))
+    n = float(np.linalg.norm(d))
+    if n > r > 0:
+        d *= r / n
+    pred = [float(c[i] + G[i] @ d) for i in range(len(c)) if np.isfinite(c[i])]
+    return d, {"active": None if active is None else [int(i) for i in active], "removed": removed,
+               "predicted": max(pred) if pred else None}
+
+
+def secant_update(G, step, dc):
+    """Broyden's rank-one update of the peak model ``G`` (rows: samples) from one scored
+    step: the new ``G`` predicts the measured change ``dc`` (per sample) along ``step`` and
+    is unchanged across it. Rows whose change is not finite are kept."""
+    G = np.array(G, dtype=float)
+    s = np.asarray(step, dtype=float)
+    ss = float(s @ s)
+    if ss <= 1e-300:
+        return G
+    for i, v in enumerate(np.asarray(dc, dtype=float)):
+        if np.isfinite(v):
+            G[i] += (v - G[i] @ s) / ss * s
+    return G
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,11 +197,29 @@ def _check(steps, batch, t1, learning_rate, heldout, validation, peak_limit):
             fail(name, f"invalid value {v!r}", f"pass a positive {name}")
 
 
+def peak_model(problem, theta, to_gains, c0, *, samples: int, refs: dict, score: dict, limits):
+    """``d log(peak_i) / d theta`` on the ``samples`` validation samples, by one-sided
+    differences of the **exact-sgn** loop (step :data:`PEAK_PROBE_STEP` in each log-gain):
+    the peak that binds is the exact loop's, and the smooth sign's is not a model of it (on
+    sparse-arms, seed 5, the exact peak is the control at ``t1``, grown by the chattering
+    sgn's adaptation; under ``tanh`` every sample peaks at ``t = 0``, with zero derivative).
+    ``c0`` is ``log(peak_i / limits_i)`` at ``theta``. A sample non-finite at a probe gets 0."""
+    G = np.zeros((len(c0), len(theta)))
+    for j in range(len(theta)):
+        g = to_gains(jnp.asarray(theta).at[j].add(PEAK_PROBE_STEP))
+        ev, _ = evaluate_gains(problem, Gains(**g), samples=samples, first=VALIDATION_OFFSET,
+                               refs=refs, **score)
+        c = np.array([math.nan if v is None else math.log(v / lim)
+                      for v, lim in zip(ev["peak_control_per_sample"], limits)])
+        G[:, j] = np.nan_to_num((c - c0) / PEAK_PROBE_STEP, nan=0.0)
+    return G
+
+
 def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: float = 30.0,
          learning_rate: float = 0.1, clip: float = 1.0, epsilon: float = 0.05,
          effort_weight: float = 1e-2, peak_weight: float = 100.0, heldout: int = 4,
          validation: int | None = None, gains=GAIN_NAMES, peak_limit: float | None = None,
-         guard: bool = True,
+         guard: bool = True, projection: bool = True,
          optimizer=None, config: MCConfig | None = None, progress: bool = True,
          theory_gains: Gains | None = None) -> TuneResult:
     """Tune the gains of ``problem`` by gradient through its rollouts, within a peak limit.
@@ -139,7 +236,9 @@ def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: floa
     ``config``
     (:class:`jaxne.montecarlo.MCConfig`); ``theory_gains`` (Theorem 1's, scored alongside);
     ``guard``: accept a step only when the exact-sgn validation loss does not rise (see the
-    module docstring; ``False`` accepts every finite step).
+    module docstring; ``False`` accepts every finite step); ``projection``: with the guard,
+    once a step is rejected for the peak, project later steps along the limit (the module
+    docstring's point 2; ``False`` leaves only the guard's halving).
 
     **Returns:** a :class:`TuneResult` (see the module docstring for the method). A step whose
     loss or gradient is not finite is skipped (reported in ``history``), never fed to the
@@ -167,14 +266,28 @@ def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: floa
                                           "peak": None}, **score)
     if peak_limit is None:
         val_refs["peak"] *= 1.0 + PEAK_SLACK
-        val0["within_peak_limit"] = bool(val0["finite"])
+    # ... and each validation sample's own share of it: its peak under the problem's gains
+    # times U / U0 (U0 the problem's largest held-out peak), the per-sample reference of the
+    # training penalty (module docstring, point 2)
+    u0 = max(v for v in paper_eval["peak_control_per_sample"] if v is not None)
+    sample_limits = np.array([val_refs["peak"] if v is None else min(val_refs["peak"], v * limit / u0)
+                              for v in val0["peak_control_per_sample"]])
+
+    def within(ev):
+        peaks = ev["peak_control_per_sample"]
+        return bool(ev["finite"]) and all(v <= lim for v, lim in zip(peaks, sample_limits))
+
+    def over_by(ev):
+        return max((v / lim, i, v, lim) for i, (v, lim) in
+                   enumerate(zip(ev["peak_control_per_sample"], sample_limits)) if v is not None)
+
+    val0["within_peak_limit"] = within(val0)
     used = {"heldout": heldout, "validation": validation, "training": 0}
 
     sc = fixed_step(problem, sign="tanh", epsilon=epsilon)
     batch_loss = training_loss(sc, t1=t1, config=cfg, refs=refs, loss=loss, names=names,
                                effort_weight=effort_weight, peak_weight=peak_weight,
-                               peak_unit=None if loss is not None else max(
-                                   v for v in paper_eval["peak_control_per_sample"] if v is not None))
+                               peak_unit=None if loss is not None else u0)
     opt = optimizer or default_optimizer(learning_rate)
     theta = jnp.log(jnp.array([float(getattr(problem.gains, k)) for k in names]))
     state = opt.init(theta)
@@ -187,7 +300,11 @@ def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: floa
     history = []
     k = jax.random.PRNGKey(seed)
     bar = progress_bar(steps, "tuning", "step", progress)
-    previous, scale = (theta, state), 1.0
+    log_ratio = lambda ev: np.array([math.nan if v is None else math.log(v / lim) for v, lim
+                                     in zip(ev["peak_control_per_sample"], sample_limits)])
+    current = val0  # the validation scores of the gains theta stands at
+    G = None  # the exact-sgn peak model: d log(peak_i) / d theta per validation sample
+    previous, scale = (theta, state, current), 1.0
     for step in range(steps):
         dists, mus = sample_batch(sc, k, range(step * batch, (step + 1) * batch), t1, cfg)
         grad, (val, peak) = loss_and_gradient(batch_loss, theta, dists, mus)
@@ -195,7 +312,7 @@ def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: floa
         val, peak = float(val), float(peak)
         rec = {"step": step, "loss": val, "peak_control": peak, "gains": to_gains(theta)}
         if not (np.isfinite(val) and np.all(np.isfinite(np.asarray(grad)))):
-            theta, state = previous  # back to the gains before the step that led here
+            theta, state, current = previous  # back to the gains before the step that led here
             scale *= 0.5
             rec["skipped"] = (f"non-finite loss or gradient at gains {rec['gains']}: the candidate "
                               "diverged; step skipped, gains reverted to the previous candidate, "
@@ -204,28 +321,47 @@ def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: floa
             bar.update(1)
             continue
         updates, new_state = opt.update(grad, state, theta)
-        proposal = optax.apply_updates(theta, scale * updates)
+        delta = scale * np.asarray(updates, dtype=float)
+        if G is not None:  # along the limit: the part of the step that raises a peak removed
+            delta, info = project_step(delta, log_ratio(current), G)
+            if info["active"] != []:
+                rec["projected"] = info
+        proposal = theta + jnp.asarray(delta)
         new, ev = to_gains(proposal), None
         rec["skipped"], rec["rejected"] = None, None
         if all(np.isfinite(list(new.values()))) and all(v > 0 for v in new.values()):
             ev, _ = evaluate_gains(problem, Gains(**new), samples=validation,
                                    first=VALIDATION_OFFSET, refs=val_refs, **score)
+            ev["within_peak_limit"] = within(ev)
             used["validation"] += validation
             rec["validation_loss"] = ev["heldout_loss"]
             rec["validation_peak"] = ev["peak_control"]
         good = ev is not None and ev["heldout_loss"] is not None and ev["within_peak_limit"]
+        over = ev is not None and ev["heldout_loss"] is not None and not ev["within_peak_limit"]
+        if guard and projection and over and G is None:
+            # the first step the peak stops: measure the exact loop's peak gradient here
+            G = peak_model(problem, theta, to_gains, log_ratio(current), samples=validation,
+                           refs=val_refs, score=score, limits=sample_limits)
+            used["validation"] += validation * len(names)
+            rec["peak_model"] = (f"d log peak / d log gain measured by one-sided differences "
+                                 f"(step {PEAK_PROBE_STEP:g}) on the validation samples: "
+                                 f"{len(names)} evaluations")
+        if G is not None and ev is not None:  # every scored step refines the model (free)
+            G = secant_update(G, delta, log_ratio(ev) - log_ratio(current))
         if guard and not (good and ev["heldout_loss"] <= best_val):
             scale *= 0.5  # the exact loop disagrees with the smooth model's step: a shorter one
             if ev is None or ev["heldout_loss"] is None:
                 why = "non-finite on the validation samples"
             elif not ev["within_peak_limit"]:
-                why = f"validation peak {ev['peak_control']:.6g} over the limit {val_refs['peak']:.6g}"
+                _, i, v, lim = over_by(ev)
+                why = f"validation sample {i}'s peak {v:.6g} over its limit {lim:.6g}"
             else:
                 why = f"validation loss {ev['heldout_loss']:.6g} above the best so far {best_val:.6g}"
             rec["rejected"] = f"{why}; step rejected, gains kept, step length now x{scale:g}"
         else:
-            previous = (theta, state)
+            previous = (theta, state, current)
             theta, state = proposal, new_state
+            current = ev if ev is not None else current
             if guard:
                 scale = min(1.0, 2.0 * scale)
             if ev is not None and ev["heldout_loss"] is not None:
@@ -269,10 +405,15 @@ def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: floa
                 "heldout_sample_indices": [HELDOUT_OFFSET, HELDOUT_OFFSET + heldout],
                 "validation_sample_indices": [VALIDATION_OFFSET, VALIDATION_OFFSET + validation],
                 "peak_limit_default": peak_limit is None,
-                "validation_peak_limit": val_refs["peak"], "effort_unit": refs["effort"],
+                "validation_peak_limit": val_refs["peak"],
+                "validation_peak_limits_per_sample": sample_limits.tolist(),
+                "effort_unit": refs["effort"],
                 "adjoint": "ForwardMode + jax.jacfwd", "training_sign": f"tanh(e/{epsilon})",
                 "evaluation_sign": "exact",
-                "guard": guard,
+                "guard": guard, "projection": guard and projection,
+                "peak_margin": PEAK_MARGIN,
+                "peak_model": None if G is None else {"names": list(names),
+                                                       "d_log_peak_d_log_gain": G.tolist()},
                 "selection": "lowest validation loss among candidates within the peak limit on "
                              "the validation samples, confirmed on the held-out samples",
                 "selected_step": None if chosen is None else chosen["step"],
