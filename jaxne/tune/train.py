@@ -16,14 +16,39 @@
 2. *Acceptance on validation samples*, exact sgn: every proposed step is scored on a fixed
    validation set (sample indices disjoint from training and held-out) with the exact sgn
    the evaluation uses; the step is accepted only if the validation loss does not rise and
-   the validation peak is within the limit, else the gains stay and the next step is half as
-   long (an accepted step doubles it back, up to 1). The smooth sign is only a model of the
-   exact loop: on sparse-arms the smooth loss kept falling (0.0035 to 0.0003) along a path
-   (lower alpha, higher beta, gamma, kappa) on which the exact loop's validation loss rose
-   from 0.004 to 796 and then diverged; this guard is what keeps the gradient's proposals
-   honest, and it enforces the limit, which a penalty only discourages. The accepted
-   candidate with the lowest validation loss is chosen (a fixed set makes candidates from
-   different minibatches comparable).
+   every validation sample's peak is within its limit, else the gains stay and the next
+   step is half as long (an accepted step doubles it back, up to 1). The smooth sign is
+   only a model of the exact loop: on sparse-arms the smooth loss kept falling (0.0035 to
+   0.0003) along a path (lower alpha, higher beta, gamma, kappa) on which the exact loop's
+   validation loss rose from 0.004 to 796 and then diverged; this guard is what keeps the
+   gradient's proposals honest, and it enforces the limit, which a penalty only
+   discourages. A validation sample's limit is its own peak under the problem's gains
+   times ``U / U0`` (``U0`` the problem's largest held-out peak; with the default limit,
+   its own peak plus :data:`PEAK_SLACK`), and never above ``U``: the per-sample reference
+   the training penalty uses. One limit for the validation set's largest peak let the
+   other samples' peaks rise freely, and on sparse-arms (seed 5) the held-out sample that
+   peaks highest behaves like one of those, not like the validation sample that peaks
+   highest: every candidate after the first step broke the held-out limit.
+
+   *Along the limit.* A guard that only halves stalls where the limit binds: on sparse-arms
+   (seed 5) raising sigma, which lowers the loss, raises one sample's peak by 0.02 % per
+   tenth of a unit, and 19 of 25 steps were rejected within 1.2x of the paper's loss. The
+   first time a step is rejected for the peak, the exact loop's peak gradient
+   ``G_i = d log peak_i / d theta`` is measured on the validation samples by one-sided
+   differences (:func:`peak_model`, one validation evaluation per tuned gain: the smooth
+   sign is no model of it, since there every sample peaks at ``t = 0`` with zero
+   derivative, while the exact loop's peak is the control at ``t1``, grown by the
+   chattering sgn's adaptation), and every later step is projected
+   (:func:`project_step`): the step closest to the optimiser's whose linearised peaks
+   ``log(peak_i / limit_i) + G_i . d`` stay :data:`PEAK_MARGIN` inside, which removes the
+   component that raises a binding peak (gradient projection; Rosen's method with one
+   linear model per sample) and, from gains over the limit, moves back inside
+   (restoration). Every scored step, accepted or not, refines ``G`` by Broyden's secant
+   update (:func:`secant_update`): it costs nothing, the proposal is scored anyway. Why
+   this and not a Lagrangian (primal-dual) weight on the training penalty: the training
+   loss runs the smooth sign, whose peak has no gradient here, so no weight on it would
+   move the exact peak; and a feasible-direction step keeps every accepted candidate
+   within the limit, so the guard's halving is left for the smooth model's errors.
 3. *Held-out check*: the chosen gains are scored on the held-out samples; if their held-out
    peak exceeds the limit, the next candidate in the validation ranking is tried. The result
    never reports gains that violate the limit on the held-out samples; when none complies,
