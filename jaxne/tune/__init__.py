@@ -3,7 +3,7 @@
 - :mod:`jaxne.tune.loss`: the fair default loss, :func:`evaluate_gains` (score any gain set on
   the held-out samples), the compiled training program;
 - :mod:`jaxne.tune.train`: :func:`tune`, penalty training with validation selection under a
-  peak-control limit;
+  peak-control limit, steps projected along the limit where it binds;
 - :mod:`jaxne.tune.sensitivity`: :func:`sensitivity`, which parameter sets the pace;
 - :mod:`jaxne.tune.pareto`: :func:`pareto`, tuned loss against peak-control limits.
 

@@ -108,16 +108,18 @@ def project_step(step, c, G, margin: float = PEAK_MARGIN, radius: float | None =
     """The step closest to ``step`` that keeps every linearised peak inside the limit.
 
     Solves ``min ||d - step||`` subject to ``c_i + G_i . d <= -margin`` for every sample
-    ``i`` (``c_i = log(peak_i / U)`` at the current gains, ``G_i`` its gradient in log-gain
-    space): where the constraints are slack ``step`` comes back unchanged; where one binds,
+    ``i`` (``c_i = log(peak_i / limit_i)`` at the current gains, ``G_i`` its gradient in
+    log-gain space): where the constraints are slack ``step`` comes back unchanged; where one binds,
     the component of ``step`` that would raise that peak is removed (a gradient-projection
     step along the limit); where the current gains are over the limit (``c_i > -margin``)
     the result also moves back inside (a restoration step). ``radius`` caps the length of
     the result (default ``||step||``, the trust region the validation guard sets; none for
     a zero step). Constraints that cannot bind within the radius are dropped, and a row of
     ``G`` that is zero cannot be helped and is left out. The rest (a handful: one per
-    validation sample near the limit) is solved exactly, by trying active sets smallest
-    first until one meets the KKT conditions (the projection onto a convex set is unique).
+    validation sample near its limit; the :data:`MAX_BINDING` nearest if more) is solved
+    exactly, by trying active sets smallest first until one meets the KKT conditions (the
+    projection onto a convex set is unique); if none does (no step meets every linearised
+    limit), ``step`` comes back unchanged, ``active`` is ``None`` and the guard decides.
 
     **Returns:** ``(d, info)`` with ``info`` = ``{"active": samples whose constraint binds,
     "removed": ||step - d|| before the cap, "predicted": max_i (c_i + G_i . d)}``.
@@ -364,7 +366,7 @@ def tune(problem, loss=None, steps: int = 25, batch: int = 4, key=0, *, t1: floa
         good = ev is not None and ev["heldout_loss"] is not None and ev["within_peak_limit"]
         over = ev is not None and ev["heldout_loss"] is not None and not ev["within_peak_limit"]
         if guard and projection and over and G is None:
-            # the first step the peak stops: measure the exact loop's peak gradient here
+            # the first step the limit stops: measure the exact loop's peak gradient here
             G = peak_model(problem, theta, to_gains, log_ratio(current), samples=validation,
                            refs=val_refs, score=score, limits=sample_limits)
             used["validation"] += validation * len(names)
