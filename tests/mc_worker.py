@@ -29,10 +29,11 @@ def main():
         assert len(jax.devices()) == 4, jax.devices()
         a = montecarlo(sc, 8, 3, chunk=8, t1=0.3, progress=False)
         np.savez(out, **{f: getattr(a, f) for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")})
-        # and beyond the ideal model: dropouts and sensing noise drawn per sample index
+        print(json.dumps({"devices": len(jax.devices())}))
+    elif mode == "sharded-realism":  # the same beyond the ideal model: dropouts and noise
+        assert len(jax.devices()) == 4, jax.devices()
         b = montecarlo(load(TINY, REALISM), 8, 3, chunk=8, t1=0.3, progress=False)
-        np.savez(out.replace(".npz", "-realism.npz"),
-                 **{f: getattr(b, f) for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")})
+        np.savez(out, **{f: getattr(b, f) for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")})
         print(json.dumps({"devices": len(jax.devices())}))
     elif mode == "distributed":
         res = montecarlo(sc, 4, 5, chunk=1, t1=0.3, out=out, progress=False)

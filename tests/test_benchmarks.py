@@ -37,6 +37,7 @@ def test_readme_table_is_the_one_written_from_results_json():
     assert text[text.index(start) + len(start):text.index(end)] == table + "\n"
 
 
+@pytest.mark.slow  # the benchmark's baseline, not the product: run with the benchmarks
 def test_hand_written_heun_loop_is_the_same_solution_as_simulate():
     """The comparator of benchmarks.rollout computes what simulate computes (to rounding), so
     its per-step ratio compares like with like."""

@@ -65,22 +65,36 @@ def test_results_do_not_depend_on_the_chunking():
 
 def test_sharded_equals_unsharded(tmp_path):
     """8 samples sharded over 4 CPU devices (a fresh process) equal the same samples computed
-    here on one device in chunks of 2; so do samples with dropouts and sensing noise (their
-    draws follow the sample index, not the shard)."""
+    here on one device in chunks of 2."""
     path = tmp_path / "sharded.npz"
     proc = subprocess.run([sys.executable, WORKER, "sharded", str(path)], capture_output=True, text=True,
                           env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=4"), timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert json.loads(proc.stdout.strip().splitlines()[-1])["devices"] == 4
+    one = montecarlo(load(TINY), 8, 3, chunk=2, t1=0.3, progress=False)
+    with np.load(path) as z:
+        for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite"):
+            a, b = z[f].astype(float), getattr(one, f).astype(float)
+            assert a.shape == b.shape and np.nanmax(np.abs(a - b)) <= 1e-10, f
+
+
+@pytest.mark.slow  # two more compiled programs, one in a fresh process
+def test_sharded_equals_unsharded_with_dropouts_and_noise(tmp_path):
+    """The same with lossy communication and noisy sensing: their draws follow the sample
+    index, not the shard (issue 16's seeds check)."""
     from mc_worker import REALISM
 
+    path = tmp_path / "sharded.npz"
+    proc = subprocess.run([sys.executable, WORKER, "sharded-realism", str(path)], capture_output=True,
+                          text=True, env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=4"),
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
     one = montecarlo(load(TINY), 8, 3, chunk=2, t1=0.3, progress=False)
     lossy = montecarlo(load(TINY, REALISM), 8, 3, chunk=2, t1=0.3, progress=False)
-    for name, ref in ((path, one), (tmp_path / "sharded-realism.npz", lossy)):
-        with np.load(name) as z:
-            for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite"):
-                a, b = z[f].astype(float), getattr(ref, f).astype(float)
-                assert a.shape == b.shape and np.nanmax(np.abs(a - b)) <= 1e-10, (name, f)
+    with np.load(path) as z:
+        for f in ("error", "effort", "peak_u", "d_hat", "mu_error", "finite"):
+            a, b = z[f].astype(float), getattr(lossy, f).astype(float)
+            assert a.shape == b.shape and np.nanmax(np.abs(a - b)) <= 1e-10, f
     assert not np.allclose(one.error, lossy.error)  # the realism run is a different run
 
 

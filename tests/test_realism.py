@@ -91,6 +91,7 @@ def test_smooth_saturation_is_odd_monotone_below_the_limit_and_the_identity_near
     assert np.allclose(jaxne.dynamics.realism.saturate(small, a), small, rtol=1e-7)
 
 
+@pytest.mark.slow  # one more compiled program (anti_windup is static)
 def test_anti_windup_stops_the_adaptive_laws_while_saturated():
     """Conditional integration: with the limit binding, d_hat and mu_hat integrate less."""
     wind = _final(load(TINY, LIMITS))
@@ -183,6 +184,7 @@ def test_noise_has_its_standard_deviation_and_is_reproducible():
                               draws[7])
 
 
+@pytest.mark.slow  # two Monte Carlo programs; the refusal is checked in test_bad_settings_name_the_field
 def test_a_sweep_is_the_settings_run_one_by_one_on_the_same_samples():
     base = load(TINY)
     res = sweep(base, "communication.dropout", [0.0, 0.5], 2, 3, t1=0.2, progress=False)
@@ -208,6 +210,8 @@ def test_bad_settings_name_the_field():
         load(TINY, {"actuators.limit": 1.0, "actuators.anti_windup": 1})
     with pytest.raises(ValidationError, match=r"simulation\.solver"):
         load(TINY, {"control.period": 1e-3, "simulation.solver": "tsit5"})
+    with pytest.raises(ValidationError, match=r"communication\.delay"):  # before compiling
+        sweep(load(TINY), "communication.delay", [0, 2], 1, 0, t1=0.1, progress=False)
 
 
 @pytest.mark.slow

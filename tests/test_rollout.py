@@ -88,6 +88,7 @@ _THETA = jnp.log(jnp.array([3.0, 13.0, 3.0, 19.0]))
 _FORWARD = jax.jit(jax.jacfwd(lambda t: (_loss(t, diffrax.ForwardMode()),) * 2, has_aux=True))
 
 
+@pytest.mark.slow  # the default suite checks forward mode through rollouts in test_tune's sensitivity test
 def test_jacfwd_matches_central_differences():
     """d loss / d log-gains of a 2-s smooth-sign rollout by forward mode (jax.jacfwd with
     diffrax.ForwardMode) agrees with central differences to 1e-4 relative (the differences

@@ -19,6 +19,7 @@ TINY = pathlib.Path(__file__).with_name("data") / "tiny.toml"
 CALM = MCConfig(amplitude=0.0, square_amplitude=0.0, noise_amplitude=0.0, mu_spread=0.0)  # samples alike
 
 
+@pytest.mark.slow  # the same forward-mode identity as the sensitivity test, which stays in the default suite
 def test_gradient_matches_central_differences():
     """Forward-mode d loss / d log-gains through tune's own compiled program equals central
     differences of its loss, to 1e-4 relative."""
@@ -68,6 +69,7 @@ class _OneNaNStep:
         return out, state
 
 
+@pytest.mark.slow  # a 20-s guard run; the projection and guard logic are tested in test_tune_projection.py
 def test_diverged_candidate_is_skipped_reverted_and_the_step_halved():
     sc = load(TINY)
     opt = _OneNaNStep(0.1)
