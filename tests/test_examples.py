@@ -65,6 +65,7 @@ def test_usv_confrontation(tmp_path):
 TINY = str(pathlib.Path(__file__).with_name("data") / "tiny.toml")  # the examples take any scenario
 
 
+@pytest.mark.slow  # Monte Carlo and its resume are tested in test_montecarlo.py
 @pytest.mark.xdist_group("test_montecarlo")  # the same tiny batches as test_montecarlo.py
 def test_monte_carlo(tmp_path):
     res = _load("monte_carlo").main(4, 2, 0.3, tmp_path, scenario=TINY)

@@ -162,7 +162,7 @@ def test_tuning_never_reports_gains_over_the_peak_limit():
     for factor in (0.98, 0.3):
         limit = factor * paper["peak_control"]
         res = tune(sc, steps=3, batch=1, t1=0.2, heldout=2, progress=False, peak_limit=limit,
-                   learning_rate=0.3)
+                   learning_rate=0.3, gains=("alpha", "sigma"))  # two gains: a cheaper peak model
         assert res.peak_limit == limit
         if res.gains is None:
             assert "peak control within" in res.evaluation["tuned"]["note"]
