@@ -44,6 +44,7 @@ def test_scenario_names_must_be_safe_and_unique(tmp_path, capsys):
     assert not out.exists() and not (tmp_path / "x").exists() and not (tmp_path / "abs").exists()
 
 
+@pytest.mark.slow  # two interrupted runs in fresh processes
 @pytest.mark.xdist_group("test_results")  # the tiny problem's programs, compiled there
 def test_interrupted_or_failed_run_keeps_the_previous_folder_whole(tmp_path, capsys, monkeypatch):
     """Each run is written into a temporary folder and moved into place whole: Ctrl-C or a disk

@@ -73,6 +73,7 @@ def test_monte_carlo(tmp_path):
     assert res.error.shape == (4, 4) and np.all(res.finite)
 
 
+@pytest.mark.slow  # tuning is tested in test_tune.py; this runs the example
 @pytest.mark.xdist_group("test_tune")  # the same held-out evaluation as test_tune.py
 def test_tune_gains(tmp_path):
     # no training step: the example's scoring, files and figures (training: tests/test_tune.py)

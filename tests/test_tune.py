@@ -187,6 +187,7 @@ class _UphillOnce:
         return (-3.0 * out if self.calls == 2 else out), state
 
 
+@pytest.mark.slow  # a 16-s guard run; the limit and the projection stay in the default suite
 def test_the_validation_guard_accepts_only_steps_the_exact_loop_agrees_with():
     """With the guard, a step stands only if the exact-sgn validation loss does not rise and
     the validation peak stays within the limit; a rejected step keeps the gains and halves the
@@ -219,6 +220,7 @@ def test_tune_refuses_bad_settings_naming_the_field(kw, field):
         tune(load(TINY), **kw)
 
 
+@pytest.mark.slow  # the CLI tune verb runs in test_problem's every-verb test
 def test_cli_tune_writes_gains_sensitivity_and_pareto(tmp_path, capsys):
     """`jaxne tune` with --gains, --set gains.sigma, --sensitivity and --pareto: every promised
     field and file, sigma read from TOML overrides, untuned gains kept, bad names refused."""
