@@ -100,6 +100,7 @@ def test_anti_windup_stops_the_adaptive_laws_while_saturated():
     assert float(jnp.abs(aw.states.mu_hat[-1]).sum()) < float(jnp.abs(wind.states.mu_hat[-1]).sum())
 
 
+@pytest.mark.slow  # a program of its own (control alone)
 def test_sampled_control_approaches_the_continuous_loop_as_its_period_shrinks():
     base = load(TINY)
     ideal = np.asarray(_final(base, t1=1.0).x[-1])
@@ -121,6 +122,7 @@ def test_sampling_every_step_without_loss_or_noise_stays_close_to_the_ideal_loop
     assert np.linalg.norm(x - ideal) / np.linalg.norm(ideal) < 1e-3
 
 
+@pytest.mark.slow  # a program of its own (a direct rollout); draws are keyed by period index
 def test_dropouts_and_noise_do_not_depend_on_where_a_horizon_is_cut():
     """What simulate's chunks do: one rollout over [0, 0.4] equals [0, 0.2] then [0.2, 0.4]."""
     import diffrax
