@@ -64,6 +64,7 @@ def test_every_effect_off_is_the_loop_before_realism_existed():
 LIMITS = {"actuators.limit": [15.0, 15.0, 1.5]}
 
 
+@pytest.mark.slow  # compiles a 4-USV loop with realism on (CI's 5-minute budget)
 def test_applied_inputs_never_exceed_the_limits_and_the_limits_bind():
     traj = _final(load(TINY, LIMITS))
     tau = np.asarray(traj.inputs())  # body-frame surge force, sway force, yaw moment
@@ -116,6 +117,7 @@ def test_sampled_control_approaches_the_continuous_loop_as_its_period_shrinks():
 SAMPLED = {"control.period": 1e-3, "communication.period": 1e-3, "sensing.noise": [0.0, 0.0, 0.0]}
 
 
+@pytest.mark.slow  # compiles a 4-USV loop with realism on (CI's 5-minute budget)
 def test_sampling_every_step_without_loss_or_noise_stays_close_to_the_ideal_loop():
     ideal = np.asarray(_final(load(TINY), t1=1.0).x[-1])
     x = np.asarray(_final(load(TINY, SAMPLED), t1=1.0).x[-1])
@@ -233,6 +235,7 @@ def test_usv_monotone_sampled_every_step_is_within_1e3_of_the_ideal_loop_at_20_s
     assert np.linalg.norm(b - a) / np.linalg.norm(a) < 1e-3
 
 
+@pytest.mark.slow  # compiles a 4-USV loop with realism on (CI's 5-minute budget)
 def test_a_run_that_blows_up_beyond_the_ideal_model_is_flagged_with_its_agents():
     """Absurd sensing noise makes the loop non-finite: flagged with when and where, like any
     other fault (the held values are not an agent's state)."""
