@@ -109,7 +109,7 @@ def full_horizon(t1: float = 600.0, numpy_steps: int = 2_000, repeats: int = 2) 
     """Per fixed Heun step (exact sgn, dt = 1e-3) over ``t1``: ``simulate`` against the numpy
     baseline's Heun loop; jaxne's fixed cost per call (a one-save-interval call, less its
     steps) apart from its cost per step (the slope between that call and the full one)."""
-    from .usv12 import baseline
+    from .usv12 import numpy_heun_seconds
 
     sc = load("usv-monotone")
     dt = 1e-3
@@ -121,15 +121,7 @@ def full_horizon(t1: float = 600.0, numpy_steps: int = 2_000, repeats: int = 2) 
     full = min(timed(lambda: sim(t1)) for _ in range(repeats))
     n_full, n_short = int(round(t1 / dt)), int(round(every / dt))
     per_step = (full - short) / (n_full - n_short)
-    base, y = baseline(sc, "exact")
-    t = time.perf_counter()
-    tt = 0.0
-    for _ in range(numpy_steps):
-        k1 = base.rhs(tt, y)
-        k2 = base.rhs(tt + dt, y + dt * k1)
-        y = y + 0.5 * dt * (k1 + k2)
-        tt += dt
-    np_step = (time.perf_counter() - t) / numpy_steps
+    np_step = numpy_heun_seconds(sc, numpy_steps, dt) / numpy_steps
     return {"t1": t1, "dt": dt, "jaxne_full_horizon_s": full,
             "jaxne_us_per_heun_step": 1e6 * per_step,
             "jaxne_fixed_cost_per_call_s": max(short - n_short * per_step, 0.0),

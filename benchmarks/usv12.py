@@ -42,6 +42,19 @@ def baseline(sc, sign):
     return base, y0
 
 
+def numpy_heun_seconds(sc, steps: int, dt: float) -> float:
+    """Wall time of ``steps`` plain Heun steps of the numpy baseline (exact sgn) from ``x0``."""
+    base, y = baseline(sc, "exact")
+    t = time.perf_counter()
+    tt = 0.0
+    for _ in range(steps):
+        k1 = base.rhs(tt, y)
+        k2 = base.rhs(tt + dt, y + dt * k1)
+        y = y + 0.5 * dt * (k1 + k2)
+        tt += dt
+    return time.perf_counter() - t
+
+
 def adaptive(t1: float = 1.0, rtol: float = 1e-6, atol: float = 1e-8) -> dict:
     """Tsit5 (jaxne) against RK45 (scipy) with the tanh sign over ``t1`` seconds."""
     sc = load("usv-monotone")
@@ -74,15 +87,7 @@ def fixed_step(steps_jax: int = 20_000, steps_numpy: int = 2_000, dt: float = 1e
     t = time.perf_counter()
     sc.simulate(t1=t1, options=opts, progress=False)
     t_jax = time.perf_counter() - t
-    base, y = baseline(sc, "exact")
-    t = time.perf_counter()
-    tt = 0.0
-    for _ in range(steps_numpy):
-        k1 = base.rhs(tt, y)
-        k2 = base.rhs(tt + dt, y + dt * k1)
-        y = y + 0.5 * dt * (k1 + k2)
-        tt += dt
-    t_np = time.perf_counter() - t
+    t_np = numpy_heun_seconds(sc, steps_numpy, dt)
     return {"dt": dt, "jaxne_steps_per_s": steps_jax / t_jax, "numpy_steps_per_s": steps_numpy / t_np,
             "speedup_fixed_step": (steps_jax / t_jax) / (steps_numpy / t_np)}
 

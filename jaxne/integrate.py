@@ -38,6 +38,7 @@ import jax
 import jax.numpy as jnp
 
 from .dynamics import ClosedLoop, Gains, LoopState
+from .errors import fail
 
 __all__ = ["Substepped", "default_controller", "default_solver", "rollout"]
 
@@ -134,8 +135,6 @@ def _concrete(v) -> float | None:
 
 def _with_jump(loop: ClosedLoop, solver, dt, with_cost: bool):
     """``(solver, dt0)`` that apply ``loop.sample`` before every fixed step."""
-    from .errors import fail
-
     if with_cost:
         jump = lambda t, z, args, h: (loop.sample(t, z[0], args, h), z[1])
     else:

@@ -457,9 +457,9 @@ class ClosedLoop(eqx.Module):
             held = due("sensing", per, sense, held)
         if R.communication is not None:
             cm = R.communication
-            msg = self.messages(y)
 
             def communicate(hd, k):
+                msg = self.messages(y)  # inside the branch: computed only when a sample is due
                 buf = hd.buffer
                 if buf is not None:  # push this period's messages; deliver the d-old ones
                     D = cm.delay + 1
