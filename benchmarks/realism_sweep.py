@@ -1,9 +1,9 @@
 """A swept setting in one batched call against the settings run one by one (issue 16).
 
-``python -m benchmarks.realism_sweep``: on usv-monotone with lossy communication, V values of
-the dropout probability times S samples each. Both sides run compiled rollouts of the same
-loop on the same samples, in one process, compilation excluded (each program is called once
-before timing):
+``python -m benchmarks.realism_sweep``: on usv-monotone, V = 16 values of one setting times S
+samples each, for three settings: the dropout probability, the thrust limit and the sensing
+noise. Both sides run compiled rollouts of the same loop on the same samples, in one process,
+compilation excluded (each program is called once before timing):
 
 - **one by one**: for each value, one call of width S (``jaxne.montecarlo.batch_rollout``
   with the loop's ``Realism`` at that value: the values are pytree leaves, so every value
@@ -14,7 +14,14 @@ before timing):
 Both sides shard a batch over the CPU devices (one per core, as ``jaxne montecarlo`` does)
 when its width divides among them: a single rollout cannot be split, a batch can. Reported
 per sample, for S = 1 (a sweep of single rollouts) and S = 4; the results agree to 1e-10.
-Writes ``results.json`` ``realism_sweep``.
+
+Why the settings differ: the NE-seeking dynamics (EstAct, TrackGrad, LagMulti, AuxSys) never
+measure the plant, so under ``vmap`` they stay one computation shared by every sample of a
+batch. A thrust limit or sensing noise changes only the plants and controllers, and keeps that
+sharing, across samples and across values. Packet losses are drawn per sample, so with dropout
+each sample's NE-seeking dynamics differ and are computed once per sample on both sides.
+Writes ``results.json`` ``realism_sweep`` (``setting``/``rows``: the dropout sweep, as before;
+``by_setting``: every setting).
 """
 
 from __future__ import annotations
@@ -37,19 +44,24 @@ from jaxne.scenarios import load
 from jaxne.simulate import save_grid
 
 HERE = pathlib.Path(__file__).resolve().parent
-VALUES = tuple(round(0.05 * k, 2) for k in range(16))  # 0 to 0.75
+SWEEPS = {  # 16 values each
+    "communication.dropout": tuple(round(0.05 * k, 2) for k in range(16)),  # 0 to 0.75
+    "actuators.limit": tuple(float(v) for v in np.geomspace(10.0, 1e5, 16)),  # N (and N m)
+    "sensing.noise": tuple(round(0.02 * k, 2) for k in range(16)),  # 0 to 0.3 m (and rad)
+}
 
 
-def compare(samples: int, t1: float = 2.0, repeats: int = 3) -> dict:
-    """Time V values x ``samples`` samples one value at a time and as one batch."""
-    base = load("usv-monotone", {"communication.dropout": 0.0})
-    variants = [base.with_setting("communication.dropout", v) for v in VALUES]
+def compare(setting: str, samples: int, t1: float = 2.0, repeats: int = 3) -> dict:
+    """Time V values of ``setting`` x ``samples`` samples one value at a time and as one batch."""
+    values = SWEEPS[setting]
+    base = load("usv-monotone", {setting: values[0]})
+    variants = [base.with_setting(setting, v) for v in values]
     cfg = MCConfig()
     loop, y0, xs = mc_setup(base, t1, cfg, solve_ne(base.game).x)
     ts = jnp.asarray(save_grid(t1, float(base.options.save_every)))
     dists, mus = sample_batch(base, jax.random.PRNGKey(0), range(samples), t1, cfg)
     streams = jnp.arange(samples, dtype=jnp.uint32)
-    V = len(VALUES)
+    V = len(values)
     pairs = jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x, float) for x in a]),
                          *[(p.gains, p.realism) for p in variants])
 
@@ -88,7 +100,7 @@ def compare(samples: int, t1: float = 2.0, repeats: int = 3) -> dict:
                             - np.asarray(seq[i]["error"])).max()) for i in range(V))
     t_seq, t_bat = float(np.median(seq_runs)), float(np.median(bat_runs))
     n = V * samples
-    return {"values": V, "samples_per_value": samples, "t1": t1, "one_by_one_s": t_seq,
+    return {"setting": setting, "values": V, "samples_per_value": samples, "t1": t1, "one_by_one_s": t_seq,
             "batched_s": t_bat, "one_by_one_runs_s": seq_runs, "batched_runs_s": bat_runs,
             "per_sample_one_by_one_s": t_seq / n, "per_sample_batched_s": t_bat / n,
             "per_sample_ratio": t_seq / t_bat, "max_abs_difference": diff}
@@ -96,15 +108,23 @@ def compare(samples: int, t1: float = 2.0, repeats: int = 3) -> dict:
 
 def readme_block(entry: dict) -> str:
     """The README's table, from ``results.json`` ``realism_sweep``."""
-    lines = [f"On `{entry['scenario']}` over {entry['rows'][0]['t1']:g} s, sweeping "
-             f"`{entry['setting']}` ({entry['devices']} {entry['backend']} devices, "
-             f"{entry['date']}):", "",
-             "| values x samples | one by one (ms per sample) | batched (ms per sample) | ratio "
-             "| max difference |", "|---|---|---|---|---|"]
-    for r in entry["rows"]:
-        lines.append(f"| {r['values']} x {r['samples_per_value']} | "
+    rows = [r for b in entry.get("by_setting", [{"rows": entry["rows"]}]) for r in b["rows"]]
+    lines = [f"On `{entry['scenario']}` over {rows[0]['t1']:g} s ({entry['devices']} "
+             f"{entry['backend']} devices, {entry['date']}):", "",
+             "| setting | values x samples | one by one (ms per sample) | batched (ms per sample) "
+             "| ratio | max difference |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| `{r.get('setting', entry['setting'])}` | {r['values']} x {r['samples_per_value']} | "
                      f"{r['per_sample_one_by_one_s'] * 1e3:.1f} | {r['per_sample_batched_s'] * 1e3:.1f} | "
                      f"{r['per_sample_ratio']:.1f}x | {r['max_abs_difference']:.0e} |")
+    best = max(r["per_sample_ratio"] for r in rows)
+    lines += ["", f"Best ratio {best:.1f}x; the goal of issue 16 was 5x"
+              + (": met." if best >= 5 else ": not met on these devices. A batch of this loop is "
+                 "bound by arithmetic, a single rollout by kernel launches, and with several "
+                 "samples per value the one-by-one side is itself a batch. With dropout, each "
+                 "sample draws its own packet losses, so its NE-seeking dynamics are its own: "
+                 "otherwise they never see the plant, and `vmap` computes them once for the "
+                 "whole batch.")]
     return "\n".join(lines)
 
 
@@ -132,14 +152,16 @@ def main(argv=None):
     if args.readme:
         write_readme(data["realism_sweep"])
         return
-    rows = [compare(s) for s in (1, 4)]
+    by = [{"setting": k, "rows": [compare(k, s) for s in (1, 4)]} for k in SWEEPS]
+    rows = [r for b in by for r in b["rows"]]
     data["realism_sweep"] = {"scenario": "usv-monotone", "setting": "communication.dropout",
-                             "rows": rows, "backend": jax.default_backend(),
+                             "rows": by[0]["rows"], "by_setting": by,
+                             "backend": jax.default_backend(),
                              "devices": len(jax.local_devices()),
                              "date": time.strftime("%Y-%m-%d")}
     atomic_write_json(out, data)
     for r in rows:
-        print(f"{r['values']} values x {r['samples_per_value']} samples: one by one "
+        print(f"{r['setting']}: {r['values']} values x {r['samples_per_value']} samples: one by one "
               f"{r['per_sample_one_by_one_s'] * 1e3:.1f} ms/sample, batched "
               f"{r['per_sample_batched_s'] * 1e3:.1f} ms/sample: {r['per_sample_ratio']:.1f}x "
               f"(max difference {r['max_abs_difference']:.1e})")

@@ -44,21 +44,39 @@ def _final(problem, t1=0.5, **kw):
     return problem.simulate(t1=t1, progress=False, **kw)
 
 
+def cpu_fingerprint() -> str:
+    """What decides whether XLA's CPU code is reproducible bit for bit on another machine: the
+    vendor and model, and the vector extensions XLA may use (FMA, AVX-512), from /proc/cpuinfo."""
+    info = pathlib.Path("/proc/cpuinfo")
+    fields = {}
+    for line in (info.read_text() if info.exists() else "").splitlines():
+        key, _, value = line.partition(":")
+        fields.setdefault(key.strip(), value.strip())
+    flags = set(fields.get("flags", "").split())
+    ext = sorted(flags & {"fma", "avx", "avx2", "avx512f", "avx512dq", "avx512vl", "avx512bw",
+                          "avx512_bf16", "amx_tile", "avx_vnni"})
+    return f"{platform.machine()} {fields.get('model name', 'unknown')} {'+'.join(ext)}"
+
+
 def test_every_effect_off_is_the_loop_before_realism_existed():
-    """tests/data/ideal_loop_before_realism.npz was written by the commit before jaxne.Realism
-    (the tiny problem, 0.5 s): the loop with every effect off gives the same states and controls,
-    bit for bit on the jax that wrote the file (to 1e-9 relative on another jax: XLA may
-    reassociate differently)."""
-    ref = np.load(DATA / "ideal_loop_before_realism.npz")
+    """tests/data/ideal_loop_before_realism*.npz were written by the commit before jaxne.Realism
+    (35ff459; the tiny problem, 0.5 s), each on one machine: the loop with every effect off gives
+    the same states and controls bit for bit as one of them written with this jax. XLA's CPU code
+    depends on the processor (FMA and vector widths reassociate sums), so a file that names its
+    processor must match bit for bit on that processor; with no file for this one (or another jax)
+    the check is to 1e-9 relative."""
+    refs = [np.load(f) for f in sorted(DATA.glob("ideal_loop_before_realism*.npz"))]
+    versions = f"jax {jax.__version__} jaxlib {jaxlib.__version__} {platform.machine()}"
     traj = _final(load(TINY))
     assert traj.loop.realism.ideal and traj.states.held is None
-    same = str(ref["versions"]) == f"jax {jax.__version__} jaxlib {jaxlib.__version__} {platform.machine()}"
     now = {k: np.asarray(getattr(traj.states, k)) for k in FIELDS} | {"u": np.asarray(traj.controls()[0])}
-    for k, v in now.items():
-        if same:
-            assert np.array_equal(v, ref[k]), k
-        else:
-            assert np.allclose(v, ref[k], rtol=1e-9, atol=1e-12), k
+    same = [r for r in refs if str(r["versions"]) == versions]
+    exact = [r for r in same if all(np.array_equal(v, r[k]) for k, v in now.items())]
+    mine = [r for r in same if "cpu" in r.files and str(r["cpu"]) == cpu_fingerprint()]
+    assert exact or not mine, f"not bit for bit on the processor that wrote the file ({cpu_fingerprint()})"
+    for r in refs:
+        for k, v in now.items():
+            assert np.allclose(v, r[k], rtol=1e-9, atol=1e-12), k
 
 
 LIMITS = {"actuators.limit": [15.0, 15.0, 1.5]}
