@@ -10,6 +10,8 @@ simulated second, memory, FLOPs against a matmul peak; ``scaling.png``), ``profi
 12-USV field block by block), ``trig`` (float64 sin/cos, ``jnp`` against ``jaxne.trig``) and
 ``oracle`` (``solve_ne`` with its certificate against NashOpt, :mod:`benchmarks.oracle`).
 ``python -m benchmarks.sign_solvers`` measures fixed against adaptive steps on the exact sgn.
+``python -m benchmarks --gpu`` (``benchmarks/gpu.sh``) measures the batch and scaling sections on
+an accelerator instead and writes ``results.json`` ``gpu`` (:mod:`benchmarks.gpu`).
 """
 
 from __future__ import annotations
@@ -50,7 +52,23 @@ def main(argv=None):
                          "are kept from --out and the table is written from all of them")
     ap.add_argument("--readme", action="store_true",
                     help="also write the table into README.md between its <!-- results.md --> marks")
+    ap.add_argument("--gpu", action="store_true",
+                    help="only the GPU measurements (benchmarks/gpu.py), into results.json 'gpu'")
+    ap.add_argument("--budget", type=float, default=420.0,
+                    help="with --gpu: seconds to spend measuring (default 420)")
+    ap.add_argument("--allow-cpu", action="store_true",
+                    help="with --gpu: run on the CPU backend (a smoke test of the script)")
     args = ap.parse_args(argv)
+    if args.gpu:
+        from .gpu import readme_block
+        from .gpu import run as gpu_run
+
+        entry = gpu_run(pathlib.Path(args.out), budget_s=args.budget, allow_cpu=args.allow_cpu,
+                        **({"sizes": (12, 24), "widths": (1, 4), "t1": 0.2} if args.quick else {}))
+        if args.readme:
+            update_readme(HERE.parent / "README.md", readme_block({"gpu": entry}), mark="gpu")
+        print(readme_block({"gpu": entry}))
+        return entry
     from jaxne.runtime import use_all_cpu_cores
 
     use_all_cpu_cores(None)  # the batch is sharded over one CPU device per core
@@ -115,6 +133,9 @@ def main(argv=None):
     (out.with_suffix(".md")).write_text(table + "\n")
     if args.readme:
         update_readme(HERE.parent / "README.md", table)
+        from .gpu import readme_block
+
+        update_readme(HERE.parent / "README.md", readme_block(results), mark="gpu")
     print(table)
     print(f"wrote {args.out}")
     return results
@@ -216,10 +237,10 @@ def results_table(results: dict) -> str:
     return "\n".join(lines)
 
 
-def update_readme(path, table: str) -> None:
-    """Put ``table`` between the README's ``<!-- results.md -->`` and ``<!-- /results.md -->``."""
+def update_readme(path, table: str, mark: str = "results.md") -> None:
+    """Put ``table`` between the README's ``<!-- MARK -->`` and ``<!-- /MARK -->``."""
     text = pathlib.Path(path).read_text()
-    start, end = "<!-- results.md -->\n", "<!-- /results.md -->"
+    start, end = f"<!-- {mark} -->\n", f"<!-- /{mark} -->"
     a, b = text.index(start) + len(start), text.index(end)
     pathlib.Path(path).write_text(text[:a] + table + "\n" + text[b:])
 

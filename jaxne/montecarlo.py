@@ -25,6 +25,7 @@ samples, chunk, horizon) is refused. While a run writes into a folder it holds i
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 
@@ -129,22 +130,13 @@ def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, 
     ``valid(mu) -> (n,) bool`` (the plant's :meth:`jaxne.plants.ELPlant.parameters_valid`):
     an agent whose perturbed parameters are not physical has its perturbation halved until
     they are (at most 20 times; the nominal parameters are valid), deterministically."""
-    k = jax.random.fold_in(key, index)
-    ks = jax.random.split(k, 8)
-    m = cfg.components
-    share = jax.random.dirichlet(ks[0], jnp.ones(m), (n, r))
-    amp = share * jax.random.uniform(ks[1], (n, r, 1), maxval=cfg.amplitude)
-    sin = Sinusoids(amp, jax.random.uniform(ks[2], (n, r, m), maxval=cfg.max_frequency),
-                    jax.random.uniform(ks[3], (n, r, m), maxval=2 * jnp.pi))
-    sq = SquareWaves(jax.random.uniform(ks[4], (n, r), minval=-1, maxval=1) * cfg.square_amplitude,
-                     jax.random.uniform(ks[5], (n, r), maxval=cfg.square_max_frequency),
-                     jax.random.uniform(ks[6], (n, r), maxval=2 * jnp.pi))
     K = int(math.ceil(t1 / cfg.noise_interval)) + 1
-    kn, km = jax.random.split(ks[7])
-    noise = PiecewiseNoise(jax.random.uniform(kn, (K, n, r), minval=-1, maxval=1) * cfg.noise_amplitude,
-                           cfg.noise_interval)
+    sin, total, sq, noise, deltas = _draws(key, jnp.asarray(index), n, r, K, len(nominal_mu), cfg)
+    # the amplitude shares outside the compiled draws: compiled inside them, the Dirichlet
+    # draw's last bit differs from what earlier versions drew (and resumed runs reuse)
+    share = jax.random.dirichlet(sin.amplitude, jnp.ones(cfg.components), (n, r))
+    sin = eqx.tree_at(lambda s_: s_.amplitude, sin, share * total)
     names = sorted(nominal_mu)
-    deltas = jax.random.uniform(km, (len(names), n), minval=-cfg.mu_spread, maxval=cfg.mu_spread)
     make = lambda dl: {name: jnp.broadcast_to(nominal_mu[name], (n,)) * (1 + dl[i])
                        for i, name in enumerate(names)}
     mu = make(deltas)
@@ -156,6 +148,27 @@ def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, 
             deltas = jnp.where(ok[None, :], deltas, 0.5 * deltas)
             mu = make(deltas)
     return MCDisturbance(sin, sq, noise), mu
+
+
+@functools.partial(jax.jit, static_argnums=(2, 3, 4, 5, 6))
+def _draws(key, index, n: int, r: int, K: int, parameters: int, cfg: MCConfig):
+    """The random draws of :func:`sample_inputs`, one compiled program per shape (drawn op by
+    op they cost about 0.3 s per sample): the disturbance's parts (with the key of the
+    sinusoids' amplitude shares in place of them, and their total apart), the relative
+    parameter perturbations ``(parameters, n)``."""
+    ks = jax.random.split(jax.random.fold_in(key, index), 8)
+    m = cfg.components
+    total = jax.random.uniform(ks[1], (n, r, 1), maxval=cfg.amplitude)
+    sin = Sinusoids(ks[0], jax.random.uniform(ks[2], (n, r, m), maxval=cfg.max_frequency),
+                    jax.random.uniform(ks[3], (n, r, m), maxval=2 * jnp.pi))
+    sq = SquareWaves(jax.random.uniform(ks[4], (n, r), minval=-1, maxval=1) * cfg.square_amplitude,
+                     jax.random.uniform(ks[5], (n, r), maxval=cfg.square_max_frequency),
+                     jax.random.uniform(ks[6], (n, r), maxval=2 * jnp.pi))
+    kn, km = jax.random.split(ks[7])
+    noise = PiecewiseNoise(jax.random.uniform(kn, (K, n, r), minval=-1, maxval=1) * cfg.noise_amplitude,
+                           cfg.noise_interval)
+    deltas = jax.random.uniform(km, (parameters, n), minval=-cfg.mu_spread, maxval=cfg.mu_spread)
+    return sin, total, sq, noise, deltas
 
 
 def sample_batch(problem, key, indices, t1: float, cfg: MCConfig):

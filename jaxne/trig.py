@@ -60,6 +60,7 @@ def _horner(coeffs, z):
     return acc
 
 
+@jax.jit  # traced once per shape: a rollout calls it hundreds of times while tracing
 def _sincos_f64(x):
     k = jnp.round(x * (2.0 / math.pi))
     r = ((x - k * _P1) - k * _P2) - k * _P3

@@ -147,3 +147,19 @@ def test_readme_robustness_and_sweep_tables_are_the_saved_runs():
     assert block("robustness").strip() == sweep_table(data).strip()
     entry = json.loads((root / "benchmarks" / "results.json").read_text())["realism_sweep"]
     assert block("realism-sweep").strip() == readme_block(entry).strip()
+
+
+def test_readme_gpu_block_is_the_saved_run_or_says_none_was_measured():
+    """The GPU paragraph is what benchmarks/gpu.py writes from results.json: the measured table
+    when a GPU run is saved, else the sentence that no GPU figure exists."""
+    import json
+    import pathlib
+
+    from benchmarks.gpu import readme_block
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    text = (root / "README.md").read_text()
+    block = text.split("<!-- gpu -->", 1)[1].split("<!-- /gpu -->", 1)[0]
+    results = json.loads((root / "benchmarks" / "results.json").read_text())
+    assert block.strip() == readme_block(results).strip()
+    assert ("No GPU has been measured yet" in block) == ("gpu" not in results)

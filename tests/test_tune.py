@@ -124,15 +124,16 @@ def test_the_problems_own_gains_pay_no_peak_penalty_on_any_heldout_sample():
     from jaxne.tune import evaluate_gains
 
     sc = load(TINY)
-    ev, refs = evaluate_gains(sc, sc.gains, t1=0.5, samples=3, key=0)
+    # 2 samples at t1 = 0.5: the programs the sensitivity and peak-limit tests compile too
+    ev, refs = evaluate_gains(sc, sc.gains, t1=0.5, samples=2, key=0)
     peaks = ev["peak_control_per_sample"]
-    assert len(set(peaks)) == 3 and refs["peak"] == max(peaks)  # samples differ; the limit is the max
+    assert len(set(peaks)) == 2 and refs["peak"] == max(peaks)  # samples differ; the limit is the max
     assert ev["loss_parts"]["peak"] == 0.0 and ev["within_peak_limit"]
     track = ev["loss_parts"]["tracking"]
     assert np.isclose(refs["tracking"], track, rtol=1e-12)
     assert np.isclose(ev["loss_parts"]["effort"], 1e-2 * track, rtol=1e-12)  # 1 % of its own tracking
     # a limit below the problem's own peak charges it, sample by sample
-    ev2, _ = evaluate_gains(sc, sc.gains, t1=0.5, samples=3, key=0, peak_limit=min(peaks))
+    ev2, _ = evaluate_gains(sc, sc.gains, t1=0.5, samples=2, key=0, peak_limit=min(peaks))
     assert ev2["loss_parts"]["peak"] > 0 and not ev2["within_peak_limit"]
 
 
@@ -158,10 +159,10 @@ def test_tuning_never_reports_gains_over_the_peak_limit():
     """A limit below the problem's own peak: the result is within it on the held-out samples,
     or there is no result and the note says why; never gains that break it."""
     sc = load(TINY)
-    paper, _ = jaxne.tune.evaluate_gains(sc, sc.gains, t1=0.2, samples=2, key=0)
+    paper, _ = jaxne.tune.evaluate_gains(sc, sc.gains, t1=0.5, samples=2, key=0)
     for factor in (0.98, 0.3):
         limit = factor * paper["peak_control"]
-        res = tune(sc, steps=3, batch=1, t1=0.2, heldout=2, progress=False, peak_limit=limit,
+        res = tune(sc, steps=3, batch=1, t1=0.5, heldout=2, progress=False, peak_limit=limit,
                    learning_rate=0.3, gains=("alpha", "sigma"))  # two gains: a cheaper peak model
         assert res.peak_limit == limit
         if res.gains is None:
