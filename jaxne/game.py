@@ -15,6 +15,8 @@ Everything here is a pure function of ``x`` and jit-compiled; float64 is enabled
 
 from __future__ import annotations
 
+import hashlib
+
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
@@ -27,9 +29,9 @@ from .errors import ValidationError, fail
 
 __all__ = ["CoalitionGame", "StackedConstraints"]
 
-#: id(game) -> (game, is_quadratic, dF/dx at the origin): the test's own Jacobian is the exact
-#: affine model of a quadratic game, so :meth:`CoalitionGame.quadratic_model` reuses it.
-_QUADRATIC_CACHE: dict[int, tuple[object, bool, np.ndarray]] = {}
+#: game.content_key() -> (game, is_quadratic, dF/dx at the origin): the test's own Jacobian is the
+#: exact affine model of a quadratic game, so :meth:`CoalitionGame.quadratic_model` reuses it.
+_QUADRATIC_CACHE: dict[object, tuple[object, bool, np.ndarray]] = {}
 
 CostFn = Callable[[Float[Array, "n r"]], Float[Array, " n"]]
 
@@ -299,8 +301,8 @@ class CoalitionGame(eqx.Module):
         Compares ``dF/dx`` at the origin and at two random points (spread over the scale of
         the constraint data); equal to ``rtol`` means affine. Cached on first call.
         """
-        cached = _QUADRATIC_CACHE.get(id(self))
-        if cached is not None and cached[0] is self:
+        cached = _QUADRATIC_CACHE.get(self.content_key())
+        if cached is not None:
             return cached[1]
         scale = 1.0
         for b in (self.local_b, self.coupling_b):
@@ -316,8 +318,29 @@ class CoalitionGame(eqx.Module):
                     np.max(np.abs(J0)), np.max(np.abs(J1)), 1e-300):
                 result = False
                 break
-        _QUADRATIC_CACHE[id(self)] = (self, result, J0)
+        _QUADRATIC_CACHE[self.content_key()] = (self, result, J0)
         return result
+
+    def content_key(self):
+        """A hashable key, equal for two games of the same structure (the same cost objects'
+        types and static fields) and the same numbers: what the caches of results that depend
+        only on the game use (:meth:`is_quadratic`, the loop's affine tracker model), so that
+        loading a scenario again does not recompute them. A game with an unhashable static part
+        (a plain Python closure as its cost hashes by identity) is keyed by its identity."""
+        leaves, treedef = jax.tree.flatten(self)
+        parts = []
+        for a in leaves:
+            if isinstance(a, (jax.Array, np.ndarray, np.generic)):
+                arr = np.ascontiguousarray(np.asarray(a))
+                parts.append((arr.shape, str(arr.dtype), hashlib.sha1(arr.tobytes()).hexdigest()))
+            else:
+                parts.append(a)
+        key = ("content", treedef, tuple(parts))
+        try:
+            hash(key)
+        except TypeError:
+            return ("id", id(self))
+        return key
 
     def quadratic_model(self) -> tuple[np.ndarray, np.ndarray]:
         """``(M, q)`` with ``F(z) = M vec(z) + q`` exactly, for a quadratic game.
@@ -330,7 +353,7 @@ class CoalitionGame(eqx.Module):
         if not self.is_quadratic():
             raise ValueError("quadratic_model: the game is not quadratic (its pseudo-gradient "
                              "is not affine); use affine_model(x) for a linearisation at x")
-        M = _QUADRATIC_CACHE[id(self)][2]
+        M = _QUADRATIC_CACHE[self.content_key()][2]
         zero = jnp.zeros((self.n, self.r))
         q = np.asarray(self.pseudo_gradient(zero)).reshape(-1)
         self.require_finite(zero, "x = 0 (the quadratic model's origin)", q, M)

@@ -83,3 +83,16 @@ def test_stacked_constraints_layout():
     for i, members in enumerate(g.coalitions):
         assert np.allclose(lhs[20 + 2 * i: 22 + 2 * i], np.einsum("apr,ar->p", G[list(members)], x[list(members)]))
         assert np.allclose(sc.c[20 + 2 * i: 22 + 2 * i], np.asarray(g.coupling_b)[list(members)].sum(0))
+
+
+def test_content_key_is_equal_for_equal_games_and_only_for_them():
+    """The key of the caches of game-only results (is_quadratic, the affine tracker model): two
+    games built alike share it, other numbers do not, and a closure cost keys by identity."""
+    a, b = random_quadratic_game(3, 6, 2, 2), random_quadratic_game(3, 6, 2, 2)
+    assert a is not b and a.content_key() == b.content_key()
+    assert a.content_key() != random_quadratic_game(4, 6, 2, 2).content_key()
+    g1, g2 = _game(), _game()  # each with a fresh Python closure as its cost
+    assert g1.content_key() != g2.content_key() and g1.content_key() == g1.content_key()
+    assert a.is_quadratic() and b.is_quadratic() and not g1.is_quadratic()
+    M, _ = b.quadratic_model()  # from the cache entry a filled
+    assert np.array_equal(M, np.asarray(a.pseudo_gradient_jacobian(jnp.zeros((6, 2)))))

@@ -47,7 +47,7 @@ def stack_plants(plants, n: int) -> ELPlant:
 
 
 _AFFINE_LIMIT = 20_000_000  # entries of the (n, m_max r, n r) Hessian kept for quadratic games
-_AFFINE_CACHE: dict[int, tuple] = {}  # per game (the game is kept alive, so ids are not reused)
+_AFFINE_CACHE: dict[object, tuple] = {}  # per game.content_key() (the game kept alive with it)
 
 
 @eqx.filter_jit
@@ -64,11 +64,12 @@ def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray
     """
     n, r = game.n, game.r
     m = idx.shape[1]
-    hit = _AFFINE_CACHE.get(id(game))
-    if hit is not None and hit[0] is game:
+    key = game.content_key()
+    hit = _AFFINE_CACHE.get(key)
+    if hit is not None:
         return hit[1]
     if n * m * r * n * r > _AFFINE_LIMIT or not game.is_quadratic():
-        _AFFINE_CACHE[id(game)] = (game, (None, None))
+        _AFFINE_CACHE[key] = (game, (None, None))
         return None, None
     zero = jnp.zeros(n * r)
     h_full, H_full = _cost_derivatives(game, zero)  # one compiled call: eager autodiff is slow
@@ -79,7 +80,7 @@ def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray
     rows = np.where(mask[:, :, None, None], rows, 0.0).reshape(n, m * r, n * r)
     hs = np.where(mask[:, :, None], hs, 0.0).reshape(n, m * r)
     out = (jnp.asarray(rows), jnp.asarray(hs))
-    _AFFINE_CACHE[id(game)] = (game, out)
+    _AFFINE_CACHE[key] = (game, out)
     return out
 
 
