@@ -16,7 +16,6 @@ Everything here is a pure function of ``x`` and jit-compiled; float64 is enabled
 from __future__ import annotations
 
 import hashlib
-
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
