@@ -17,9 +17,11 @@ per sample, for S = 1 (a sweep of single rollouts) and S = 4; the results agree 
 
 Why the settings differ: the NE-seeking dynamics (EstAct, TrackGrad, LagMulti, AuxSys) never
 measure the plant, so under ``vmap`` they stay one computation shared by every sample of a
-batch. A thrust limit or sensing noise changes only the plants and controllers, and keeps that
-sharing, across samples and across values. Packet losses are drawn per sample, so with dropout
-each sample's NE-seeking dynamics differ and are computed once per sample on both sides.
+batch, as long as nothing they read is batched. A thrust limit or sensing noise changes only
+the plants and controllers; the sweep passes the unswept gains unbatched
+(:func:`jaxne.sweeps.swept_stack`), so that sharing holds across samples and values. Packet
+losses are drawn per sample, so with dropout each sample's NE-seeking dynamics differ and are
+computed once per sample on both sides.
 Writes ``results.json`` ``realism_sweep`` (``setting``/``rows``: the dropout sweep, as before;
 ``by_setting``: every setting).
 """
@@ -42,6 +44,7 @@ from jaxne.montecarlo import setup as mc_setup
 from jaxne.oracle import solve_ne
 from jaxne.scenarios import load
 from jaxne.simulate import save_grid
+from jaxne.sweeps import swept_stack
 
 HERE = pathlib.Path(__file__).resolve().parent
 SWEEPS = {  # 16 values each
@@ -62,8 +65,7 @@ def compare(setting: str, samples: int, t1: float = 2.0, repeats: int = 3) -> di
     dists, mus = sample_batch(base, jax.random.PRNGKey(0), range(samples), t1, cfg)
     streams = jnp.arange(samples, dtype=jnp.uint32)
     V = len(values)
-    pairs = jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x, float) for x in a]),
-                         *[(p.gains, p.realism) for p in variants])
+    pairs = swept_stack([(p.gains, p.realism) for p in variants])  # what jaxne.sweeps.sweep passes
 
     def shard(tree, width):
         devices = jax.local_devices()
@@ -117,14 +119,18 @@ def readme_block(entry: dict) -> str:
         lines.append(f"| `{r.get('setting', entry['setting'])}` | {r['values']} x {r['samples_per_value']} | "
                      f"{r['per_sample_one_by_one_s'] * 1e3:.1f} | {r['per_sample_batched_s'] * 1e3:.1f} | "
                      f"{r['per_sample_ratio']:.1f}x | {r['max_abs_difference']:.0e} |")
-    best = max(r["per_sample_ratio"] for r in rows)
-    lines += ["", f"Best ratio {best:.1f}x; the goal of issue 16 was 5x"
-              + (": met." if best >= 5 else ": not met on these devices. A batch of this loop is "
-                 "bound by arithmetic, a single rollout by kernel launches, and with several "
-                 "samples per value the one-by-one side is itself a batch. With dropout, each "
-                 "sample draws its own packet losses, so its NE-seeking dynamics are its own: "
-                 "otherwise they never see the plant, and `vmap` computes them once for the "
-                 "whole batch.")]
+    best = max(rows, key=lambda r: r["per_sample_ratio"])
+    met = [r for r in rows if r["per_sample_ratio"] >= 5]
+    lines += ["", f"Best ratio {best['per_sample_ratio']:.1f}x (`{best.get('setting', entry['setting'])}`, "
+              f"{best['values']} x {best['samples_per_value']}); issue 16's goal was 5x: "
+              + (f"met in {len(met)} of {len(rows)} rows, " if met else "not met on these devices, and ")
+              + "not in the others. A batch of this loop is bound by arithmetic, a "
+              "single rollout by kernel launches. The NE-seeking dynamics never see the plant, so "
+              "a batch computes them once when nothing they read varies: a thrust limit or sensing "
+              "noise swept over single rollouts shares them across every value. With several "
+              "samples per value the one-by-one side is itself a batch that shares them among its "
+              "samples, and with dropout each sample draws its own packet losses, so its "
+              "NE-seeking dynamics are its own on both sides."]
     return "\n".join(lines)
 
 

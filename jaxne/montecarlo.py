@@ -279,14 +279,20 @@ def batch_rollout(loop, y0, x_star, gains, dists, mus, ts, t1: float, options, *
                   streams=None, settings=None):
     """:func:`sample_rollout` vmapped over a leading sample axis of ``dists`` and ``mus`` (and
     of ``streams``, the samples' indices, and ``settings``, a ``(gains, realism)`` pair with a
-    leading axis, when given: a swept setting)."""
+    leading axis, when given: a swept setting). Either half of ``settings`` may be ``None``:
+    not swept, ``gains`` and the loop's own realism apply to every sample unbatched. That
+    matters for speed: what does not vary stays one computation for the whole batch (the
+    NE-seeking dynamics never see the plant, so with the gains unbatched and no per-sample
+    packet losses ``vmap`` computes them once)."""
     if settings is None:
         f = lambda d, m, s: sample_rollout(loop, y0, x_star, gains, d, m, ts, t1, options,
                                            adjoint=adjoint, stream=s)
         return jax.vmap(f)(dists, mus, streams)
-    f = lambda d, m, s, gr: sample_rollout(loop, y0, x_star, gr[0], d, m, ts, t1, options,
-                                           adjoint=adjoint, stream=s, realism=gr[1])
-    return jax.vmap(f)(dists, mus, streams, settings)
+    g_swept, r_swept = settings
+    f = lambda d, m, s, g, r: sample_rollout(loop, y0, x_star, gains if g is None else g, d, m, ts,
+                                             t1, options, adjoint=adjoint, stream=s, realism=r)
+    axes = (0, 0, 0, None if g_swept is None else 0, None if r_swept is None else 0)
+    return jax.vmap(f, in_axes=axes)(dists, mus, streams, g_swept, r_swept)
 
 
 def sample_mesh(devices):

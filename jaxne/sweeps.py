@@ -31,7 +31,7 @@ from .montecarlo import (
 from .progress import progress_bar
 from .simulate import check_horizon, save_grid
 
-__all__ = ["SweepResult", "sweep", "sweep_table"]
+__all__ = ["SweepResult", "sweep", "swept_stack", "sweep_table"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,6 +67,20 @@ class SweepResult:
         return out
 
 
+def swept_stack(pairs):
+    """``(gains, realism)`` pairs, one per value, stacked on a leading axis; a half that is the
+    same at every value is ``None`` instead (:func:`jaxne.montecarlo.batch_rollout` then keeps it
+    unbatched, one computation for the whole batch)."""
+    def stack(parts):
+        leaves = [jax.tree.leaves(p) for p in parts]
+        if all(all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(leaves[0], other))
+               for other in leaves[1:]):
+            return None
+        return jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x, float) for x in a]), *parts)
+
+    return stack([p[0] for p in pairs]), stack([p[1] for p in pairs])
+
+
 def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | None = None,
           config: MCConfig | None = None, chunk: int = 64, progress: bool = True) -> SweepResult:
     """Monte Carlo of ``problem`` at every value of one numeric setting, batched: each chunk of
@@ -97,7 +111,7 @@ def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | Non
     cfg = config or base.sampling or MCConfig()
     ts = jnp.asarray(save_grid(t1, float(base.options.save_every)))
     loop, y0, xs = setup(base, t1, cfg, solve_ne(base.game).x)
-    stacked = jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x, float) for x in a]), *pairs)
+    stacked = swept_stack(pairs)
     V = len(values)
     per_value: list[list[dict]] = [[] for _ in values]
     n_chunks = -(-n_samples // chunk)
@@ -110,7 +124,7 @@ def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | Non
         W = len(idx)
         tile = lambda a: jnp.concatenate([a] * V)  # value-major: value v, sample s at v W + s
         dists_t, mus_t = jax.tree.map(tile, dists), jax.tree.map(tile, mus)
-        settings = jax.tree.map(lambda a, w=W: jnp.repeat(a, w, axis=0), stacked)
+        settings = jax.tree.map(lambda a, w=W: jnp.repeat(a, w, axis=0), stacked)  # None stays
         streams = tile(jnp.asarray(idx, jnp.uint32))
         devices = jax.local_devices()
         if len(devices) > 1 and (V * W) % len(devices) == 0:  # shard as montecarlo does

@@ -219,6 +219,26 @@ def test_a_sweep_is_the_settings_run_one_by_one_on_the_same_samples():
     assert [r["value"] for r in res.rows()] == [0.0, 0.5]
     with pytest.raises(ValidationError, match="communication.delay"):
         sweep(base, "communication.delay", [0, 2], 1, 0, t1=0.1, progress=False)
+    # a gain swept (the realism half unbatched) equals its values run one by one too
+    res = sweep(base, "gains.alpha", [1.0, 2.0], 2, 3, t1=0.2, progress=False)
+    for v, got in zip(res.values, res.results):
+        one = montecarlo(load(TINY, {"gains.alpha": v}), 2, 3, chunk=2, t1=0.2, progress=False)
+        assert np.allclose(got.error, one.error, rtol=1e-12, atol=1e-14)
+    assert not np.allclose(res.results[0].error, res.results[1].error)
+
+
+def test_a_sweep_batches_only_the_half_that_varies():
+    """swept_stack: the unswept half (gains for a realism setting, realism for a gain) is None,
+    so batch_rollout keeps it unbatched and vmap shares what does not vary across the batch."""
+    from jaxne.sweeps import swept_stack
+
+    base = load(TINY, {"actuators.limit": 10.0})
+    limits = [base.with_setting("actuators.limit", v) for v in (10.0, 20.0, 40.0)]
+    g, r = swept_stack([(p.gains, p.realism) for p in limits])
+    assert g is None and r.actuators.limit.shape == (3, 3) and r.actuators.limit[2, 0] == 40.0
+    alphas = [base.with_setting("gains.alpha", v) for v in (1.0, 2.0)]
+    g, r = swept_stack([(p.gains, p.realism) for p in alphas])
+    assert r is None and np.array_equal(np.asarray(g.alpha), [1.0, 2.0])
 
 
 def test_bad_settings_name_the_field():
