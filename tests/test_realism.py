@@ -2,6 +2,7 @@
 sampled control converges to the continuous loop as its period shrinks; dropouts, delays and
 noise follow their laws and do not depend on chunking or sharding; a sweep is the one-by-one runs."""
 
+import json
 import pathlib
 import platform
 
@@ -280,3 +281,16 @@ def test_a_run_that_blows_up_beyond_the_ideal_model_is_flagged_with_its_agents()
     pr = load(TINY, SAMPLED | {"sensing.noise_rate": [1e5, 1e5, 1e5]})  # the same program
     traj = _final(pr)
     assert traj.status == "non-finite" and traj.fault_agents == (0, 1, 2, 3) and traj.t_fault
+
+
+@pytest.mark.slow  # one more sweep program; the library sweep is tested above
+def test_cli_montecarlo_sweep_writes_the_table_and_the_figure(tmp_path):
+    from jaxne.cli import main
+
+    out = tmp_path / "sw"
+    assert main(["montecarlo", str(TINY), "--samples", "2", "--t1", "0.2", "--sweep",
+                 "actuators.limit=10,40", "--out", str(out), "--quiet"]) == 0
+    doc = json.loads((out / "sweep.json").read_text())
+    assert doc["setting"] == "actuators.limit" and [r["value"] for r in doc["rows"]] == [10, 40]
+    assert all(r["samples"] == 2 and r["non_finite"] == 0 for r in doc["rows"])
+    assert (out / "sweep.png").stat().st_size > 0
