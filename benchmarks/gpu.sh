@@ -17,6 +17,10 @@ fi
 pip install -q "${pip_from[@]}" --no-build-isolation -e . || pip install -q "${pip_from[@]}" -e .
 python -c "import jax; print('jax', jax.__version__, jax.devices())"
 left=$(( 470 - ($(date +%s) - start) ))
+if (( left < 100 )); then
+  echo "gpu.sh: the installs took $(( $(date +%s) - start )) s, leaving too little of 8 minutes to measure" >&2
+  exit 1
+fi
 # the measuring budget: what the installs left of 8 minutes, less 50 s for set-up and writing
-timeout "$left" python -m benchmarks --gpu --budget "$(( left > 100 ? left - 50 : 50 ))"
+timeout "$left" python -m benchmarks --gpu --budget "$(( left - 50 ))"
 echo "gpu.sh: $(( $(date +%s) - start )) s"
