@@ -300,7 +300,8 @@ class CoalitionGame(eqx.Module):
         Compares ``dF/dx`` at the origin and at two random points (spread over the scale of
         the constraint data); equal to ``rtol`` means affine. Cached on first call.
         """
-        cached = _QUADRATIC_CACHE.get(self.content_key())
+        key = self.content_key()
+        cached = None if key is None else _QUADRATIC_CACHE.get(key)
         if cached is not None:
             return cached[1]
         scale = 1.0
@@ -317,21 +318,30 @@ class CoalitionGame(eqx.Module):
                     np.max(np.abs(J0)), np.max(np.abs(J1)), 1e-300):
                 result = False
                 break
-        _QUADRATIC_CACHE[self.content_key()] = (self, result, J0)
+        if key is not None:
+            _QUADRATIC_CACHE[key] = (self, result, J0)
         return result
 
     def content_key(self):
         """A hashable key, equal for two games of the same structure (the same cost objects'
-        types and static fields) and the same numbers: what the caches of results that depend
-        only on the game use (:meth:`is_quadratic`, the loop's affine tracker model), so that
-        loading a scenario again does not recompute them. A game with an unhashable static part
-        (a plain Python closure as its cost hashes by identity) is keyed by its identity."""
+        types and static fields) and the same numbers (shape, dtype, weak type and bytes of
+        every array): what the caches of results that depend only on the game use
+        (:meth:`is_quadratic`, the loop's affine tracker model), so that loading a scenario
+        again does not recompute them. A game with an unhashable static part is keyed by its
+        identity; a game holding tracers (inside ``jit``) has no key: ``None``, do not cache."""
         leaves, treedef = jax.tree.flatten(self)
         parts = []
         for a in leaves:
+            if isinstance(a, jax.core.Tracer):
+                return None
             if isinstance(a, (jax.Array, np.ndarray, np.generic)):
+                weak = bool(getattr(a, "weak_type", False))
+                if jnp.issubdtype(a.dtype, jax.dtypes.prng_key):  # typed keys: their bits
+                    a, kind = jax.random.key_data(a), f"key<{jax.random.key_impl(a)}>"
+                else:
+                    kind = str(a.dtype)
                 arr = np.ascontiguousarray(np.asarray(a))
-                parts.append((arr.shape, str(arr.dtype), hashlib.sha1(arr.tobytes()).hexdigest()))
+                parts.append((arr.shape, kind, weak, hashlib.sha1(arr.tobytes()).hexdigest()))
             else:
                 parts.append(a)
         key = ("content", treedef, tuple(parts))
@@ -352,7 +362,9 @@ class CoalitionGame(eqx.Module):
         if not self.is_quadratic():
             raise ValueError("quadratic_model: the game is not quadratic (its pseudo-gradient "
                              "is not affine); use affine_model(x) for a linearisation at x")
-        M = _QUADRATIC_CACHE[self.content_key()][2]
+        key = self.content_key()
+        M = (_QUADRATIC_CACHE[key][2] if key is not None and key in _QUADRATIC_CACHE
+             else np.asarray(self.pseudo_gradient_jacobian(jnp.zeros((self.n, self.r)))))
         zero = jnp.zeros((self.n, self.r))
         q = np.asarray(self.pseudo_gradient(zero)).reshape(-1)
         self.require_finite(zero, "x = 0 (the quadratic model's origin)", q, M)

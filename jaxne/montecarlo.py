@@ -130,6 +130,9 @@ def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, 
     ``valid(mu) -> (n,) bool`` (the plant's :meth:`jaxne.plants.ELPlant.parameters_valid`):
     an agent whose perturbed parameters are not physical has its perturbation halved until
     they are (at most 20 times; the nominal parameters are valid), deterministically."""
+    if isinstance(index, bool) or not 0 <= int(index) < 2**32:  # fold_in would wrap it
+        fail("index", f"a sample index must be an integer in [0, 2**32), got {index!r}",
+             "number samples from 0")
     K = int(math.ceil(t1 / cfg.noise_interval)) + 1
     sin, total, sq, noise, deltas = _draws(key, jnp.asarray(index), n, r, K, len(nominal_mu), cfg)
     # the amplitude shares outside the compiled draws: compiled inside them, the Dirichlet

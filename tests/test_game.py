@@ -96,3 +96,25 @@ def test_content_key_is_equal_for_equal_games_and_only_for_them():
     assert a.is_quadratic() and b.is_quadratic() and not g1.is_quadratic()
     M, _ = b.quadratic_model()  # from the cache entry a filled
     assert np.array_equal(M, np.asarray(a.pseudo_gradient_jacobian(jnp.zeros((6, 2)))))
+
+
+def test_content_key_sees_weak_types_and_typed_keys_and_refuses_tracers():
+    """Arrays that behave differently (weak against strong float64, which promote differently)
+    key differently; a typed PRNG key is keyed by its bits; inside jit there is no key."""
+    import equinox as eqx
+
+    class W(eqx.Module):
+        a: jax.Array
+
+        def __call__(self, x):
+            return jnp.sum(x ** 2, axis=1) * jnp.ones(()) if self.a.ndim == 0 else jnp.sum(x, axis=1)
+
+    strong = CoalitionGame([[0, 1]], W(jnp.array(1.0, dtype=jnp.float64)), action_dim=1)
+    weak = CoalitionGame([[0, 1]], W(jnp.asarray(1.0)), action_dim=1)
+    assert strong.content_key() != weak.content_key()
+    keyed = CoalitionGame([[0, 1]], W(jax.random.key(0)), action_dim=1)
+    assert keyed.content_key() == CoalitionGame([[0, 1]], W(jax.random.key(0)), action_dim=1).content_key()
+    assert keyed.content_key() != CoalitionGame([[0, 1]], W(jax.random.key(1)), action_dim=1).content_key()
+    seen = []
+    jax.jit(lambda g: seen.append(g.content_key()) or 0.0)(strong)
+    assert seen == [None]

@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 
+import jax
 import numpy as np
 import pytest
 
@@ -402,3 +403,11 @@ def test_chunk_wider_than_the_samples_is_cut(tmp_path, monkeypatch):
     res = montecarlo(load(TINY), 2, 0, chunk=64, t1=0.3, out=tmp_path, progress=False)
     assert widths == [2] and res.error.shape[0] == 2
     assert json.loads((tmp_path / "montecarlo_summary.json").read_text())["chunk"] == 2
+
+
+def test_sample_index_out_of_range_is_refused_not_wrapped():
+    sc = load(TINY)
+    mu = jaxne.montecarlo.nominal_mu(sc)
+    for bad in (-1, 2**32 + 5):
+        with pytest.raises(jaxne.errors.ValidationError, match="index"):
+            sample_inputs(jax.random.PRNGKey(0), bad, sc.game.n, sc.game.r, mu, 0.3, MCConfig())

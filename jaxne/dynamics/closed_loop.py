@@ -64,12 +64,15 @@ def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray
     """
     n, r = game.n, game.r
     m = idx.shape[1]
-    key = game.content_key()
-    hit = _AFFINE_CACHE.get(key)
+    if n * m * r * n * r > _AFFINE_LIMIT:
+        return None, None
+    key = game.content_key()  # None for a game holding tracers: nothing cached
+    hit = None if key is None else _AFFINE_CACHE.get(key)
     if hit is not None:
         return hit[1]
-    if n * m * r * n * r > _AFFINE_LIMIT or not game.is_quadratic():
-        _AFFINE_CACHE[key] = (game, (None, None))
+    if not game.is_quadratic():
+        if key is not None:
+            _AFFINE_CACHE[key] = (game, (None, None))
         return None, None
     zero = jnp.zeros(n * r)
     h_full, H_full = _cost_derivatives(game, zero)  # one compiled call: eager autodiff is slow
@@ -80,7 +83,8 @@ def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray
     rows = np.where(mask[:, :, None, None], rows, 0.0).reshape(n, m * r, n * r)
     hs = np.where(mask[:, :, None], hs, 0.0).reshape(n, m * r)
     out = (jnp.asarray(rows), jnp.asarray(hs))
-    _AFFINE_CACHE[key] = (game, out)
+    if key is not None:
+        _AFFINE_CACHE[key] = (game, out)
     return out
 
 
