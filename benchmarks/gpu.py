@@ -28,7 +28,7 @@ import jax
 from jaxne.files import atomic_write_json
 
 from .batch import batch_sweep
-from .scaling import matmul_peak, measure, slope
+from .scaling import matmul_peak, measure, summarise
 
 SIZES = (12, 48, 192, 768, 3072)
 WIDTHS = (1, 16, 256, 1024, 4096)
@@ -62,51 +62,44 @@ def run(out: pathlib.Path, *, budget_s: float = BUDGET_S, sizes=SIZES, widths=WI
     def left() -> float:
         return budget_s - (time.perf_counter() - start)
 
+    def attempt(what: str, growth: float, last: float, measure_it):
+        """``measure_it()``, unless the budget left is under ``growth`` times the last
+        measurement's time (plus 20 s), or it fails (out of memory): then recorded under
+        ``skipped`` with the reason. Returns ``(result or None, seconds it took)``."""
+        if left() < growth * last + 20:
+            entry["skipped"].append({"what": what, "why": f"{left():.0f} s of the budget left"})
+            return None, last
+        t = time.perf_counter()
+        try:
+            return measure_it(), time.perf_counter() - t
+        except Exception as e:  # noqa: BLE001  (out of memory: record it and go on)
+            entry["skipped"].append({"what": what, "why": f"{type(e).__name__}: {e}"[:300]})
+            return None, last
+        finally:
+            save()
+
     # batches: one compiled program per width; the widest first to fail is the memory limit
     last = 0.0
     for w in widths:
-        if left() < 2 * last + 20:
-            entry["skipped"].append({"what": f"batch width {w}", "why": f"{left():.0f} s of the budget left"})
-            continue
-        t = time.perf_counter()
-        try:
-            res = batch_sweep((1, w) if w > 1 else (1,), t1, single_calls=4)
-        except Exception as e:  # noqa: BLE001  (out of memory: record it and go on)
-            entry["skipped"].append({"what": f"batch width {w}", "why": f"{type(e).__name__}: {e}"[:300]})
+        res, last = attempt(f"batch width {w}", 2, last,
+                            lambda w=w: batch_sweep((1, w) if w > 1 else (1,), t1, single_calls=4))
+        if res is not None:
+            row = res["rows"][-1]
+            row["per_sample_ratio"] = res["rows"][0]["per_sample_s"] / row["per_sample_s"]
+            entry["batch"]["rows"].append(row)
+            entry["batch"]["flops_per_eval"] = res["flops_per_eval"]
             save()
-            continue
-        row = res["rows"][-1]
-        row["per_sample_ratio"] = res["rows"][0]["per_sample_s"] / row["per_sample_s"]
-        entry["batch"]["rows"].append(row)
-        entry["batch"]["flops_per_eval"] = res["flops_per_eval"]
-        last = time.perf_counter() - t
-        save()
 
     # scaling in the number of agents
     peak = matmul_peak(4096 if jax.default_backend() != "cpu" else 512)
-    entry["scaling"]["matmul_peak_flops_per_s"] = peak
-    last = 0.0
+    rows, last = [], 0.0
     for n in sizes:
-        if left() < 3 * last + 20:
-            entry["skipped"].append({"what": f"{n} agents", "why": f"{left():.0f} s of the budget left"})
-            continue
-        t = time.perf_counter()
-        try:
-            row = measure(n, 0.2 if n <= 192 else 0.05, max(10, 20000 // n))
-        except Exception as e:  # noqa: BLE001
-            entry["skipped"].append({"what": f"{n} agents", "why": f"{type(e).__name__}: {e}"[:300]})
+        row, last = attempt(f"{n} agents", 3, last,
+                            lambda n=n: measure(n, 0.2 if n <= 192 else 0.05, max(10, 20000 // n)))
+        if row is not None:
+            rows.append(row)
+            entry["scaling"] = summarise(rows, peak)
             save()
-            continue
-        row["flops_per_s"] = row["flops_per_eval"] / row["per_eval_s"]
-        row["fraction_of_peak"] = row["flops_per_s"] / peak
-        entry["scaling"]["rows"].append(row)
-        last = time.perf_counter() - t
-        rows = entry["scaling"]["rows"]
-        if len(rows) > 1:
-            ns = [r["n"] for r in rows]
-            entry["scaling"]["exponent"] = slope(ns, [r["per_eval_s"] for r in rows])
-            entry["scaling"]["exponent_per_sim_second"] = slope(ns, [r["per_sim_second_s"] for r in rows])
-        save()
     save()
     return entry
 

@@ -96,14 +96,20 @@ def scaling(sizes=(12, 48, 192, 768), sim_seconds=None, evals=None) -> dict:
     rows = []
     for n in sizes:
         rows.append(measure(n, sim_seconds or (0.2 if n <= 192 else 0.05), evals or max(10, 20000 // n)))
+    return summarise(rows, peak)
+
+
+def summarise(rows: list[dict], peak: float) -> dict:
+    """``rows`` of :func:`measure` with their FLOP/s and share of ``peak``, and the exponents
+    (least-squares slopes in log n; with one row there is nothing to fit)."""
     ns = [r["n"] for r in rows]
     for r in rows:
         r["flops_per_s"] = r["flops_per_eval"] / r["per_eval_s"]
         r["fraction_of_peak"] = r["flops_per_s"] / peak
-    return {"sizes": ns, "rows": rows, "exponent": slope(ns, [r["per_eval_s"] for r in rows]),
-            "exponent_per_sim_second": slope(ns, [r["per_sim_second_s"] for r in rows]),
-            "exponent_memory": slope(ns, [r["memory_bytes"] for r in rows]),
-            "exponent_flops": slope(ns, [r["flops_per_eval"] for r in rows]),
+    fit = lambda key: slope(ns, [r[key] for r in rows]) if len(rows) > 1 else None  # noqa: E731
+    return {"sizes": ns, "rows": rows, "exponent": fit("per_eval_s"),
+            "exponent_per_sim_second": fit("per_sim_second_s"),
+            "exponent_memory": fit("memory_bytes"), "exponent_flops": fit("flops_per_eval"),
             "matmul_peak_flops_per_s": peak}
 
 

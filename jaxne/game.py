@@ -362,10 +362,9 @@ class CoalitionGame(eqx.Module):
         if not self.is_quadratic():
             raise ValueError("quadratic_model: the game is not quadratic (its pseudo-gradient "
                              "is not affine); use affine_model(x) for a linearisation at x")
-        key = self.content_key()
+        key, zero = self.content_key(), jnp.zeros((self.n, self.r))
         M = (_QUADRATIC_CACHE[key][2] if key is not None and key in _QUADRATIC_CACHE
-             else np.asarray(self.pseudo_gradient_jacobian(jnp.zeros((self.n, self.r)))))
-        zero = jnp.zeros((self.n, self.r))
+             else np.asarray(self.pseudo_gradient_jacobian(zero)))
         q = np.asarray(self.pseudo_gradient(zero)).reshape(-1)
         self.require_finite(zero, "x = 0 (the quadratic model's origin)", q, M)
         return M, q

@@ -134,11 +134,12 @@ def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, 
         fail("index", f"a sample index must be an integer in [0, 2**32), got {index!r}",
              "number samples from 0")
     K = int(math.ceil(t1 / cfg.noise_interval)) + 1
-    sin, total, sq, noise, deltas = _draws(key, jnp.asarray(index), n, r, K, len(nominal_mu), cfg)
+    k_share, total, freq, phase, sq, noise, deltas = _draws(key, jnp.asarray(index), n, r, K,
+                                                            len(nominal_mu), cfg)
     # the amplitude shares outside the compiled draws: compiled inside them, the Dirichlet
     # draw's last bit differs from what earlier versions drew (and resumed runs reuse)
-    share = jax.random.dirichlet(sin.amplitude, jnp.ones(cfg.components), (n, r))
-    sin = eqx.tree_at(lambda s_: s_.amplitude, sin, share * total)
+    share = jax.random.dirichlet(k_share, jnp.ones(cfg.components), (n, r))
+    sin = Sinusoids(share * total, freq, phase)
     names = sorted(nominal_mu)
     make = lambda dl: {name: jnp.broadcast_to(nominal_mu[name], (n,)) * (1 + dl[i])
                        for i, name in enumerate(names)}
@@ -156,14 +157,14 @@ def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, 
 @functools.partial(jax.jit, static_argnums=(2, 3, 4, 5, 6))
 def _draws(key, index, n: int, r: int, K: int, parameters: int, cfg: MCConfig):
     """The random draws of :func:`sample_inputs`, one compiled program per shape (drawn op by
-    op they cost about 0.3 s per sample): the disturbance's parts (with the key of the
-    sinusoids' amplitude shares in place of them, and their total apart), the relative
+    op they cost about 0.3 s per sample): the key of the sinusoids' amplitude shares, their
+    total amplitude, frequencies and phases; the square waves; the noise; the relative
     parameter perturbations ``(parameters, n)``."""
     ks = jax.random.split(jax.random.fold_in(key, index), 8)
     m = cfg.components
     total = jax.random.uniform(ks[1], (n, r, 1), maxval=cfg.amplitude)
-    sin = Sinusoids(ks[0], jax.random.uniform(ks[2], (n, r, m), maxval=cfg.max_frequency),
-                    jax.random.uniform(ks[3], (n, r, m), maxval=2 * jnp.pi))
+    freq = jax.random.uniform(ks[2], (n, r, m), maxval=cfg.max_frequency)
+    phase = jax.random.uniform(ks[3], (n, r, m), maxval=2 * jnp.pi)
     sq = SquareWaves(jax.random.uniform(ks[4], (n, r), minval=-1, maxval=1) * cfg.square_amplitude,
                      jax.random.uniform(ks[5], (n, r), maxval=cfg.square_max_frequency),
                      jax.random.uniform(ks[6], (n, r), maxval=2 * jnp.pi))
@@ -171,7 +172,7 @@ def _draws(key, index, n: int, r: int, K: int, parameters: int, cfg: MCConfig):
     noise = PiecewiseNoise(jax.random.uniform(kn, (K, n, r), minval=-1, maxval=1) * cfg.noise_amplitude,
                            cfg.noise_interval)
     deltas = jax.random.uniform(km, (parameters, n), minval=-cfg.mu_spread, maxval=cfg.mu_spread)
-    return sin, total, sq, noise, deltas
+    return ks[0], total, freq, phase, sq, noise, deltas
 
 
 def sample_batch(problem, key, indices, t1: float, cfg: MCConfig):
