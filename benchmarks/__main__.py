@@ -136,6 +136,10 @@ def main(argv=None):
         from .gpu import readme_block
 
         update_readme(HERE.parent / "README.md", readme_block(results), mark="gpu")
+        if "oracle" in only:  # its own table, from the same run
+            from .oracle import table as oracle_table
+
+            update_readme(HERE.parent / "README.md", oracle_table(results["oracle"]), mark="oracle")
     print(table)
     print(f"wrote {args.out}")
     return results

@@ -37,6 +37,8 @@ import platform
 import statistics
 import time
 
+import equinox as eqx
+import jax
 import numpy as np
 
 import jaxne
@@ -45,11 +47,16 @@ from jaxne.random_games import random_quadratic_game
 HERE = pathlib.Path(__file__).resolve().parent
 METHODS = ("dr_daqp", "lemke", "lemke_dual", "op_extrap", "qp_gnep")
 AGREE = 1e-6
+GOAL = 10.0  # issue 18's target: solve_ne and certificate 10x NashOpt's fastest method
 
 
 def game_for(n: int, seed: int = 0):
-    """The benchmark's game with ``n`` agents (a new object each call: no cached verdicts)."""
-    return random_quadratic_game(seed, n, 3, 4, p=2)
+    """The benchmark's game with ``n`` agents (a new object each call: no cached verdicts),
+    its arrays on the device before it is returned (``jnp.asarray`` of the 120-agent game's
+    124 MB of cost matrices returns before the copy ends; NashOpt's matrices are ready too)."""
+    game = random_quadratic_game(seed, n, 3, 4, p=2)
+    jax.block_until_ready(eqx.filter(game, eqx.is_array))
+    return game
 
 
 def nashopt_data(game) -> dict:
@@ -116,8 +123,13 @@ def time_split(game) -> dict:
         (oracle, "slater_margins", "Slater LPs (python, numpy)"),
         (game_mod.CoalitionGame, "is_quadratic", "quadratic test (python)"),
         (game_mod.CoalitionGame, "pseudo_gradient_jacobian", "JAX: dF/dx (Jacobians)"),
+        (game_mod.CoalitionGame, "_content_key", "content key (hashing the game's arrays)"),
         (game_mod.CoalitionGame, "pseudo_gradient", "JAX: F"),
         (game_mod.CoalitionGame, "coalition_costs", "JAX: costs"),
+        (game_mod.CoalitionGame, "declared_quadratic", "declared quadratic model (numpy)"),
+        (game_mod.CoalitionGame, "_check_declaration", "declaration checked against J"),
+        (qp, "active_set_vi", "active-set solves (numpy: KKT point, best responses, projection)"),
+        (qp, "linprog", "Slater LPs (clarabel, direct)"),
         (oracle, "affine_vi_kkt", "KKT QP (python, numpy)"),
         (qp, "polish", "polishing (active-set least squares)"),
         (qp, "psd_part", "PSD parts (eigh)"),
@@ -223,6 +235,12 @@ def table(res: dict) -> str:
                  if "speedup_vs_nashopt" in r else "n/a")
         lines.append(f"| {r['n']} ({r['variables']}) | {r['jaxne_s']:.3f} s | {meth} | {speed} | "
                      f"{sp} (of {r['split']['total_s']:.2f} s) |")
+    got = [f"{r['speedup_vs_nashopt']:.2g}x at {r['n']} agents" for r in res["rows"]
+           if "speedup_vs_nashopt" in r]
+    if got:
+        met = all(r.get("speedup_vs_nashopt", 0) >= GOAL for r in res["rows"])
+        lines += ["", f"Goal: `solve_ne` with its certificate at least {GOAL:g}x faster than "
+                  f"NashOpt's fastest method: {'met' if met else 'not met'} ({', '.join(got)})."]
     return "\n".join(lines)
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from .errors import InfeasibleError, fail
 from .game import CoalitionGame
 from .graphs import Graph
-from .qp import solve
+from .qp import linprog
 
 __all__ = ["slater_margins", "check_assumptions"]
 
@@ -52,10 +52,11 @@ def slater_margins(game: CoalitionGame, *, raise_on_failure: bool = True,
             margins.append(np.inf)
             continue
         cap = 1.0 + float(np.max(np.abs(c) / norms))
-        z, t = cp.Variable(len(cols)), cp.Variable()
-        prob = cp.Problem(cp.Maximize(t), [A @ z + t * norms <= c, t <= cap])
-        solve(prob, f"Slater LP of coalition {i}")
-        tv = float(t.value)
+        # max t over (z, t): A z + t ||A_k|| <= c, t <= cap
+        lhs = np.block([[A, norms[:, None]], [np.zeros((1, len(cols))), np.ones((1, 1))]])
+        zt, _ = linprog(np.r_[np.zeros(len(cols)), -1.0], lhs, np.r_[c, cap],
+                        f"Slater LP of coalition {i}")
+        tv = float(zt[-1])
         margins.append(tv)
         if tv < -1e-9 * cap:
             _report(game, i, _infeasible(game, i, sc, rows, cols, tv), tv, raise_on_failure)

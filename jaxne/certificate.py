@@ -146,6 +146,15 @@ class Certificate:
         ])
 
 
+def _norm2(X: np.ndarray) -> float:
+    """``||X||_2``, as the square root of the largest eigenvalue of ``X^T X`` (or ``X X^T``,
+    the smaller): exact to rounding, and 2-4x quicker than the SVD of ``np.linalg.norm``."""
+    if X.size == 0:
+        return 0.0
+    G = X.T @ X if X.shape[0] >= X.shape[1] else X @ X.T
+    return float(np.sqrt(max(np.linalg.eigvalsh(G)[-1], 0.0)))
+
+
 def split_multipliers(game: CoalitionGame, y: np.ndarray):
     """A stacked multiplier vector (local rows, then coupling rows, as in
     :meth:`CoalitionGame.stacked_constraints`) as ``(local (n, q), coupling (N, p))``."""
@@ -256,27 +265,35 @@ def certify(
     xv = np.asarray(x).reshape(-1)
     sc = game.stacked_constraints()
     A, c = sc.A, sc.c
-    Fv = np.asarray(game.pseudo_gradient(x)).reshape(-1)
-    Jac = np.asarray(game.pseudo_gradient_jacobian(x))
-    game.require_finite(x, "the certified point x", Fv, Jac)
+    quad = game.is_quadratic()
+    if quad:  # F is affine: its exact model, no Jacobian at x (n r passes through J)
+        Jac, q = game.quadratic_model()
+        Fv = Jac @ xv + q
+    else:
+        Fv = np.asarray(game.pseudo_gradient(x)).reshape(-1)
+        Jac = np.asarray(game.pseudo_gradient_jacobian(x))
+        game.require_finite(x, "the certified point x", Fv, Jac)
     sym = 0.5 * (Jac + Jac.T)
     margin = float(np.linalg.eigvalsh(sym).min())
-    quad = game.is_quadratic()
-    lip = float(np.linalg.norm(Jac, 2))
+    lip = _norm2(Jac)
     if not quad:
         rng = np.random.default_rng(seed)
         rad = 0.1 * (1.0 + np.linalg.norm(xv) / np.sqrt(len(xv)))
         for _ in range(4):
             xp = jnp.asarray((xv + rad * rng.normal(size=xv.shape)).reshape(game.n, game.r))
             lip = max(lip, float(np.linalg.norm(np.asarray(game.pseudo_gradient_jacobian(xp)), 2)))
-    conv = []
+    conv, top = [], []  # per coalition: the smallest and largest own-Hessian eigenvalues
     for i in range(game.num_coalitions):
         cols = game.coalition_columns(i)
-        conv.append(float(np.linalg.eigvalsh(sym[np.ix_(cols, cols)]).min()))
+        w = np.linalg.eigvalsh(sym[np.ix_(cols, cols)])
+        conv.append(float(w[0]))
+        top.append(float(w[-1]))
 
     # multipliers: given, or those of the projection P_K(x - F(x)/l), exact at an NE
     step = 1.0 / lip if lip > 0 else 1.0  # lip = 0: F is constant
-    z, y_proj = Projector(A, c)(xv - step * Fv)
+    slack = c - A @ xv
+    near = slack <= 1e-9 * (np.abs(c) + np.abs(A) @ np.abs(xv) + _TINY)  # rows active at x
+    z, y_proj = Projector(A, c)(xv - step * Fv, active=near)
     nat = float(np.linalg.norm(xv - z))
     if local_multipliers is None and coupling_multipliers is None:
         y = y_proj / step
@@ -287,11 +304,10 @@ def certify(
                               else np.zeros((game.num_coalitions, game.p)))
     Aty = A.T @ y if len(y) else np.zeros_like(Fv)
     st = float(np.linalg.norm(Fv + Aty))
-    slack = c - A @ xv
     pi = float(np.linalg.norm(np.clip(-slack, 0, None)))
     comp = float(np.abs(y * slack).sum())
     st_scale = max(np.linalg.norm(Fv), np.linalg.norm(Aty), lip * np.linalg.norm(xv), _TINY)
-    pi_scale = max(np.linalg.norm(c), np.linalg.norm(A, 2) * np.linalg.norm(xv) if len(c) else 0,
+    pi_scale = max(np.linalg.norm(c), _norm2(A) * np.linalg.norm(xv) if len(c) else 0,
                    _TINY)
     comp_scale = max(float(y @ (np.abs(c) + np.abs(A) @ np.abs(xv))) if len(y) else 0, _TINY)
 
@@ -301,7 +317,7 @@ def certify(
         cols = game.coalition_columns(i)
         xi = xv[cols]
         scales.append(max(abs(Jc[i]), np.linalg.norm(Fv[cols]) * np.linalg.norm(xi),
-                          max(np.linalg.eigvalsh(sym[np.ix_(cols, cols)]).max(), 0.0) * xi @ xi))
+                          max(top[i], 0.0) * xi @ xi))
     conv_tol = 1e-10 * max(lip, _TINY)
     evidence = None
     if exploitability and not quad:

@@ -16,6 +16,7 @@ Everything here is a pure function of ``x`` and jit-compiled; float64 is enabled
 from __future__ import annotations
 
 import hashlib
+import weakref
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
@@ -28,9 +29,14 @@ from .errors import ValidationError, fail
 
 __all__ = ["CoalitionGame", "StackedConstraints"]
 
-#: game.content_key() -> (game, is_quadratic, dF/dx at the origin): the test's own Jacobian is the
-#: exact affine model of a quadratic game, so :meth:`CoalitionGame.quadratic_model` reuses it.
-_QUADRATIC_CACHE: dict[object, tuple[object, bool, np.ndarray]] = {}
+#: game.content_key() -> (game, is_quadratic, dF/dx at the origin, q or None): the test's own
+#: Jacobian (or the declared matrices) is the exact affine model of a quadratic game, so
+#: :meth:`CoalitionGame.quadratic_model` reuses it.
+_QUADRATIC_CACHE: dict[object, tuple] = {}
+#: id(game) -> (weak reference to the game, {what: value}): results computed once per game
+#: object (its content key, the quadratic verdict and model, the stacked constraints). Hashing
+#: a 120-agent game's arrays takes 0.2 s, and one solve_ne asks for these a dozen times.
+_MEMO: dict[int, tuple] = {}
 
 CostFn = Callable[[Float[Array, "n r"]], Float[Array, " n"]]
 
@@ -297,18 +303,29 @@ class CoalitionGame(eqx.Module):
     def is_quadratic(self, *, rtol: float = 1e-9, seed: int = 0) -> bool:
         """Whether every cost is quadratic, i.e. ``F`` is affine.
 
-        Compares ``dF/dx`` at the origin and at two random points (spread over the scale of
-        the constraint data); equal to ``rtol`` means affine. Cached on first call.
+        A cost that declares its matrices (:meth:`declared_quadratic`) is checked against
+        ``J`` itself at a random point, and its declaration is believed; otherwise this
+        compares ``dF/dx`` at the origin and at two random points (spread over the scale of
+        the constraint data): equal to ``rtol`` means affine. Cached on first call.
         """
-        key = self.content_key()
-        cached = None if key is None else _QUADRATIC_CACHE.get(key)
-        if cached is not None:
-            return cached[1]
+        memo = self._memo()
+        if "quadratic" in memo:
+            return memo["quadratic"][0]
         scale = 1.0
         for b in (self.local_b, self.coupling_b):
             if b is not None and b.size:
                 scale = max(scale, float(jnp.max(jnp.abs(b))))
         rng = np.random.default_rng(seed)
+        declared = self.declared_quadratic()
+        if declared is not None:  # no content key: hashing the matrices costs more than this
+            self._check_declaration(rng.normal(size=(self.n, self.r)) * scale, rtol)
+            memo["quadratic"] = (True, *declared)
+            return True
+        key = self.content_key()
+        cached = None if key is None else _QUADRATIC_CACHE.get(key)
+        if cached is not None:
+            memo["quadratic"] = cached[1:]
+            return cached[1]
         J0 = np.asarray(self.pseudo_gradient_jacobian(jnp.zeros((self.n, self.r))))
         result = bool(np.all(np.isfinite(J0)))  # a cost undefined at 0 is not quadratic
         for _ in range(2 if result else 0):
@@ -319,8 +336,67 @@ class CoalitionGame(eqx.Module):
                 result = False
                 break
         if key is not None:
-            _QUADRATIC_CACHE[key] = (self, result, J0)
+            _QUADRATIC_CACHE[key] = (self, result, J0, None)
+        memo["quadratic"] = (result, J0, None)
         return result
+
+    def _memo(self) -> dict:
+        """This game object's entry of :data:`_MEMO` (created empty)."""
+        hit = _MEMO.get(id(self))
+        if hit is not None and hit[0]() is self:
+            return hit[1]
+        if len(_MEMO) > 256:
+            for k in [k for k, (ref, _) in _MEMO.items() if ref() is None]:
+                del _MEMO[k]
+        entry = {}
+        _MEMO[id(self)] = (weakref.ref(self), entry)
+        return entry
+
+    def declared_quadratic(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(M, q)`` with ``F(z) = M vec(z) + q``, read off the cost's own matrices, or ``None``.
+
+        A cost may declare that it is quadratic with a method ``quadratic_form() -> (P, p)``,
+        ``P: (n, n r, n r)`` and ``p: (n, n r)``, meaning ``J_a(x) = 1/2 v^T P_a v + p_a^T v +
+        const`` with ``v = vec(x)`` (or ``None``: not quadratic), as
+        :class:`jaxne.random_games.QuadraticCost` does. Coalition ``i``'s rows of ``M`` are then
+        the mean over its members of ``sym(P_a)``'s rows, and of ``q`` the mean of ``p_a``: a
+        few numpy means, where the autodiff Jacobian costs ``n r`` passes through ``J`` (14 of
+        the oracle's 18 s at 120 agents, measured). Raises :class:`ValidationError` naming
+        ``cost.quadratic_form`` for matrices of the wrong shape or not finite.
+        """
+        form = getattr(self.cost, "quadratic_form", None)
+        form = form() if callable(form) else None
+        if form is None:
+            return None
+        nr = self.n * self.r
+        P, p = (np.asarray(a, dtype=np.float64) for a in form)
+        if P.shape != (self.n, nr, nr) or p.shape != (self.n, nr):
+            fail("cost.quadratic_form", f"returned P of shape {P.shape} and p of shape {p.shape}",
+                 f"return P: (n, n r, n r) = {(self.n, nr, nr)} and p: (n, n r) = {(self.n, nr)}")
+        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(p))):
+            fail("cost.quadratic_form", "returned non-finite entries", "return finite P and p")
+        M, q = np.empty((nr, nr)), np.empty(nr)
+        for members in self.coalitions:  # consecutive agents: slices are views, not copies
+            m, rows = slice(members[0], members[-1] + 1), slice(members[0] * self.r,
+                                                                (members[-1] + 1) * self.r)
+            M[rows] = 0.5 * (P[m, rows, :].mean(axis=0) + P[m, :, rows].mean(axis=0).T)
+            q[rows] = p[m, rows].mean(axis=0)
+        return M, q
+
+    def _check_declaration(self, x: np.ndarray, rtol: float) -> None:
+        """Refuse a ``quadratic_form`` that disagrees with ``J`` at ``x`` (and the origin):
+        two different quadratics agree at a random point with probability 0."""
+        P, p = (np.asarray(a, dtype=np.float64) for a in self.cost.quadratic_form())
+        v = x.reshape(-1)
+        quad, lin = 0.5 * ((P @ v) @ v), p @ v
+        J = np.asarray(self.cost(jnp.asarray(x))) - np.asarray(self.cost(jnp.zeros_like(jnp.asarray(x))))
+        gap = np.abs(J - quad - lin)
+        if not np.all(gap <= rtol * (np.abs(quad) + np.abs(lin) + np.abs(J) + 1e-300)):
+            a = int(np.argmax(gap))
+            fail("cost.quadratic_form", f"its matrices give J_{a}(x) - J_{a}(0) = "
+                 f"{quad[a] + lin[a]:.12g} at a random point where J itself gives {J[a]:.12g}",
+                 "return the P and p of J_a(x) = 1/2 v^T P_a v + p_a^T v + const, v = vec(x), or "
+                 "None when J is not quadratic")
 
     def content_key(self):
         """A hashable key, equal for two games of the same structure (the same cost objects'
@@ -328,7 +404,14 @@ class CoalitionGame(eqx.Module):
         every array): what the caches of results that depend only on the game use
         (:meth:`is_quadratic`, the loop's affine tracker model), so that loading a scenario
         again does not recompute them. A game with an unhashable static part is keyed by its
-        identity; a game holding tracers (inside ``jit``) has no key: ``None``, do not cache."""
+        identity; a game holding tracers (inside ``jit``) has no key: ``None``, do not cache.
+        Computed once per game object (a game, like every ``eqx.Module``, is immutable)."""
+        memo = self._memo()
+        if "key" not in memo:
+            memo["key"] = self._content_key()
+        return memo["key"]
+
+    def _content_key(self):
         leaves, treedef = jax.tree.flatten(self)
         parts = []
         for a in leaves:
@@ -362,16 +445,24 @@ class CoalitionGame(eqx.Module):
         if not self.is_quadratic():
             raise ValueError("quadratic_model: the game is not quadratic (its pseudo-gradient "
                              "is not affine); use affine_model(x) for a linearisation at x")
-        key, zero = self.content_key(), jnp.zeros((self.n, self.r))
-        M = (_QUADRATIC_CACHE[key][2] if key is not None and key in _QUADRATIC_CACHE
-             else np.asarray(self.pseudo_gradient_jacobian(zero)))
-        q = np.asarray(self.pseudo_gradient(zero)).reshape(-1)
-        self.require_finite(zero, "x = 0 (the quadratic model's origin)", q, M)
+        _, M, q = self._memo()["quadratic"]
+        if q is None:  # autodiff: M is dF/dx at 0, q = F(0)
+            zero = jnp.zeros((self.n, self.r))
+            q = np.asarray(self.pseudo_gradient(zero)).reshape(-1)
+            self.require_finite(zero, "x = 0 (the quadratic model's origin)", q, M)
+            self._memo()["quadratic"] = (True, M, q)
         return M, q
 
     # ---------------------------------------------------------- constraints
     def stacked_constraints(self) -> StackedConstraints:
-        """All constraints as ``A vec(x) <= c`` in float64 numpy (for the oracle)."""
+        """All constraints as ``A vec(x) <= c`` in float64 numpy (for the oracle); built once
+        per game object (do not write into its arrays)."""
+        memo = self._memo()
+        if "stacked" not in memo:
+            memo["stacked"] = self._stacked_constraints()
+        return memo["stacked"]
+
+    def _stacked_constraints(self) -> StackedConstraints:
         n, r = self.n, self.r
         blocks, rhs = [], []
         if self.local_A is not None:

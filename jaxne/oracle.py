@@ -2,7 +2,10 @@
 
 For a quadratic game (detected by :meth:`CoalitionGame.is_quadratic`) the pseudo-gradient is
 affine, ``F(x) = M x + q``, and the NE conditions (the paper's KKT lemma, constraint_ija-ijf)
-are one convex QP when ``M + M^T >= 0`` (:func:`jaxne.qp.affine_vi_kkt`). For smooth
+are one convex QP when ``M + M^T >= 0`` (:func:`jaxne.qp.affine_vi_kkt`, which tries a
+primal-dual active-set method first and keeps its answer only at rounding-level KKT error;
+``M`` and ``q`` come from the cost's declared matrices when it has them,
+:meth:`CoalitionGame.declared_quadratic`). For smooth
 non-quadratic costs the oracle runs a Josephy-Newton sequence of such QPs on the game
 linearised at the current point, safeguarded by a backtracking line search on the natural
 residual ``||x - P_K(x - F(x)/l)||`` and, should Newton stall, projected pseudo-gradient

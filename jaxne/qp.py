@@ -1,4 +1,9 @@
-"""Small convex programmes on cvxpy + clarabel, shared by the oracle and the certificate.
+"""Small convex programmes, shared by the oracle and the certificate.
+
+An affine VI (the KKT point, a best response, a projection) is tried first by a primal-dual
+active-set method in numpy (:func:`active_set_vi`: a few dense solves, its answer kept only
+when its own KKT error is at rounding level), then by clarabel through cvxpy; LPs go to
+clarabel's own interface (:func:`linprog`).
 
 All data here are float64 numpy arrays over ``vec(x)`` (length ``n r``) and the stacked
 constraints ``A z <= c`` of :meth:`jaxne.CoalitionGame.stacked_constraints`.
@@ -50,6 +55,33 @@ def solve(problem: cp.Problem, what: str, *, allow_inaccurate: bool = True) -> s
     return status
 
 
+def linprog(cost: np.ndarray, A: np.ndarray, b: np.ndarray, what: str):
+    """``min cost^T x`` over ``{A x <= b}`` by clarabel's own interface, with
+    :data:`CLARABEL_SETTINGS`: the same solver as :func:`solve` without cvxpy's
+    canonicalisation (10 ms per small LP, most of a Slater check). Returns ``(x, status)``
+    with ``status`` ``"optimal"`` or ``"optimal_inaccurate"``; raises :class:`SolverError`
+    otherwise, naming ``what``."""
+    import clarabel
+    from scipy import sparse
+
+    nv = A.shape[1]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for k, v in CLARABEL_SETTINGS.items():
+        setattr(settings, k, v)
+    solver = clarabel.DefaultSolver(sparse.csc_matrix((nv, nv)), np.asarray(cost, float),
+                                    sparse.csc_matrix(A), np.asarray(b, float),
+                                    [clarabel.NonnegativeConeT(A.shape[0])], settings)
+    sol = solver.solve()
+    status = {clarabel.SolverStatus.Solved: "optimal",
+              clarabel.SolverStatus.AlmostSolved: "optimal_inaccurate"}.get(sol.status)
+    if status is None:
+        fix = ("check that the constraints are feasible (game.check_slater())"
+               if "Infeasible" in str(sol.status) else "rescale the constraint data towards 1")
+        raise SolverError(f"{what}: clarabel reported '{sol.status}'. Fix: {fix}")
+    return np.asarray(sol.x), status
+
+
 def psd_part(S: np.ndarray) -> np.ndarray:
     """The symmetric matrix ``S`` with eigenvalues clipped at 0 (removes rounding noise)."""
     S = 0.5 * (S + S.T)
@@ -70,6 +102,9 @@ def affine_vi_kkt(M: np.ndarray, q: np.ndarray, A: np.ndarray, c: np.ndarray):
     if m == 0:
         z = np.linalg.lstsq(M, -q, rcond=None)[0]
         return z, np.zeros(0), "optimal"
+    fast = active_set_vi(M, q, A, c)
+    if fast is not None:
+        return fast[0], fast[1], "optimal"
     z, y = cp.Variable(nv), cp.Variable(m)
     H = psd_part(M + M.T)
     obj = 0.5 * cp.quad_form(z, cp.psd_wrap(H)) + q @ z + c @ y
@@ -83,17 +118,69 @@ def affine_vi_kkt(M: np.ndarray, q: np.ndarray, A: np.ndarray, c: np.ndarray):
 
 
 def polish(M, q, A, c, z, y):
-    """Refine a KKT pair on its active set ``{k: y_k > slack_k}`` by one least-squares solve."""
+    """Refine a KKT pair on its active set ``{k: y_k > slack_k}`` by one linear solve."""
     slack = c - A @ z
     act = np.flatnonzero(y > slack)
-    nv = M.shape[0]
-    Aa = A[act]
-    K = np.block([[M, Aa.T], [Aa, np.zeros((len(act), len(act)))]])
-    sol = np.linalg.lstsq(K, np.concatenate([-q, c[act]]), rcond=None)[0]
-    zp = sol[:nv]
+    zp, ya = _on_active_set(M, q, A, c, act)
     yp = np.zeros_like(y)
-    yp[act] = np.clip(sol[nv:], 0.0, None)
+    yp[act] = np.clip(ya, 0.0, None)
     return zp, yp
+
+
+def _on_active_set(M, q, A, c, act):
+    """``(z, y_act)`` solving ``M z + q + A_act^T y_act = 0``, ``A_act z = c_act``: an LU solve,
+    or least squares where that system is singular (dependent active rows)."""
+    nv, Aa = M.shape[0], A[act]
+    K = np.block([[M, Aa.T], [Aa, np.zeros((len(act), len(act)))]])
+    rhs = np.concatenate([-q, c[act]])
+    try:
+        sol = np.linalg.solve(K, rhs)
+        good = np.all(np.isfinite(sol)) and np.linalg.norm(K @ sol - rhs) <= 1e-10 * (
+            np.abs(K).max() * np.abs(sol).sum() + np.linalg.norm(rhs) + 1e-300)
+    except np.linalg.LinAlgError:
+        good = False
+    if not good:
+        sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
+    return sol[:nv], sol[nv:]
+
+
+def active_set_vi(M, q, A, c, active=None, *, max_iter: int = 60, tol: float = 1e-11):
+    """The affine VI ``M z + q`` over ``{A z <= c}`` by a primal-dual active-set method (a
+    semismooth Newton step on ``min(y, c - A z) = 0``), or ``None`` when it does not settle.
+
+    Each step solves the KKT equations with the rows of ``active`` held as equalities, then
+    drops the rows whose multiplier turned negative and adds those now violated; it stops when
+    the set repeats. A few dense solves, where the interior-point QP of :func:`affine_vi_kkt`
+    costs a canonicalisation and tens of factorisations; not always convergent for a
+    non-symmetric ``M``, so the answer is returned only when its own KKT error is below ``tol``
+    relative to the data (the callers certify it again), and ``None`` sends the caller to the
+    interior-point QP. Used for the oracle's KKT point, best responses (``M`` the own Hessian)
+    and projections (``M = I``). ``active``: a starting set (boolean, one per row).
+    """
+    nv, m = M.shape[0], A.shape[0]
+    act = np.zeros(m, bool) if active is None else np.asarray(active, bool).copy()
+    rows = np.abs(A).sum(axis=1)
+    seen = set()
+    for _ in range(max_iter):
+        idx = np.flatnonzero(act)
+        z, ya = _on_active_set(M, q, A, c, idx)
+        y = np.zeros(m)
+        y[idx] = ya
+        slack = c - A @ z
+        feas = tol * (np.abs(c) + rows * np.abs(z).max() + 1e-300)
+        new = (act & (y > 0)) | (~act & (slack < -feas))
+        if np.array_equal(new, act):
+            break
+        key = new.tobytes()
+        if key in seen:  # cycling
+            return None
+        seen.add(key)
+        act = new
+    else:
+        return None
+    y = np.clip(y, 0.0, None)
+    scale = max(np.linalg.norm(q), np.linalg.norm(c), np.abs(M).max() * np.linalg.norm(z), 1e-300)
+    return (z, y) if kkt_error(M @ z + q, A, c, z, y) <= tol * scale * (1 + np.sqrt(nv)) else None
 
 
 def kkt_error(Fz, A, c, z, y) -> float:
@@ -112,17 +199,26 @@ class Projector:
     """
 
     def __init__(self, A: np.ndarray, c: np.ndarray):
-        nv = A.shape[1]
         self.A, self.c = A, c
+        self.prob = None
+
+    def _build(self):
+        nv = self.A.shape[1]
         self.point = cp.Parameter(nv)
         self.z = cp.Variable(nv)
-        self.cons = [A @ self.z <= c] if A.shape[0] else []
+        self.cons = [self.A @ self.z <= self.c]
         self.prob = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(self.z - self.point)), self.cons)
 
-    def __call__(self, v: np.ndarray):
-        """Return ``(P(v), multipliers)``; multipliers are for ``A z <= c``."""
-        if not self.cons:
+    def __call__(self, v: np.ndarray, active=None):
+        """Return ``(P(v), multipliers)``; multipliers are for ``A z <= c``. ``active``: a guess
+        of the active rows for :func:`active_set_vi`, tried first (the QP when it fails)."""
+        if not self.A.shape[0]:
             return v.copy(), np.zeros(0)
+        fast = active_set_vi(np.eye(len(v)), -v, self.A, self.c, active)
+        if fast is not None:
+            return fast
+        if self.prob is None:
+            self._build()
         self.point.value = v
         solve(self.prob, "projection onto the feasible set")
         z = np.asarray(self.z.value)
@@ -141,6 +237,11 @@ def box_qp_min(g: np.ndarray, H: np.ndarray, A: np.ndarray, c: np.ndarray, z0: n
     Returns ``(z, value)``. Used for best responses (exactly, for quadratic costs) and as the
     step of a sequential QP for smooth convex ones.
     """
+    near = A @ z0 >= c - 1e-9 * (np.abs(c) + np.abs(A) @ np.abs(z0) + 1e-300)  # active at z0
+    fast = active_set_vi(H, g - H @ z0, A, c, near) if A.shape[0] else None
+    if fast is not None:
+        dv = fast[0] - z0
+        return fast[0], float(g @ dv + 0.5 * dv @ H @ dv)
     z = cp.Variable(len(z0))
     d = z - z0
     obj = g @ d + 0.5 * cp.quad_form(d, cp.psd_wrap(psd_part(H)))

@@ -163,3 +163,18 @@ def test_readme_gpu_block_is_the_saved_run_or_says_none_was_measured():
     results = json.loads((root / "benchmarks" / "results.json").read_text())
     assert block.strip() == readme_block(results).strip()
     assert ("No GPU has been measured yet" in block) == ("gpu" not in results)
+
+
+def test_readme_oracle_table_is_the_saved_run():
+    """The oracle-against-NashOpt table and its goal line are what benchmarks/oracle.py writes
+    from results.json's ``oracle`` entry (no number typed by hand)."""
+    import json
+    import pathlib
+
+    from benchmarks.oracle import table
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    text = (root / "README.md").read_text()
+    block = text.split("<!-- oracle -->", 1)[1].split("<!-- /oracle -->", 1)[0]
+    results = json.loads((root / "benchmarks" / "results.json").read_text())
+    assert block.strip() == table(results["oracle"]).strip()

@@ -41,7 +41,13 @@ def test_clarabel_infeasible_is_reported():
         jaxne.solve_ne(_box_game(1.0, -1.0), check_slater=False)
 
 
+def _no_active_set(monkeypatch):
+    """Fault injection: the active-set method never settles, so every programme goes to clarabel."""
+    monkeypatch.setattr(qp, "active_set_vi", lambda *a, **k: None)
+
+
 def test_clarabel_iteration_limit_is_reported(monkeypatch):
+    _no_active_set(monkeypatch)
     monkeypatch.setitem(qp.CLARABEL_SETTINGS, "max_iter", 1)
     with pytest.raises(SolverError, match=r"'user_limit'.*max_iter"):
         jaxne.solve_ne(random_quadratic_game(1, 9, 2, 3, p=2), check_slater=False)
@@ -56,6 +62,7 @@ def test_clarabel_inaccurate_warns_with_the_certificate(monkeypatch):
         return out
 
     monkeypatch.setattr(cp.Problem, "solve", inaccurate)
+    _no_active_set(monkeypatch)
     with pytest.warns(AccuracyWarning, match=r"optimal_inaccurate.*relative KKT residual"):
         res = jaxne.solve_ne(random_quadratic_game(2, 6, 2, 2), check_slater=False)
     assert res.solver_status == "optimal_inaccurate" and res.certificate.kkt_residual <= 1e-8

@@ -94,6 +94,17 @@ def test_content_key_is_equal_for_equal_games_and_only_for_them():
     g1, g2 = _game(), _game()  # each with a fresh Python closure as its cost
     assert g1.content_key() != g2.content_key() and g1.content_key() == g1.content_key()
     assert a.is_quadratic() and b.is_quadratic() and not g1.is_quadratic()
+    import equinox as eqx
+
+    from jaxne.random_games import QuadraticCost
+
+    class Undeclared(QuadraticCost):  # no quadratic_form: the model comes from autodiff
+        def quadratic_form(self):
+            return None
+
+    a, b = (eqx.tree_at(lambda g: g.cost, g, Undeclared(g.cost.P, g.cost.p, g.cost.own, 0.0))
+            for g in (a, b))
+    assert a.is_quadratic() and a.declared_quadratic() is None
     M, _ = b.quadratic_model()  # from the cache entry a filled
     assert np.array_equal(M, np.asarray(a.pseudo_gradient_jacobian(jnp.zeros((6, 2)))))
 

@@ -131,7 +131,11 @@ def test_quadratic_model_is_the_linearisation_at_the_origin():
     from jaxne.certificate import certify, split_multipliers
     from jaxne.qp import affine_vi_kkt
 
-    game = random_quadratic_game(1, 9, 2, 3, p=2)
+    declared = random_quadratic_game(1, 9, 2, 3, p=2)
+    cost = declared.cost
+    game = jaxne.CoalitionGame(declared.coalitions, lambda x: cost(x), declared.local_A,
+                               declared.local_b, declared.coupling_A, declared.coupling_b)
+    assert game.declared_quadratic() is None  # a plain function: the autodiff path
     M, q = game.quadratic_model()
     M0, q0 = game.affine_model(jnp.zeros((game.n, game.r)))
     assert np.array_equal(M, M0) and np.array_equal(q, q0)
@@ -145,3 +149,63 @@ def test_quadratic_model_is_the_linearisation_at_the_origin():
     assert res.certificate.to_dict() == ref.to_dict()
     with pytest.raises(ValueError, match="not quadratic"):
         random_quadratic_game(6, 4, 1, 2, nonquadratic=0.8).quadratic_model()
+
+
+def test_declared_quadratic_form_is_the_autodiff_model_and_a_wrong_one_is_refused():
+    """A cost's quadratic_form() gives the model by numpy means instead of n r autodiff passes:
+    the same M and q to rounding, the same NE and verdicts; a declaration that disagrees with J
+    (a wrong P) is refused, naming cost.quadratic_form."""
+    import equinox as eqx
+
+    from jaxne.random_games import QuadraticCost
+
+    game = random_quadratic_game(1, 9, 2, 3, p=2)
+    cost = game.cost
+    plain = jaxne.CoalitionGame(game.coalitions, lambda x: cost(x), game.local_A, game.local_b,
+                                game.coupling_A, game.coupling_b)
+    M, q = game.quadratic_model()
+    M0, q0 = plain.quadratic_model()
+    assert np.abs(M - M0).max() <= 1e-13 * np.abs(M0).max() and np.abs(q - q0).max() <= 1e-13 * np.abs(q0).max()
+    a, b = jaxne.solve_ne(game), jaxne.solve_ne(plain)
+    assert np.abs(a.x - b.x).max() <= 1e-10 * (1 + np.abs(b.x).max())
+    assert a.certificate.ok() and b.certificate.ok() and a.certificate.scope == "global"
+    assert np.isclose(a.certificate.monotonicity_margin, b.certificate.monotonicity_margin, rtol=1e-10)
+    assert np.isclose(a.certificate.lipschitz, b.certificate.lipschitz, rtol=1e-10)
+    assert QuadraticCost(cost.P, cost.p, cost.own, 0.5).quadratic_form() is None  # log cosh on
+
+    class Wrong(QuadraticCost):
+        def quadratic_form(self):
+            return 1.01 * self.P, self.p
+
+    bad = eqx.tree_at(lambda g: g.cost, game, Wrong(cost.P, cost.p, cost.own, 0.0))
+    with pytest.raises(jaxne.errors.ValidationError, match=r"cost\.quadratic_form: its matrices give"):
+        bad.is_quadratic()
+    short = eqx.tree_at(lambda g: g.cost, game, type("Short", (QuadraticCost,), {
+        "quadratic_form": lambda self: (self.P[:, :2], self.p)})(cost.P, cost.p, cost.own, 0.0))
+    with pytest.raises(jaxne.errors.ValidationError, match=r"cost\.quadratic_form: returned P of shape"):
+        short.is_quadratic()
+
+
+def test_active_set_answers_equal_the_interior_point_qp(monkeypatch):
+    """The active-set KKT point, best responses and projection equal clarabel's QPs (the path
+    taken when the active set does not settle) to 1e-9, on a game with active boxes and
+    coupling rows."""
+    from jaxne import qp
+
+    import cvxpy as cp
+
+    game = random_quadratic_game(3, 24, 3, 4, p=2)
+    calls, real = [], cp.Problem.solve
+    monkeypatch.setattr(cp.Problem, "solve", lambda self, *a, **k: calls.append(1) or real(self, *a, **k))
+    fast = jaxne.solve_ne(game)
+    assert not calls  # KKT point, projection and best responses all by the active set
+    monkeypatch.setattr(qp, "active_set_vi", lambda *a, **k: None)
+    slow = jaxne.solve_ne(random_quadratic_game(3, 24, 3, 4, p=2))
+    assert np.abs(fast.x - slow.x).max() <= 1e-9 * (1 + np.abs(slow.x).max())
+    cf, cs = fast.certificate, slow.certificate
+    assert cf.ok() and cs.ok()
+    assert np.isclose(cf.natural_residual, cs.natural_residual, rtol=1e-3, atol=1e-12)
+    for a, b in zip(cf.exploitability_per_coalition, cs.exploitability_per_coalition):
+        assert abs(a - b) <= 1e-9 * (1 + sum(abs(v) for v in cs.exploitability_per_coalition))
+    sc = game.stacked_constraints()
+    assert (sc.c - sc.A @ fast.x.reshape(-1) <= 1e-9).sum() >= 10  # active rows: not a trivial case
