@@ -190,9 +190,9 @@ def test_active_set_answers_equal_the_interior_point_qp(monkeypatch):
     """The active-set KKT point, best responses and projection equal clarabel's QPs (the path
     taken when the active set does not settle) to 1e-9, on a game with active boxes and
     coupling rows."""
-    from jaxne import qp
-
     import cvxpy as cp
+
+    from jaxne import qp
 
     game = random_quadratic_game(3, 24, 3, 4, p=2)
     calls, real = [], cp.Problem.solve
