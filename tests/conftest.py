@@ -11,6 +11,15 @@ import os
 import shutil
 import tempfile
 
+# XLA's LLVM optimisation passes off for the suite (set before JAX starts its backend): the
+# tests are bound by compilation, and this cuts the suite's CPU time by 14 % (measured on 2
+# cores) while compiling the same programs. The one test against files written at the default
+# level (test_realism's bit-for-bit check) runs that loop in a fresh process without it.
+# JAXNE_TEST_XLA_OPT=default keeps XLA's default level everywhere.
+if (os.environ.get("JAXNE_TEST_XLA_OPT") != "default"
+        and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", "")):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+
 import numpy as np
 import pytest
 from hypothesis import settings

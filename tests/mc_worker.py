@@ -1,4 +1,5 @@
-"""Run by test_montecarlo.py in fresh processes (device count and jax.distributed need a new JAX)."""
+"""Run by the tests in fresh processes (device count, jax.distributed and XLA's default
+optimisation level need a new JAX)."""
 
 import json
 import os
@@ -39,6 +40,11 @@ def main():
         res = montecarlo(sc, 4, 5, chunk=1, t1=0.3, out=out, progress=False)
         print(json.dumps({"process": jax.process_index(), "count": jax.process_count(),
                           "aggregated": res is not None}))
+    elif mode == "ideal-loop":  # test_realism's bit-for-bit run, at XLA's default optimisation
+        sys.path.insert(0, str(pathlib.Path(__file__).parent))
+        from test_realism import final_states
+
+        np.savez(out, **final_states(sc))
     elif mode == "die-after-first-chunk":  # SIGKILL itself once its first chunk is on disk
         montecarlo(sc, 6, 7, chunk=2, t1=0.3, out=out, progress=False,
                    on_chunk=lambda k, arrays: os.kill(os.getpid(), signal.SIGKILL))

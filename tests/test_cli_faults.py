@@ -74,7 +74,7 @@ def test_interrupted_or_failed_run_keeps_the_previous_folder_whole(tmp_path, cap
         assert [p.name for p in out.iterdir()] == ["tiny"]  # no .tiny.partial-* left
 
 
-@pytest.mark.xdist_group("test_results")
+@pytest.mark.slow  # a 15-s run from 1e6 m away; the other run faults stay in the default suite
 def test_failed_final_certificate_keeps_the_run(tmp_path):
     """A start 1e6 m away: the final state cannot be certified (clarabel: 'infeasible'); the
     run's files are still written, the failure is in summary.json and on the console."""

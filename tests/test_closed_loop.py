@@ -139,7 +139,9 @@ def test_consensus_invariants_along_trajectory():
     assert np.abs(rho).max() > 1e-3 and np.abs(zeta).max() > 1e-3  # not trivially zero
 
 
-@pytest.mark.parametrize("case", ["usv-no-disturbance", "usv-paper-disturbance", "arm"])
+@pytest.mark.parametrize("case", [
+    pytest.param("usv-no-disturbance", marks=pytest.mark.slow),  # a sub-case of the next one
+    "usv-paper-disturbance", "arm"])
 def test_converges_to_certified_ne(case):
     """Exact sgn, fixed-step Heun, the paper's gains: the full loop reaches and stays below 1e-3."""
     r = 2 if case == "arm" else 3

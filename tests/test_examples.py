@@ -33,6 +33,7 @@ def _readme_number(pattern: str) -> float:
     return float(found[0])
 
 
+@pytest.mark.slow  # the README's own custom-game snippet runs in test_docs; this checks the quoted number
 def test_custom_game_reaches_the_certified_ne(tmp_path):
     err = _load("custom_game").main(tmp_path, 60.0)
     assert err[-1] < 1e-2 and (tmp_path / "error.png").exists()

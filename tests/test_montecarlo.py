@@ -21,7 +21,11 @@ ROOT = str(pathlib.Path(__file__).resolve().parents[1])
 
 
 def _env(**extra):
+    """This process's environment with ``extra``; ``XLA_FLAGS`` are added to the suite's own
+    (tests/conftest.py's optimisation level), not put in their place."""
     env = dict(os.environ)
+    if "XLA_FLAGS" in extra:
+        extra["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " " + extra["XLA_FLAGS"]).strip()
     env.update(extra)
     env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
     return env

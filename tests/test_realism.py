@@ -3,8 +3,11 @@ sampled control converges to the continuous loop as its period shrinks; dropouts
 noise follow their laws and do not depend on chunking or sharding; a sweep is the one-by-one runs."""
 
 import json
+import os
 import pathlib
 import platform
+import subprocess
+import sys
 
 import equinox as eqx
 import jax
@@ -59,18 +62,42 @@ def cpu_fingerprint() -> str:
     return f"{platform.machine()} {fields.get('model name', 'unknown')} {'+'.join(ext)}"
 
 
-def test_every_effect_off_is_the_loop_before_realism_existed():
+OPT0 = "--xla_backend_optimization_level=0"  # tests/conftest.py's setting for the suite
+
+
+def final_states(problem) -> dict:
+    """Every state field and the controls of the ideal loop over [0, 0.5], as numpy arrays."""
+    traj = _final(problem)
+    assert traj.loop.realism.ideal and traj.states.held is None
+    return {k: np.asarray(getattr(traj.states, k)) for k in FIELDS} | {"u": np.asarray(traj.controls()[0])}
+
+
+def _in_a_default_process(tmp_path) -> dict:
+    """:func:`final_states` of the tiny problem in a fresh process without ``OPT0``."""
+    env = dict(os.environ, XLA_FLAGS=os.environ["XLA_FLAGS"].replace(OPT0, "").strip())
+    env["PYTHONPATH"] = str(DATA.parents[1]) + os.pathsep + env.get("PYTHONPATH", "")
+    out = tmp_path / "now.npz"
+    proc = subprocess.run([sys.executable, str(DATA.parent / "mc_worker.py"), "ideal-loop", str(out)],
+                          env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with np.load(out) as z:
+        return {k: z[k] for k in z.files}
+
+
+def test_every_effect_off_is_the_loop_before_realism_existed(tmp_path):
     """tests/data/ideal_loop_before_realism*.npz were written by the commit before jaxne.Realism
     (35ff459; the tiny problem, 0.5 s), each on one machine: the loop with every effect off gives
     the same states and controls bit for bit as one of them written with this jax. XLA's CPU code
     depends on the processor (FMA and vector widths reassociate sums), so a file that names its
     processor must match bit for bit on that processor; with no file for this one (or another jax)
-    the check is to 1e-9 relative."""
+    the check is to 1e-9 relative. The files were compiled at XLA's default optimisation level,
+    so under the suite's ``OPT0`` the loop runs in a fresh process without it."""
     refs = [np.load(f) for f in sorted(DATA.glob("ideal_loop_before_realism*.npz"))]
     versions = f"jax {jax.__version__} jaxlib {jaxlib.__version__} {platform.machine()}"
-    traj = _final(load(TINY))
-    assert traj.loop.realism.ideal and traj.states.held is None
-    now = {k: np.asarray(getattr(traj.states, k)) for k in FIELDS} | {"u": np.asarray(traj.controls()[0])}
+    if OPT0 in os.environ.get("XLA_FLAGS", ""):  # the files were compiled at the default level
+        now = _in_a_default_process(tmp_path)
+    else:
+        now = final_states(load(TINY))
     same = [r for r in refs if str(r["versions"]) == versions]
     exact = [r for r in same if all(np.array_equal(v, r[k]) for k, v in now.items())]
     mine = [r for r in same if "cpu" in r.files and str(r["cpu"]) == cpu_fingerprint()]

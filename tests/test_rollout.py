@@ -35,6 +35,7 @@ def _final_x(gains, **kw):
     return jaxne.rollout(LOOP, Y0, gains, **{**FIXED, **kw}).ys.x[-1]
 
 
+@pytest.mark.slow  # 18 s of compiling three programs; rollout under jit and vmap is checked by the vmap tests below
 def test_rollout_under_jit_equals_eager_and_matches_simulate():
     eager = _final_x(jaxne.Gains())
     jitted = jax.jit(lambda g: _final_x(g))(jaxne.Gains())

@@ -155,6 +155,7 @@ def test_sensitivities_match_central_differences_of_the_smooth_loss():
     assert set(moved) >= {"alpha", "beta", "gamma", "cost_scale"}, moved  # sigma: no active coupling yet
 
 
+@pytest.mark.slow  # 36 s of compiling; the peak model's projection is tested in test_tune_projection.py, the held-out peak check below
 def test_tuning_never_reports_gains_over_the_peak_limit():
     """A limit below the problem's own peak: the result is within it on the held-out samples,
     or there is no result and the note says why; never gains that break it."""
