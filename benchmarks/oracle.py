@@ -120,7 +120,7 @@ def time_split(game) -> dict:
     sp = _Split()
     targets = [
         (oracle, "solve_ne", "solve_ne (rest)"),
-        (oracle, "slater_margins", "Slater LPs (python, numpy)"),
+        (oracle, "slater_margins", "Slater LPs (clarabel's own interface)"),
         (game_mod.CoalitionGame, "is_quadratic", "quadratic test (python)"),
         (game_mod.CoalitionGame, "pseudo_gradient_jacobian", "JAX: dF/dx (Jacobians)"),
         (game_mod.CoalitionGame, "_content_key", "content key (hashing the game's arrays)"),
@@ -129,7 +129,6 @@ def time_split(game) -> dict:
         (game_mod.CoalitionGame, "declared_quadratic", "declared quadratic model (numpy)"),
         (game_mod.CoalitionGame, "_check_declaration", "declaration checked against J"),
         (qp, "active_set_vi", "active-set solves (numpy: KKT point, best responses, projection)"),
-        (qp, "linprog", "Slater LPs (clarabel, direct)"),
         (oracle, "affine_vi_kkt", "KKT QP (python, numpy)"),
         (qp, "polish", "polishing (active-set least squares)"),
         (qp, "psd_part", "PSD parts (eigh)"),

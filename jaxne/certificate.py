@@ -9,8 +9,11 @@ user's guess). It measures, in float64:
   multipliers are given they are estimated as those of the projection
   ``P_K(x - F(x)/l)``, which are exact at an NE.
 - **Exploitability** ``sum_i [J_i(x) - min_{z_i in K_i} J_i(z_i, x_-i)]``, each best response
-  solved by clarabel (a QP for quadratic costs, a sequential QP for smooth convex ones), or a
-  stated reason why it cannot be (the coalition cost is not convex in its own actions).
+  solved as a QP for quadratic costs, a sequential QP for smooth convex ones (each QP by
+  :func:`jaxne.qp.box_qp_min`: the active-set method, kept when its KKT conditions hold to
+  rounding, else clarabel), or a stated reason why it cannot be (the coalition cost is not
+  convex in its own actions). For a quadratic game ``F`` and ``dF/dx`` are its exact affine
+  model (:meth:`CoalitionGame.quadratic_model`), not autodiff at ``x``.
 - The **strong-monotonicity margin** ``lambda_min(sym dF/dx(x))`` (exact for quadratic games),
   a **Lipschitz estimate** ``||dF/dx||_2`` and per-coalition **convexity** margins
   ``lambda_min(d^2 J_i / dx_i^2)``.

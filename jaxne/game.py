@@ -308,9 +308,13 @@ class CoalitionGame(eqx.Module):
         compares ``dF/dx`` at the origin and at two random points (spread over the scale of
         the constraint data): equal to ``rtol`` means affine. Cached on first call.
         """
+        return self._quadratic(rtol, seed)[0]
+
+    def _quadratic(self, rtol: float = 1e-9, seed: int = 0) -> tuple:
+        """``(is_quadratic, dF/dx at 0 or the declared M, the declared q or None)``."""
         memo = self._memo()
         if "quadratic" in memo:
-            return memo["quadratic"][0]
+            return memo["quadratic"]
         scale = 1.0
         for b in (self.local_b, self.coupling_b):
             if b is not None and b.size:
@@ -320,12 +324,12 @@ class CoalitionGame(eqx.Module):
         if declared is not None:  # no content key: hashing the matrices costs more than this
             self._check_declaration(rng.normal(size=(self.n, self.r)) * scale, rtol)
             memo["quadratic"] = (True, *declared)
-            return True
+            return memo["quadratic"]
         key = self.content_key()
         cached = None if key is None else _QUADRATIC_CACHE.get(key)
         if cached is not None:
             memo["quadratic"] = cached[1:]
-            return cached[1]
+            return memo["quadratic"]
         J0 = np.asarray(self.pseudo_gradient_jacobian(jnp.zeros((self.n, self.r))))
         result = bool(np.all(np.isfinite(J0)))  # a cost undefined at 0 is not quadratic
         for _ in range(2 if result else 0):
@@ -338,18 +342,27 @@ class CoalitionGame(eqx.Module):
         if key is not None:
             _QUADRATIC_CACHE[key] = (self, result, J0, None)
         memo["quadratic"] = (result, J0, None)
-        return result
+        return memo["quadratic"]
 
     def _memo(self) -> dict:
-        """This game object's entry of :data:`_MEMO` (created empty)."""
-        hit = _MEMO.get(id(self))
+        """This game object's entry of :data:`_MEMO` (created empty; dropped with the game).
+
+        A game holding a numpy array (which can be written in place) gets a fresh, unkept
+        dict on every call: nothing is remembered for it, as before the memo existed.
+        """
+        key = id(self)
+        hit = _MEMO.get(key)
         if hit is not None and hit[0]() is self:
             return hit[1]
-        if len(_MEMO) > 256:
-            for k in [k for k, (ref, _) in _MEMO.items() if ref() is None]:
-                del _MEMO[k]
+        if any(isinstance(a, np.ndarray) for a in jax.tree.leaves(self)):
+            return {}
+
+        def drop(ref, key=key):
+            if _MEMO.get(key, (None,))[0] is ref:
+                del _MEMO[key]
+
         entry = {}
-        _MEMO[id(self)] = (weakref.ref(self), entry)
+        _MEMO[key] = (weakref.ref(self, drop), entry)
         return entry
 
     def declared_quadratic(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -389,9 +402,10 @@ class CoalitionGame(eqx.Module):
         P, p = (np.asarray(a, dtype=np.float64) for a in self.cost.quadratic_form())
         v = x.reshape(-1)
         quad, lin = 0.5 * ((P @ v) @ v), p @ v
-        J = np.asarray(self.cost(jnp.asarray(x))) - np.asarray(self.cost(jnp.zeros_like(jnp.asarray(x))))
+        Jx, J0 = (np.asarray(self.cost(a)) for a in (jnp.asarray(x), jnp.zeros_like(jnp.asarray(x))))
+        J = Jx - J0  # a constant in J cancels here, to its rounding (hence |J0| in the scale)
         gap = np.abs(J - quad - lin)
-        if not np.all(gap <= rtol * (np.abs(quad) + np.abs(lin) + np.abs(J) + 1e-300)):
+        if not np.all(gap <= rtol * (np.abs(quad) + np.abs(lin) + np.abs(Jx) + np.abs(J0) + 1e-300)):
             a = int(np.argmax(gap))
             fail("cost.quadratic_form", f"its matrices give J_{a}(x) - J_{a}(0) = "
                  f"{quad[a] + lin[a]:.12g} at a random point where J itself gives {J[a]:.12g}",
@@ -442,10 +456,10 @@ class CoalitionGame(eqx.Module):
         reverse passes); ``q = F(0)``. Raises ``ValueError`` for a game that is not quadratic,
         and :meth:`require_finite`'s error when ``F(0)`` is not finite.
         """
-        if not self.is_quadratic():
+        quadratic, M, q = self._quadratic()
+        if not quadratic:
             raise ValueError("quadratic_model: the game is not quadratic (its pseudo-gradient "
                              "is not affine); use affine_model(x) for a linearisation at x")
-        _, M, q = self._memo()["quadratic"]
         if q is None:  # autodiff: M is dF/dx at 0, q = F(0)
             zero = jnp.zeros((self.n, self.r))
             q = np.asarray(self.pseudo_gradient(zero)).reshape(-1)

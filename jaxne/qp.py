@@ -76,8 +76,11 @@ def linprog(cost: np.ndarray, A: np.ndarray, b: np.ndarray, what: str):
     status = {clarabel.SolverStatus.Solved: "optimal",
               clarabel.SolverStatus.AlmostSolved: "optimal_inaccurate"}.get(sol.status)
     if status is None:
-        fix = ("check that the constraints are feasible (game.check_slater())"
-               if "Infeasible" in str(sol.status) else "rescale the constraint data towards 1")
+        kind = str(sol.status)
+        fix = ("the programme is unbounded: check the constraint data for huge numbers"
+               if "DualInfeasible" in kind else
+               "check that the constraints are feasible (game.check_slater())"
+               if "Infeasible" in kind else "rescale the constraint data towards 1")
         raise SolverError(f"{what}: clarabel reported '{sol.status}'. Fix: {fix}")
     return np.asarray(sol.x), status
 
@@ -144,6 +147,19 @@ def _on_active_set(M, q, A, c, act):
     return sol[:nv], sol[nv:]
 
 
+def strongly_monotone(M: np.ndarray, margin: float = 1e-6) -> bool:
+    """Whether ``sym(M) - margin max|M| I`` is positive definite (one Cholesky factorisation):
+    the condition under which :func:`active_set_vi` is used."""
+    scale = float(np.abs(M).max()) if M.size else 0.0
+    if not np.isfinite(scale) or scale == 0.0:
+        return False
+    try:
+        np.linalg.cholesky(0.5 * (M + M.T) - margin * scale * np.eye(M.shape[0]))
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
 def active_set_vi(M, q, A, c, active=None, *, max_iter: int = 60, tol: float = 1e-11):
     """The affine VI ``M z + q`` over ``{A z <= c}`` by a primal-dual active-set method (a
     semismooth Newton step on ``min(y, c - A z) = 0``), or ``None`` when it does not settle.
@@ -156,8 +172,16 @@ def active_set_vi(M, q, A, c, active=None, *, max_iter: int = 60, tol: float = 1
     relative to the data (the callers certify it again), and ``None`` sends the caller to the
     interior-point QP. Used for the oracle's KKT point, best responses (``M`` the own Hessian)
     and projections (``M = I``). ``active``: a starting set (boolean, one per row).
+
+    Only for a strongly monotone ``M`` (:func:`strongly_monotone`): then the solution is
+    unique and a KKT error at rounding level puts the answer at rounding distance from it. With
+    a singular ``M`` (a rank-deficient game, a linear cost) a point of size 1e16 can pass a KKT
+    test relative to its own size while no solution exists, so those go to clarabel, which
+    tells an unbounded problem.
     """
     nv, m = M.shape[0], A.shape[0]
+    if not strongly_monotone(M):  # a singular M: approximate KKT points can lie anywhere
+        return None
     act = np.zeros(m, bool) if active is None else np.asarray(active, bool).copy()
     rows = np.abs(A).sum(axis=1)
     seen = set()

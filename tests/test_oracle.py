@@ -2,6 +2,7 @@
 
 import re
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -209,3 +210,45 @@ def test_active_set_answers_equal_the_interior_point_qp(monkeypatch):
         assert abs(a - b) <= 1e-9 * (1 + sum(abs(v) for v in cs.exploitability_per_coalition))
     sc = game.stacked_constraints()
     assert (sc.c - sc.A @ fast.x.reshape(-1) <= 1e-9).sum() >= 10  # active rows: not a trivial case
+
+
+def test_fast_paths_keep_the_old_answers_where_they_do_not_apply():
+    """Review findings, kept as regressions: (1) a rank-deficient game with no NE is still
+    refused (the active-set method runs only for strongly monotone M: with a singular M a point
+    of size 1e16 passed its KKT test); (2) a game whose numpy arrays are written in place is
+    solved afresh, not from a memo; (3) a correct declaration with a large constant in J is
+    accepted (the check's scale includes |J(0)|)."""
+    from jaxne import qp
+    from jaxne.errors import NoEquilibriumError
+    from jaxne.random_games import QuadraticCost
+
+    rng = np.random.default_rng(0)
+    B = rng.normal(size=(4, 2))
+    M, q = B @ B.T, -np.abs(rng.normal(size=4))  # PSD of rank 2; x >= 0, M x + q >= 0 infeasible
+    Mj, qj = jnp.asarray(M), jnp.asarray(q)
+
+    def J(x):
+        v = x[:, 0]
+        return 0.5 * jnp.diag(Mj) * v ** 2 + v * (Mj @ v - jnp.diag(Mj) * v) + qj * v
+
+    assert qp.active_set_vi(M, q, -np.eye(4), np.zeros(4)) is None and not qp.strongly_monotone(M)
+    with pytest.raises(NoEquilibriumError, match="unbounded"):
+        jaxne.solve_ne(jaxne.CoalitionGame([[0], [1], [2], [3]], J, -np.ones((4, 1, 1)), np.zeros((4, 1))))
+
+    g0 = random_quadratic_game(0, 4, 1, 2, p=1)
+    P, p = np.array(g0.cost.P), np.array(g0.cost.p)
+    game = jaxne.CoalitionGame(g0.coalitions, QuadraticCost(P, p, np.array(g0.cost.own), 0.0), g0.local_A,
+                               g0.local_b, g0.coupling_A, g0.coupling_b, action_dim=1)
+    before = jaxne.solve_ne(game).x
+    p += 5.0 * np.random.default_rng(1).normal(size=p.shape)  # the cost written in place
+    after = jaxne.solve_ne(game)
+    F = np.asarray(game.pseudo_gradient(jnp.asarray(after.x))).reshape(-1)
+    assert np.abs(after.x - before).max() > 0.1 and after.certificate.ok()
+    assert np.allclose(game.quadratic_model()[0] @ after.x.reshape(-1) + game.quadratic_model()[1], F)
+
+    class Offset(QuadraticCost):
+        def __call__(self, x):
+            return super().__call__(x) + 1e10
+
+    big = eqx.tree_at(lambda g: g.cost, g0, Offset(g0.cost.P, g0.cost.p, g0.cost.own, 0.0))
+    assert big.is_quadratic() and big.declared_quadratic() is not None
