@@ -12,10 +12,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import cvxpy as cp
 import numpy as np
 
-from .errors import InfeasibleError, fail
+from .errors import InfeasibleError, SolverError, fail
 from .game import CoalitionGame
 from .graphs import Graph
 from .qp import linprog
@@ -72,10 +71,12 @@ def _infeasible(game, i, sc, rows, cols, tv) -> str:
     local = rows[rows < sc.n_local]
     A, c = sc.A[local][:, cols], sc.c[local]
     if game.p and len(local):
-        z = cp.Variable(len(cols))
-        prob = cp.Problem(cp.Minimize(0), [A @ z <= c])
-        prob.solve(solver=cp.CLARABEL)
-        if prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+        try:
+            linprog(np.zeros(len(cols)), A, c, "feasibility LP of the local rows")
+            feasible = True
+        except SolverError:
+            feasible = False
+        if feasible:
             return (f"the coupling constraint sum_j G_ij x_ij <= sum_j g_ij (coupling_A, coupling_b) "
                     f"cannot hold inside the local constraints B_ij x_ij <= b_ij (local_A, local_b) "
                     f"of its agents: the most feasible point violates some row by {-tv:.4g}")

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import warnings
 
-import cvxpy as cp
 import numpy as np
 
 from .errors import SolverError
@@ -24,21 +23,24 @@ CLARABEL_SETTINGS = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, m
 
 
 _STATUS_FIX = {
-    cp.INFEASIBLE: "check that the constraints are feasible (game.check_slater())",
-    cp.INFEASIBLE_INACCURATE: "check that the constraints are feasible (game.check_slater())",
-    cp.UNBOUNDED: "check that the game is monotone (jaxne.certify) and the constraints bounded",
-    cp.UNBOUNDED_INACCURATE: "check that the game is monotone (jaxne.certify)",
-    cp.USER_LIMIT: "clarabel hit its iteration limit: raise jaxne.qp.CLARABEL_SETTINGS['max_iter'] "
+    "infeasible": "check that the constraints are feasible (game.check_slater())",
+    "infeasible_inaccurate": "check that the constraints are feasible (game.check_slater())",
+    "unbounded": "check that the game is monotone (jaxne.certify) and the constraints bounded",
+    "unbounded_inaccurate": "check that the game is monotone (jaxne.certify)",
+    "user_limit": "clarabel hit its iteration limit: raise jaxne.qp.CLARABEL_SETTINGS['max_iter'] "
                    "or rescale the costs and lengths towards 1",
 }
 
 
-def solve(problem: cp.Problem, what: str, *, allow_inaccurate: bool = True) -> str:
+def solve(problem, what: str, *, allow_inaccurate: bool = True) -> str:
     """Solve ``problem`` with clarabel; raise :class:`SolverError` on failure, return the status.
 
     ``"optimal_inaccurate"`` is returned (not raised) when ``allow_inaccurate``: the callers
-    certify their answers and report that status with the certificate's numbers.
+    certify their answers and report that status with the certificate's numbers. (cvxpy is
+    imported where a programme is built, not with jaxne: 0.6 s of every process's start.)
     """
+    import cvxpy as cp
+
     try:
         with warnings.catch_warnings():  # cvxpy's generic "may be inaccurate": we report our own
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
@@ -108,6 +110,8 @@ def affine_vi_kkt(M: np.ndarray, q: np.ndarray, A: np.ndarray, c: np.ndarray):
     fast = active_set_vi(M, q, A, c)
     if fast is not None:
         return fast[0], fast[1], "optimal"
+    import cvxpy as cp
+
     z, y = cp.Variable(nv), cp.Variable(m)
     H = psd_part(M + M.T)
     obj = 0.5 * cp.quad_form(z, cp.psd_wrap(H)) + q @ z + c @ y
@@ -227,6 +231,8 @@ class Projector:
         self.prob = None
 
     def _build(self):
+        import cvxpy as cp
+
         nv = self.A.shape[1]
         self.point = cp.Parameter(nv)
         self.z = cp.Variable(nv)
@@ -266,6 +272,8 @@ def box_qp_min(g: np.ndarray, H: np.ndarray, A: np.ndarray, c: np.ndarray, z0: n
     if fast is not None:
         dv = fast[0] - z0
         return fast[0], float(g @ dv + 0.5 * dv @ H @ dv)
+    import cvxpy as cp
+
     z = cp.Variable(len(z0))
     d = z - z0
     obj = g @ d + 0.5 * cp.quad_form(d, cp.psd_wrap(psd_part(H)))

@@ -196,8 +196,9 @@ def test_simulate_detects_a_real_divergence_and_passes_a_healthy_run():
 
 
 def test_simulate_reports_max_steps():
-    sc = load("usv-monotone")
-    tr = sc.simulate(t1=5.0, progress=False, options=jaxne.SimulationOptions(
+    """An adaptive solve that runs out of steps says so (on the point masses: the status and
+    message do not depend on the plant, and the small loop compiles in a fraction of the USVs')."""
+    tr = point_mass_problem(+1.0).simulate(t1=5.0, progress=False, options=jaxne.SimulationOptions(
         solver="tsit5", dt=1e-3, save_every=1.0, chunks=1, max_steps=50))
     assert tr.status == "max_steps" and "max_steps" in tr.message
 
