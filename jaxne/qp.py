@@ -37,7 +37,8 @@ def solve(problem, what: str, *, allow_inaccurate: bool = True) -> str:
 
     ``"optimal_inaccurate"`` is returned (not raised) when ``allow_inaccurate``: the callers
     certify their answers and report that status with the certificate's numbers. (cvxpy is
-    imported where a programme is built, not with jaxne: 0.6 s of every process's start.)
+    imported where a programme is built, not with jaxne: its import is about half a second of
+    every process's start.)
     """
     import cvxpy as cp
 
