@@ -295,7 +295,8 @@ def certify(
     # multipliers: given, or those of the projection P_K(x - F(x)/l), exact at an NE
     step = 1.0 / lip if lip > 0 else 1.0  # lip = 0: F is constant
     slack = c - A @ xv
-    near = slack <= 1e-9 * (np.abs(c) + np.abs(A) @ np.abs(xv) + _TINY)  # rows active at x
+    row_scale = np.abs(c) + np.abs(A) @ np.abs(xv)  # |c_k| + |A_k| |x|, per row
+    near = slack <= 1e-9 * (row_scale + _TINY)  # rows active at x
     z, y_proj = Projector(A, c)(xv - step * Fv, active=near)
     nat = float(np.linalg.norm(xv - z))
     if local_multipliers is None and coupling_multipliers is None:
@@ -312,7 +313,7 @@ def certify(
     st_scale = max(np.linalg.norm(Fv), np.linalg.norm(Aty), lip * np.linalg.norm(xv), _TINY)
     pi_scale = max(np.linalg.norm(c), _norm2(A) * np.linalg.norm(xv) if len(c) else 0,
                    _TINY)
-    comp_scale = max(float(y @ (np.abs(c) + np.abs(A) @ np.abs(xv))) if len(y) else 0, _TINY)
+    comp_scale = max(float(y @ row_scale) if len(y) else 0, _TINY)
 
     Jc = np.asarray(game.coalition_costs(x))
     scales = []
@@ -339,7 +340,7 @@ def certify(
                 try:
                     val = float(_best_response(game, i, xv, Jac, Fv, A, c, tol))
                     rows = game.coalition_rows(i)
-                    feas_tol = 1e-10 * (np.abs(c[rows]) + np.abs(A[rows]) @ np.abs(xv) + _TINY)
+                    feas_tol = 1e-10 * (row_scale[rows] + _TINY)
                     if np.all(slack[rows] >= -feas_tol):  # x_i is feasible, so the gap is >= 0
                         val = max(val, 0.0)
                 except JaxneError as exc:

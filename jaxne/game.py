@@ -320,10 +320,10 @@ class CoalitionGame(eqx.Module):
             if b is not None and b.size:
                 scale = max(scale, float(jnp.max(jnp.abs(b))))
         rng = np.random.default_rng(seed)
-        declared = self.declared_quadratic()
-        if declared is not None:  # no content key: hashing the matrices costs more than this
-            self._check_declaration(rng.normal(size=(self.n, self.r)) * scale, rtol)
-            memo["quadratic"] = (True, *declared)
+        form = self._declared_form()
+        if form is not None:  # no content key: hashing the matrices costs more than this
+            self._check_declaration(*form, rng.normal(size=(self.n, self.r)) * scale, rtol)
+            memo["quadratic"] = (True, *self._model_of_form(*form))
             return memo["quadratic"]
         key = self.content_key()
         cached = None if key is None else _QUADRATIC_CACHE.get(key)
@@ -377,6 +377,11 @@ class CoalitionGame(eqx.Module):
         the oracle's 18 s at 120 agents, measured). Raises :class:`ValidationError` naming
         ``cost.quadratic_form`` for matrices of the wrong shape or not finite.
         """
+        form = self._declared_form()
+        return None if form is None else self._model_of_form(*form)
+
+    def _declared_form(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The cost's ``quadratic_form()`` as float64 numpy ``(P, p)``, checked, or ``None``."""
         form = getattr(self.cost, "quadratic_form", None)
         form = form() if callable(form) else None
         if form is None:
@@ -388,6 +393,11 @@ class CoalitionGame(eqx.Module):
                  f"return P: (n, n r, n r) = {(self.n, nr, nr)} and p: (n, n r) = {(self.n, nr)}")
         if not (np.all(np.isfinite(P)) and np.all(np.isfinite(p))):
             fail("cost.quadratic_form", "returned non-finite entries", "return finite P and p")
+        return P, p
+
+    def _model_of_form(self, P: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(M, q)`` of :meth:`declared_quadratic` from the checked ``(P, p)``."""
+        nr = self.n * self.r
         M, q = np.empty((nr, nr)), np.empty(nr)
         for members in self.coalitions:  # consecutive agents: slices are views, not copies
             m, rows = slice(members[0], members[-1] + 1), slice(members[0] * self.r,
@@ -396,10 +406,9 @@ class CoalitionGame(eqx.Module):
             q[rows] = p[m, rows].mean(axis=0)
         return M, q
 
-    def _check_declaration(self, x: np.ndarray, rtol: float) -> None:
-        """Refuse a ``quadratic_form`` that disagrees with ``J`` at ``x`` (and the origin):
-        two different quadratics agree at a random point with probability 0."""
-        P, p = (np.asarray(a, dtype=np.float64) for a in self.cost.quadratic_form())
+    def _check_declaration(self, P: np.ndarray, p: np.ndarray, x: np.ndarray, rtol: float) -> None:
+        """Refuse a ``quadratic_form`` ``(P, p)`` that disagrees with ``J`` at ``x`` (and the
+        origin): two different quadratics agree at a random point with probability 0."""
         v = x.reshape(-1)
         quad, lin = 0.5 * ((P @ v) @ v), p @ v
         Jx, J0 = (np.asarray(self.cost(a)) for a in (jnp.asarray(x), jnp.zeros_like(jnp.asarray(x))))
@@ -419,7 +428,8 @@ class CoalitionGame(eqx.Module):
         (:meth:`is_quadratic`, the loop's affine tracker model), so that loading a scenario
         again does not recompute them. A game with an unhashable static part is keyed by its
         identity; a game holding tracers (inside ``jit``) has no key: ``None``, do not cache.
-        Computed once per game object (a game, like every ``eqx.Module``, is immutable)."""
+        Computed once per game object, unless the game holds numpy arrays (which can be
+        written in place: then on every call, see :meth:`_memo`)."""
         memo = self._memo()
         if "key" not in memo:
             memo["key"] = self._content_key()
