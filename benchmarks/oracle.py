@@ -114,7 +114,7 @@ def time_split(game) -> dict:
     import cvxpy as cp
     from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
 
-    from jaxne import certificate, oracle, qp
+    from jaxne import certificate, memo, oracle, qp, quadratic
     from jaxne import game as game_mod
 
     sp = _Split()
@@ -123,11 +123,11 @@ def time_split(game) -> dict:
         (oracle, "slater_margins", "Slater LPs (clarabel's own interface)"),
         (game_mod.CoalitionGame, "is_quadratic", "quadratic test (python)"),
         (game_mod.CoalitionGame, "pseudo_gradient_jacobian", "JAX: dF/dx (Jacobians)"),
-        (game_mod.CoalitionGame, "_content_key", "content key (hashing the game's arrays)"),
+        (memo, "content_key", "content key (hashing the game's arrays)"),
         (game_mod.CoalitionGame, "pseudo_gradient", "JAX: F"),
         (game_mod.CoalitionGame, "coalition_costs", "JAX: costs"),
-        (game_mod.CoalitionGame, "declared_quadratic", "declared quadratic model (numpy)"),
-        (game_mod.CoalitionGame, "_check_declaration", "declaration checked against J"),
+        (quadratic, "model_of_form", "declared quadratic model (numpy)"),
+        (quadratic, "check_declaration", "declaration checked against J"),
         (qp, "active_set_vi", "active-set solves (numpy: KKT point, best responses, projection)"),
         (oracle, "affine_vi_kkt", "KKT QP (python, numpy)"),
         (qp, "polish", "polishing (active-set least squares)"),

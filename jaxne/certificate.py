@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from . import quadratic
 from .errors import JaxneError, SolverError, fail
 from .game import CoalitionGame
 from .qp import Projector, box_qp_min
@@ -277,7 +278,8 @@ def certify(
         Jac = np.asarray(game.pseudo_gradient_jacobian(x))
         game.require_finite(x, "the certified point x", Fv, Jac)
     sym = 0.5 * (Jac + Jac.T)
-    margin = float(np.linalg.eigvalsh(sym).min())
+    margin = (quadratic.monotonicity_margin(game) if quad
+              else float(np.linalg.eigvalsh(sym).min()))
     lip = _norm2(Jac)
     if not quad:
         rng = np.random.default_rng(seed)

@@ -15,8 +15,6 @@ Everything here is a pure function of ``x`` and jit-compiled; float64 is enabled
 
 from __future__ import annotations
 
-import hashlib
-import weakref
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
@@ -25,18 +23,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from . import memo, quadratic
 from .errors import ValidationError, fail
 
 __all__ = ["CoalitionGame", "StackedConstraints"]
-
-#: game.content_key() -> (game, is_quadratic, dF/dx at the origin, q or None): the test's own
-#: Jacobian (or the declared matrices) is the exact affine model of a quadratic game, so
-#: :meth:`CoalitionGame.quadratic_model` reuses it.
-_QUADRATIC_CACHE: dict[object, tuple] = {}
-#: id(game) -> (weak reference to the game, {what: value}): results computed once per game
-#: object (its content key, the quadratic verdict and model, the stacked constraints). Hashing
-#: a 120-agent game's arrays takes 0.2 s, and one solve_ne asks for these a dozen times.
-_MEMO: dict[int, tuple] = {}
 
 CostFn = Callable[[Float[Array, "n r"]], Float[Array, " n"]]
 
@@ -306,64 +296,10 @@ class CoalitionGame(eqx.Module):
         A cost that declares its matrices (:meth:`declared_quadratic`) is checked against
         ``J`` itself at a random point, and its declaration is believed; otherwise this
         compares ``dF/dx`` at the origin and at two random points (spread over the scale of
-        the constraint data): equal to ``rtol`` means affine. Cached on first call.
+        the constraint data): equal to ``rtol`` means affine. Cached on first call
+        (:func:`jaxne.quadratic.verdict`).
         """
-        return self._quadratic(rtol, seed)[0]
-
-    def _quadratic(self, rtol: float = 1e-9, seed: int = 0) -> tuple:
-        """``(is_quadratic, dF/dx at 0 or the declared M, the declared q or None)``."""
-        memo = self._memo()
-        if "quadratic" in memo:
-            return memo["quadratic"]
-        scale = 1.0
-        for b in (self.local_b, self.coupling_b):
-            if b is not None and b.size:
-                scale = max(scale, float(jnp.max(jnp.abs(b))))
-        rng = np.random.default_rng(seed)
-        form = self._declared_form()
-        if form is not None:  # no content key: hashing the matrices costs more than this
-            self._check_declaration(*form, rng.normal(size=(self.n, self.r)) * scale, rtol)
-            memo["quadratic"] = (True, *self._model_of_form(*form))
-            return memo["quadratic"]
-        key = self.content_key()
-        cached = None if key is None else _QUADRATIC_CACHE.get(key)
-        if cached is not None:
-            memo["quadratic"] = cached[1:]
-            return memo["quadratic"]
-        J0 = np.asarray(self.pseudo_gradient_jacobian(jnp.zeros((self.n, self.r))))
-        result = bool(np.all(np.isfinite(J0)))  # a cost undefined at 0 is not quadratic
-        for _ in range(2 if result else 0):
-            x = jnp.asarray(rng.normal(size=(self.n, self.r)) * scale)
-            J1 = np.asarray(self.pseudo_gradient_jacobian(x))
-            if not np.all(np.isfinite(J1)) or np.max(np.abs(J1 - J0)) > rtol * max(
-                    np.max(np.abs(J0)), np.max(np.abs(J1)), 1e-300):
-                result = False
-                break
-        if key is not None:
-            _QUADRATIC_CACHE[key] = (self, result, J0, None)
-        memo["quadratic"] = (result, J0, None)
-        return memo["quadratic"]
-
-    def _memo(self) -> dict:
-        """This game object's entry of :data:`_MEMO` (created empty; dropped with the game).
-
-        A game holding a numpy array (which can be written in place) gets a fresh, unkept
-        dict on every call: nothing is remembered for it, as before the memo existed.
-        """
-        key = id(self)
-        hit = _MEMO.get(key)
-        if hit is not None and hit[0]() is self:
-            return hit[1]
-        if any(isinstance(a, np.ndarray) for a in jax.tree.leaves(self)):
-            return {}
-
-        def drop(ref, key=key):
-            if _MEMO.get(key, (None,))[0] is ref:
-                del _MEMO[key]
-
-        entry = {}
-        _MEMO[key] = (weakref.ref(self, drop), entry)
-        return entry
+        return quadratic.verdict(self, rtol, seed)[0]
 
     def declared_quadratic(self) -> tuple[np.ndarray, np.ndarray] | None:
         """``(M, q)`` with ``F(z) = M vec(z) + q``, read off the cost's own matrices, or ``None``.
@@ -377,49 +313,7 @@ class CoalitionGame(eqx.Module):
         the oracle's 18 s at 120 agents, measured). Raises :class:`ValidationError` naming
         ``cost.quadratic_form`` for matrices of the wrong shape or not finite.
         """
-        form = self._declared_form()
-        return None if form is None else self._model_of_form(*form)
-
-    def _declared_form(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The cost's ``quadratic_form()`` as float64 numpy ``(P, p)``, checked, or ``None``."""
-        form = getattr(self.cost, "quadratic_form", None)
-        form = form() if callable(form) else None
-        if form is None:
-            return None
-        nr = self.n * self.r
-        P, p = (np.asarray(a, dtype=np.float64) for a in form)
-        if P.shape != (self.n, nr, nr) or p.shape != (self.n, nr):
-            fail("cost.quadratic_form", f"returned P of shape {P.shape} and p of shape {p.shape}",
-                 f"return P: (n, n r, n r) = {(self.n, nr, nr)} and p: (n, n r) = {(self.n, nr)}")
-        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(p))):
-            fail("cost.quadratic_form", "returned non-finite entries", "return finite P and p")
-        return P, p
-
-    def _model_of_form(self, P: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(M, q)`` of :meth:`declared_quadratic` from the checked ``(P, p)``."""
-        nr = self.n * self.r
-        M, q = np.empty((nr, nr)), np.empty(nr)
-        for members in self.coalitions:  # consecutive agents: slices are views, not copies
-            m, rows = slice(members[0], members[-1] + 1), slice(members[0] * self.r,
-                                                                (members[-1] + 1) * self.r)
-            M[rows] = 0.5 * (P[m, rows, :].mean(axis=0) + P[m, :, rows].mean(axis=0).T)
-            q[rows] = p[m, rows].mean(axis=0)
-        return M, q
-
-    def _check_declaration(self, P: np.ndarray, p: np.ndarray, x: np.ndarray, rtol: float) -> None:
-        """Refuse a ``quadratic_form`` ``(P, p)`` that disagrees with ``J`` at ``x`` (and the
-        origin): two different quadratics agree at a random point with probability 0."""
-        v = x.reshape(-1)
-        quad, lin = 0.5 * ((P @ v) @ v), p @ v
-        Jx, J0 = (np.asarray(self.cost(a)) for a in (jnp.asarray(x), jnp.zeros_like(jnp.asarray(x))))
-        J = Jx - J0  # a constant in J cancels here, to its rounding (hence |J0| in the scale)
-        gap = np.abs(J - quad - lin)
-        if not np.all(gap <= rtol * (np.abs(quad) + np.abs(lin) + np.abs(Jx) + np.abs(J0) + 1e-300)):
-            a = int(np.argmax(gap))
-            fail("cost.quadratic_form", f"its matrices give J_{a}(x) - J_{a}(0) = "
-                 f"{quad[a] + lin[a]:.12g} at a random point where J itself gives {J[a]:.12g}",
-                 "return the P and p of J_a(x) = 1/2 v^T P_a v + p_a^T v + const, v = vec(x), or "
-                 "None when J is not quadratic")
+        return quadratic.declared_model(self)
 
     def content_key(self):
         """A hashable key, equal for two games of the same structure (the same cost objects'
@@ -429,62 +323,30 @@ class CoalitionGame(eqx.Module):
         again does not recompute them. A game with an unhashable static part is keyed by its
         identity; a game holding tracers (inside ``jit``) has no key: ``None``, do not cache.
         Computed once per game object, unless the game holds numpy arrays (which can be
-        written in place: then on every call, see :meth:`_memo`)."""
-        memo = self._memo()
-        if "key" not in memo:
-            memo["key"] = self._content_key()
-        return memo["key"]
-
-    def _content_key(self):
-        leaves, treedef = jax.tree.flatten(self)
-        parts = []
-        for a in leaves:
-            if isinstance(a, jax.core.Tracer):
-                return None
-            if isinstance(a, (jax.Array, np.ndarray, np.generic)):
-                weak = bool(getattr(a, "weak_type", False))
-                if jnp.issubdtype(a.dtype, jax.dtypes.prng_key):  # typed keys: their bits
-                    a, kind = jax.random.key_data(a), f"key<{jax.random.key_impl(a)}>"
-                else:
-                    kind = str(a.dtype)
-                arr = np.ascontiguousarray(np.asarray(a))
-                parts.append((arr.shape, kind, weak, hashlib.sha1(arr.tobytes()).hexdigest()))
-            else:
-                parts.append(a)
-        key = ("content", treedef, tuple(parts))
-        try:
-            hash(key)
-        except TypeError:
-            return ("id", id(self))
-        return key
+        written in place: then on every call, see :func:`jaxne.memo.memo`)."""
+        kept = memo.memo(self)
+        if "key" not in kept:
+            kept["key"] = memo.content_key(self)
+        return kept["key"]
 
     def quadratic_model(self) -> tuple[np.ndarray, np.ndarray]:
         """``(M, q)`` with ``F(z) = M vec(z) + q`` exactly, for a quadratic game.
 
         ``M`` is ``dF/dx`` at the origin, the very matrix :meth:`is_quadratic` computed and
         compared with two other points (reused, not recomputed: a Jacobian costs ``n r``
-        reverse passes); ``q = F(0)``. Raises ``ValueError`` for a game that is not quadratic,
-        and :meth:`require_finite`'s error when ``F(0)`` is not finite.
+        reverse passes), or the declared one; ``q = F(0)``. Raises ``ValueError`` for a game
+        that is not quadratic, and :meth:`require_finite`'s error when ``F(0)`` is not finite.
         """
-        quadratic, M, q = self._quadratic()
-        if not quadratic:
-            raise ValueError("quadratic_model: the game is not quadratic (its pseudo-gradient "
-                             "is not affine); use affine_model(x) for a linearisation at x")
-        if q is None:  # autodiff: M is dF/dx at 0, q = F(0)
-            zero = jnp.zeros((self.n, self.r))
-            q = np.asarray(self.pseudo_gradient(zero)).reshape(-1)
-            self.require_finite(zero, "x = 0 (the quadratic model's origin)", q, M)
-            self._memo()["quadratic"] = (True, M, q)
-        return M, q
+        return quadratic.exact_model(self)
 
     # ---------------------------------------------------------- constraints
     def stacked_constraints(self) -> StackedConstraints:
         """All constraints as ``A vec(x) <= c`` in float64 numpy (for the oracle); built once
         per game object (do not write into its arrays)."""
-        memo = self._memo()
-        if "stacked" not in memo:
-            memo["stacked"] = self._stacked_constraints()
-        return memo["stacked"]
+        kept = memo.memo(self)
+        if "stacked" not in kept:
+            kept["stacked"] = self._stacked_constraints()
+        return kept["stacked"]
 
     def _stacked_constraints(self) -> StackedConstraints:
         n, r = self.n, self.r

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from . import quadratic
 from .assumptions import slater_margins
 from .certificate import Certificate, certify, split_multipliers
 from .errors import AccuracyWarning, NotMonotoneError, SolverError
@@ -64,9 +65,10 @@ class NEResult:
                 "certificate": self.certificate.to_dict()}
 
 
-def _require_monotone(M: np.ndarray, where: str) -> float:
-    S = 0.5 * (M + M.T)
-    margin = float(np.linalg.eigvalsh(S).min())
+def _require_monotone(M: np.ndarray, where: str, margin: float | None = None) -> float:
+    """``lambda_min(sym M)`` (``margin`` when already known), or :class:`NotMonotoneError`."""
+    if margin is None:
+        margin = float(np.linalg.eigvalsh(0.5 * (M + M.T)).min())
     tol = 1e-10 * max(np.abs(M).max(), 1e-300)
     if margin < -tol:
         raise NotMonotoneError(
@@ -117,7 +119,7 @@ def solve_ne(
     A, c = sc.A, sc.c
     if game.is_quadratic():
         M, q = game.quadratic_model()
-        _require_monotone(M, "")
+        _require_monotone(M, "", quadratic.monotonicity_margin(game))
         try:
             z, y, status = affine_vi_kkt(M, q, A, c)
         except SolverError as exc:
