@@ -16,11 +16,31 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .errors import fail
 from .game import CoalitionGame
 from .graphs import Graph
 
 __all__ = ["NeighbourCost", "QuadraticCost", "random_connected_graph", "random_quadratic_game",
            "random_sparse_game", "random_strong_digraph", "split_coalitions"]
+
+
+def _check_sizes(seed, n, r, num_coalitions, counts=(), reals=()) -> None:
+    """Refuse bad generator arguments, naming the argument: ``seed >= 0``, ``n, r >= 1``,
+    ``1 <= num_coalitions <= n``; ``counts`` ``(name, value, least)``; ``reals`` ``(name,
+    value, positive, example)`` finite numbers."""
+    ints = [("seed", seed, 0), ("n", n, 1), ("r", r, 1), ("num_coalitions", num_coalitions, 1),
+            *counts]
+    for name, v, least in ints:
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < least:
+            fail(name, f"must be an integer >= {least}, got {v!r}", f"pass e.g. {name}={max(least, 2)}")
+    if num_coalitions > n:
+        fail("num_coalitions", f"{num_coalitions} coalitions cannot be made of n = {n} agents",
+             "give every coalition at least one agent: num_coalitions <= n")
+    for name, v, positive, example in reals:
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v) \
+                or (positive and v <= 0):
+            fail(name, f"must be a finite{' positive' if positive else ''} number, got {v!r}",
+                 f"pass e.g. {name}={example}")
 
 
 def split_coalitions(n: int, num_coalitions: int) -> list[list[int]]:
@@ -62,8 +82,13 @@ def random_quadratic_game(
     **Arguments:** ``seed``; sizes ``n``, ``r``, ``num_coalitions``; ``p`` coupling rows per
     coalition; ``margin``, the smallest eigenvalue of ``sym dF/dx`` (for the quadratic part);
     ``coupling_strength``, the scale of cross-agent terms; ``box`` / ``coupling`` to include
-    those constraints; ``nonquadratic``, the ``log cosh`` weight.
+    those constraints; ``nonquadratic``, the ``log cosh`` weight. A ``margin <= 0`` gives a
+    game that is not strongly monotone (for testing what refuses one); its boxes are then
+    placed around a least-squares point when ``dF/dx`` is singular.
     """
+    _check_sizes(seed, n, r, num_coalitions, counts=[("p", p, 0)],
+                 reals=[("margin", margin, False, 0.5), ("coupling_strength", coupling_strength, False, 1.0),
+                        ("nonquadratic", nonquadratic, False, 0.1)])
     rng = np.random.default_rng(seed)
     nr = n * r
     coal = split_coalitions(n, num_coalitions)
@@ -87,7 +112,10 @@ def random_quadratic_game(
     for a in range(n):
         P[a] += shift * np.diag(own[a])
     M += shift * np.eye(nr)
-    xu = np.linalg.solve(M, -q).reshape(n, r)
+    try:
+        xu = np.linalg.solve(M, -q).reshape(n, r)
+    except np.linalg.LinAlgError:  # margin <= 0 can make dF/dx singular: any centre will do
+        xu = np.linalg.lstsq(M, -q, rcond=None)[0].reshape(n, r)
     spread = max(float(np.std(xu)), 1e-3)
     kw = {}
     if box:
@@ -144,6 +172,11 @@ def random_sparse_game(seed: int, n: int, r: int, num_coalitions: int, *, degree
     coordinates sum to at most ``m box / 2``) keep Assumption 3. Not quadratic (a ``log cosh``
     term), so the closed loop uses autodiff gradients at every size.
     """
+    _check_sizes(seed, n, r, num_coalitions, counts=[("degree", degree, 1)],
+                 reals=[("coupling_strength", coupling_strength, False, 0.2), ("box", box, True, 50.0)])
+    if degree > n - 1:
+        fail("degree", f"each cost reads {degree} other agents, but there are only n - 1 = {n - 1}",
+             f"pass degree <= {n - 1}")
     rng = np.random.default_rng(seed)
     coal = split_coalitions(n, num_coalitions)
     nbr = np.stack([rng.choice(np.delete(np.arange(n), a), size=degree, replace=False)

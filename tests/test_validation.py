@@ -147,3 +147,28 @@ def test_all_errors_are_jaxne_errors():
     for cls in (ValidationError, InfeasibleError, jaxne.errors.GraphError,
                 jaxne.errors.NotMonotoneError, jaxne.errors.SolverError):
         assert issubclass(cls, JaxneError)
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(seed=-1), "seed"), (dict(n=0), "n"), (dict(r=0), "r"), (dict(num_coalitions=5), "num_coalitions"),
+    (dict(num_coalitions=True), "num_coalitions"), (dict(p=-1), "p"), (dict(margin=float("nan")), "margin"),
+    (dict(nonquadratic=float("inf")), "nonquadratic"), (dict(n=2.0), "n")])
+def test_random_game_generators_name_the_bad_argument(kw, field):
+    from jaxne.random_games import random_quadratic_game, random_sparse_game
+    args = {"seed": 0, "n": 4, "r": 2, "num_coalitions": 2, **kw}
+    with pytest.raises(ValidationError, match=rf"^{field}: .*Fix: "):
+        random_quadratic_game(**args)
+    with pytest.raises(ValidationError, match=r"^degree: .*only n - 1 = 3"):
+        random_sparse_game(0, 4, 2, 2, degree=4)
+    with pytest.raises(ValidationError, match=r"^box: must be a finite positive number"):
+        random_sparse_game(0, 4, 2, 2, box=0.0)
+
+
+def test_random_game_with_zero_margin_is_built_even_when_dF_dx_is_singular():
+    """margin = 0 with one scalar agent makes dF/dx exactly 0: the boxes go around a
+    least-squares point instead of failing in a singular solve."""
+    from jaxne.random_games import random_quadratic_game
+    game = random_quadratic_game(0, 1, 1, 1, margin=0.0)
+    M, _ = game.quadratic_model()
+    assert np.abs(M).max() <= 1e-12 and np.all(np.isfinite(np.asarray(game.local_b)))
+    assert abs(np.linalg.eigvalsh(0.5 * (M + M.T)).min()) <= 1e-12
