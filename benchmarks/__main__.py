@@ -30,6 +30,7 @@ import jaxne  # noqa: F401  (float64)
 from .batch import batch_sweep, batch_vs_sequential
 from .oracle import run as oracle_vs_nashopt
 from .profile_field import profile
+from .readme import update_readme
 from .rollout import per_step
 from .scaling import plot, scaling
 from .schedule import full_horizon, to_1e3
@@ -239,14 +240,6 @@ def results_table(results: dict) -> str:
         lines.append(f"| oracle, {r['n']} agents: `solve_ne` with its certificate, against NashOpt | "
                      f"{r['jaxne_s']:.3f} s; {against} |")
     return "\n".join(lines)
-
-
-def update_readme(path, table: str, mark: str = "results.md") -> None:
-    """Put ``table`` between the README's ``<!-- MARK -->`` and ``<!-- /MARK -->``."""
-    text = pathlib.Path(path).read_text()
-    start, end = f"<!-- {mark} -->\n", f"<!-- /{mark} -->"
-    a, b = text.index(start) + len(start), text.index(end)
-    pathlib.Path(path).write_text(text[:a] + table + "\n" + text[b:])
 
 
 def _cpu_model() -> str:

@@ -44,6 +44,8 @@ import numpy as np
 import jaxne
 from jaxne.random_games import random_quadratic_game
 
+from .readme import README, update_readme
+
 HERE = pathlib.Path(__file__).resolve().parent
 METHODS = ("dr_daqp", "lemke", "lemke_dual", "op_extrap", "qp_gnep")
 AGREE = 1e-6
@@ -243,14 +245,6 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
-def write_readme(text: str, readme=HERE.parent / "README.md") -> None:
-    """Put ``text`` between README.md's ``<!-- oracle -->`` and ``<!-- /oracle -->`` marks."""
-    doc = pathlib.Path(readme).read_text()
-    start, end = "<!-- oracle -->", "<!-- /oracle -->"
-    head, rest = doc.split(start, 1)
-    pathlib.Path(readme).write_text(head + start + "\n\n" + text + "\n\n" + rest[rest.index(end):])
-
-
 def _dist_version(name: str):
     from importlib.metadata import PackageNotFoundError, version
 
@@ -276,7 +270,7 @@ def main(argv=None):
     atomic_write_json(path, results)
     text = table(res)
     if a.readme:
-        write_readme(text)
+        update_readme(README, text, mark="oracle")
     print(text)
     return res
 

@@ -46,6 +46,8 @@ from jaxne.scenarios import load
 from jaxne.simulate import save_grid
 from jaxne.sweeps import swept_stack
 
+from .readme import README, update_readme
+
 HERE = pathlib.Path(__file__).resolve().parent
 SWEEPS = {  # 16 values each
     "communication.dropout": tuple(round(0.05 * k, 2) for k in range(16)),  # 0 to 0.75
@@ -134,15 +136,6 @@ def readme_block(entry: dict) -> str:
     return "\n".join(lines)
 
 
-def write_readme(entry: dict) -> None:
-    path = HERE.parent / "README.md"
-    text = path.read_text()
-    head, rest = text.split("<!-- realism-sweep -->", 1)
-    _, tail = rest.split("<!-- /realism-sweep -->", 1)
-    path.write_text(f"{head}<!-- realism-sweep -->\n\n{readme_block(entry)}\n\n"
-                    f"<!-- /realism-sweep -->{tail}")
-
-
 def main(argv=None):
     import argparse
 
@@ -156,7 +149,7 @@ def main(argv=None):
     out = HERE / "results.json"
     data = json.loads(out.read_text()) if out.exists() else {}
     if args.readme:
-        write_readme(data["realism_sweep"])
+        update_readme(README, "\n" + readme_block(data["realism_sweep"]) + "\n", mark="realism-sweep")
         return
     by = [{"setting": k, "rows": [compare(k, s) for s in (1, 4)]} for k in SWEEPS]
     rows = [r for b in by for r in b["rows"]]

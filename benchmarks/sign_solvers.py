@@ -19,6 +19,8 @@ import numpy as np
 import jaxne
 from jaxne.scenarios import load
 
+from .readme import README, update_readme
+
 
 def main(t1: float = 20.0):
     sc = load("usv-monotone")
@@ -59,16 +61,6 @@ def table(rows, t1, epsilon) -> str:
     return "\n".join(lines)
 
 
-def write_readme(text: str) -> None:
-    import pathlib
-
-    readme = pathlib.Path(__file__).resolve().parents[1] / "README.md"
-    start, end = "<!-- sign-solvers -->", "<!-- /sign-solvers -->"
-    doc = readme.read_text()
-    head, rest = doc.split(start, 1)
-    readme.write_text(head + start + "\n\n" + text + "\n\n" + rest[rest.index(end):])
-
-
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--t1", type=float, default=20.0)
@@ -76,4 +68,5 @@ if __name__ == "__main__":
     a = ap.parse_args()
     rows = main(a.t1)
     if a.readme:
-        write_readme(table(rows, a.t1, load("usv-monotone").epsilon))
+        update_readme(README, "\n" + table(rows, a.t1, load("usv-monotone").epsilon) + "\n",
+                      mark="sign-solvers")
