@@ -12,6 +12,7 @@ strictly feasible point (Assumption 3).
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -25,20 +26,21 @@ __all__ = ["NeighbourCost", "QuadraticCost", "random_connected_graph", "random_q
 
 
 def _check_sizes(seed, n, r, num_coalitions, counts=(), reals=()) -> None:
-    """Refuse bad generator arguments, naming the argument: ``seed >= 0``, ``n, r >= 1``,
+    """Refuse bad generator arguments, naming the argument: ``seed >= 0`` (or ``None``: fresh
+    entropy, as numpy's), ``n, r >= 1``,
     ``1 <= num_coalitions <= n``; ``counts`` ``(name, value, least)``; ``reals`` ``(name,
     value, positive, example)`` finite numbers."""
-    ints = [("seed", seed, 0), ("n", n, 1), ("r", r, 1), ("num_coalitions", num_coalitions, 1),
-            *counts]
+    ints = [("seed", 0 if seed is None else seed, 0), ("n", n, 1), ("r", r, 1),
+            ("num_coalitions", num_coalitions, 1), *counts]
     for name, v, least in ints:
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < least:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < least:
             fail(name, f"must be an integer >= {least}, got {v!r}", f"pass e.g. {name}={max(least, 2)}")
     if num_coalitions > n:
         fail("num_coalitions", f"{num_coalitions} coalitions cannot be made of n = {n} agents",
              "give every coalition at least one agent: num_coalitions <= n")
     for name, v, positive, example in reals:
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not np.isfinite(v) \
-                or (positive and v <= 0):
+        if isinstance(v, (bool, np.bool_)) or np.ndim(v) != 0 or not np.issubdtype(
+                np.asarray(v).dtype, np.number) or not np.isfinite(v) or (positive and v <= 0):
             fail(name, f"must be a finite{' positive' if positive else ''} number, got {v!r}",
                  f"pass e.g. {name}={example}")
 
@@ -84,7 +86,7 @@ def random_quadratic_game(
     ``coupling_strength``, the scale of cross-agent terms; ``box`` / ``coupling`` to include
     those constraints; ``nonquadratic``, the ``log cosh`` weight. A ``margin <= 0`` gives a
     game that is not strongly monotone (for testing what refuses one); its boxes are then
-    placed around a least-squares point when ``dF/dx`` is singular.
+    placed around a least-squares point (``dF/dx`` may be singular).
     """
     _check_sizes(seed, n, r, num_coalitions, counts=[("p", p, 0)],
                  reals=[("margin", margin, False, 0.5), ("coupling_strength", coupling_strength, False, 1.0),
@@ -112,10 +114,10 @@ def random_quadratic_game(
     for a in range(n):
         P[a] += shift * np.diag(own[a])
     M += shift * np.eye(nr)
-    try:
+    if margin > 1e-8 * np.abs(M).max():  # strongly monotone: M v . v >= margin |v|^2, M invertible
         xu = np.linalg.solve(M, -q).reshape(n, r)
-    except np.linalg.LinAlgError:  # margin <= 0 can make dF/dx singular: any centre will do
-        xu = np.linalg.lstsq(M, -q, rcond=None)[0].reshape(n, r)
+    else:  # margin <= 0 can make dF/dx (nearly) singular: a least-squares centre will do
+        xu = np.linalg.lstsq(M, -q, rcond=1e-10)[0].reshape(n, r)
     spread = max(float(np.std(xu)), 1e-3)
     kw = {}
     if box:
@@ -137,7 +139,7 @@ def random_quadratic_game(
             total = np.maximum(total, at_inner + 0.1 * spread * np.sqrt(len(members)))
             g[members] = total / len(members)
         kw["coupling_A"], kw["coupling_b"] = G, g
-    cost = QuadraticCost(jnp.asarray(P), jnp.asarray(lin), jnp.asarray(own), float(nonquadratic))
+    cost = QuadraticCost(jax.device_put(P), jax.device_put(lin), jax.device_put(own), float(nonquadratic))
     return CoalitionGame(coal, cost, action_dim=r, **kw)
 
 
@@ -174,6 +176,8 @@ def random_sparse_game(seed: int, n: int, r: int, num_coalitions: int, *, degree
     """
     _check_sizes(seed, n, r, num_coalitions, counts=[("degree", degree, 1)],
                  reals=[("coupling_strength", coupling_strength, False, 0.2), ("box", box, True, 50.0)])
+    if n < 2:
+        fail("n", f"a sparse game couples each agent to others; n = {n} has none", "pass n >= 2")
     if degree > n - 1:
         fail("degree", f"each cost reads {degree} other agents, but there are only n - 1 = {n - 1}",
              f"pass degree <= {n - 1}")
@@ -182,8 +186,8 @@ def random_sparse_game(seed: int, n: int, r: int, num_coalitions: int, *, degree
     nbr = np.stack([rng.choice(np.delete(np.arange(n), a), size=degree, replace=False)
                     for a in range(n)])
     C = rng.uniform(-1, 1, size=(n, degree, r, r)) * coupling_strength / degree
-    cost = NeighbourCost(jnp.ones(n), jnp.asarray(rng.uniform(-box, box, (n, r)) * 0.5),
-                         jnp.asarray(nbr), jnp.asarray(C), 0.1)
+    cost = NeighbourCost(jnp.ones(n), jax.device_put(rng.uniform(-box, box, (n, r)) * 0.5),
+                         jax.device_put(nbr), jax.device_put(C), 0.1)
     B = np.concatenate([np.eye(r), -np.eye(r)])
     G = np.zeros((n, 1, r))
     G[:, 0, 0] = 1.0

@@ -162,13 +162,21 @@ def test_random_game_generators_name_the_bad_argument(kw, field):
         random_sparse_game(0, 4, 2, 2, degree=4)
     with pytest.raises(ValidationError, match=r"^box: must be a finite positive number"):
         random_sparse_game(0, 4, 2, 2, box=0.0)
+    with pytest.raises(ValidationError, match=r"^n: a sparse game couples each agent to others"):
+        random_sparse_game(0, 1, 1, 1)
 
 
 def test_random_game_with_zero_margin_is_built_even_when_dF_dx_is_singular():
-    """margin = 0 with one scalar agent makes dF/dx exactly 0: the boxes go around a
-    least-squares point instead of failing in a singular solve."""
+    """margin = 0 with one scalar agent makes dF/dx exactly 0, with one coalition of two
+    coordinates only nearly singular (cond ~ 1e16, where a plain solve put the boxes at 1e16):
+    the boxes go around a least-squares point, and the oracle certifies the game's NE."""
     from jaxne.random_games import random_quadratic_game
     game = random_quadratic_game(0, 1, 1, 1, margin=0.0)
     M, _ = game.quadratic_model()
     assert np.abs(M).max() <= 1e-12 and np.all(np.isfinite(np.asarray(game.local_b)))
     assert abs(np.linalg.eigvalsh(0.5 * (M + M.T)).min()) <= 1e-12
+    near = random_quadratic_game(2, 1, 2, 1, margin=0.0)
+    assert np.abs(np.asarray(near.local_b)).max() < 1e3
+    assert jaxne.solve_ne(near).certificate.kkt_residual < 1e-8
+    # what users passed before the checks existed still works
+    random_quadratic_game(None, 4, 2, 2, margin=np.asarray(0.5), p=np.int32(1))
