@@ -77,7 +77,7 @@ def _check_pair(A, b, n, r, nameA, nameb, rows):
             fail(nm, f"non-finite entry {arr[tuple(idx)]} at index {idx}",
                  "use finite numbers; drop a bound instead of setting it to inf (pad with a zero "
                  "row and b = 0)")
-    return jnp.asarray(A), jnp.asarray(b)
+    return jax.device_put(A), jax.device_put(b)  # jnp.asarray compiles a copy per shape
 
 
 class StackedConstraints(eqx.Module):
@@ -211,15 +211,18 @@ class CoalitionGame(eqx.Module):
             bad = np.unique(np.argwhere(~np.isfinite(arr))[:, 0]).tolist()
             fail(name, f"non-finite entries at agents {bad}",
                  "pass finite actions")
-        return jnp.asarray(arr)
+        return jax.device_put(arr)
 
     # --------------------------------------------------------------- cost maps
+    @eqx.filter_jit
     def agent_costs(self, x: Float[Array, "n r"]) -> Float[Array, " n"]:
         """Every agent's local cost ``J_ij(x)``."""
         return self.cost(x)
 
+    @eqx.filter_jit
     def coalition_costs(self, x: Float[Array, "n r"]) -> Float[Array, " N"]:
-        """Coalition costs ``J_i(x) = (1/m_i) sum_j J_ij(x)`` (Section III)."""
+        """Coalition costs ``J_i(x) = (1/m_i) sum_j J_ij(x)`` (Section III); compiled, like
+        every cost map here (a cost run op by op compiles each of its operations)."""
         idx = jnp.asarray(self.coalition_index)
         sums = jax.ops.segment_sum(self.cost(x), idx, num_segments=self.num_coalitions)
         return sums / jnp.asarray(self.coalition_sizes, dtype=sums.dtype)

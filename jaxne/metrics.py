@@ -16,6 +16,9 @@ derivative at 0 (no NaN tangents when tuning).
 
 from __future__ import annotations
 
+import functools
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -23,8 +26,12 @@ from jaxtyping import Array, Float
 __all__ = ["effort_rate", "norm", "peak_control", "relative_error", "time_to"]
 
 
+@functools.partial(jax.jit, static_argnames="axis")
 def norm(v: Float[Array, "..."], axis=None) -> Float[Array, "..."]:
-    """Euclidean norm over ``axis`` that keeps NaN/inf and is differentiable at 0."""
+    """Euclidean norm over ``axis`` that keeps NaN/inf and is differentiable at 0.
+
+    These measures are compiled (``jax.jit``; inlined inside a traced caller): run op by op on
+    a trajectory, each of their operations would compile a program of its own per shape."""
     sq = jnp.sum(v**2, axis=axis)
     zero = sq == 0
     return jnp.where(zero, 0.0, jnp.sqrt(jnp.where(zero, 1.0, sq)))
@@ -33,9 +40,18 @@ def norm(v: Float[Array, "..."], axis=None) -> Float[Array, "..."]:
 def relative_error(x: Float[Array, "*T n r"], x_star: Float[Array, "n r"],
                    x0: Float[Array, "n r"] | None = None) -> Float[Array, "*T"]:
     """``||x - x*|| / ||x0 - x*||``; ``x0`` defaults to ``x[0]`` (a time axis first)."""
-    x, x_star = jnp.asarray(x), jnp.asarray(x_star)
+    return _relative_error(*(_array(a) for a in (x, x_star, x0)))
+
+
+def _array(a):
+    """``a`` as an array for a compiled measure (nested lists too; arrays and tracers as they are)."""
+    return a if a is None or isinstance(a, (jax.Array, np.ndarray, np.generic)) else np.asarray(a)
+
+
+@jax.jit
+def _relative_error(x, x_star, x0):
     err = norm(x - x_star, axis=(-2, -1))
-    base = norm((x[0] if x0 is None else jnp.asarray(x0)) - x_star, axis=(-2, -1))
+    base = norm((x[0] if x0 is None else x0) - x_star, axis=(-2, -1))
     return err / jnp.maximum(base, 1e-300)
 
 
@@ -63,4 +79,9 @@ def effort_rate(t, y, outputs, gains) -> Float[Array, ""]:
 
 def peak_control(u: Float[Array, "*T n r"]) -> Float[Array, ""]:
     """``max ||u_a||`` over agents and any leading (time) axes; NaN if any entry is NaN."""
-    return jnp.max(norm(jnp.asarray(u), axis=-1))
+    return _peak_control(_array(u))
+
+
+@jax.jit
+def _peak_control(u):
+    return jnp.max(norm(u, axis=-1))

@@ -45,7 +45,7 @@ def verdict(game, rtol: float = 1e-9, seed: int = 0) -> tuple:
     scale = 1.0
     for b in (game.local_b, game.coupling_b):
         if b is not None and b.size:
-            scale = max(scale, float(jnp.max(jnp.abs(b))))
+            scale = max(scale, float(np.max(np.abs(np.asarray(b)))))
     rng = np.random.default_rng(seed)
     form = declared_form(game)
     if form is not None:  # no content key: hashing the matrices costs more than this
@@ -118,7 +118,7 @@ def check_declaration(game, P: np.ndarray, p: np.ndarray, x: np.ndarray, rtol: f
     origin): two different quadratics agree at a random point with probability 0."""
     v = x.reshape(-1)
     quad, lin = 0.5 * ((P @ v) @ v), p @ v
-    Jx, J0 = (np.asarray(game.cost(a)) for a in (jnp.asarray(x), jnp.zeros_like(jnp.asarray(x))))
+    Jx, J0 = (np.asarray(game.agent_costs(a)) for a in (jnp.asarray(x), jnp.zeros(x.shape)))
     J = Jx - J0  # a constant in J cancels here, to its rounding (hence |J0| in the scale)
     gap = np.abs(J - quad - lin)
     if not np.all(gap <= rtol * (np.abs(quad) + np.abs(lin) + np.abs(Jx) + np.abs(J0) + 1e-300)):

@@ -83,7 +83,7 @@ def _lipschitz_gamma(game: CoalitionGame, x) -> float:
         chi = jnp.broadcast_to(y, (game.n,) + y.shape)
         return game.partial_gradients(chi).reshape(-1)
 
-    Jg = np.asarray(jax.jacfwd(gamma)(jnp.asarray(x))).reshape(-1, game.n * game.r)
+    Jg = np.asarray(jax.jit(jax.jacfwd(gamma))(jnp.asarray(x))).reshape(-1, game.n * game.r)
     return float(np.linalg.norm(Jg, 2))
 
 

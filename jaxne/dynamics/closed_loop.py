@@ -271,7 +271,7 @@ class ClosedLoop(eqx.Module):
                       theta=z((n, r)), omega=z((n, q)), lam=z((n, p)), rho=z((n, p)),
                       xi=z((n, m, r)), zeta=z((n, m, r)), s=jnp.asarray(s))
         self.check_inertia(y.x)
-        y = jax.tree.map(lambda a: jnp.asarray(np.asarray(a, dtype=np.float64)), y)
+        y = jax.tree.map(lambda a: jax.device_put(np.asarray(a, dtype=np.float64)), y)
         return y if not self.realism.sampled else eqx.tree_at(
             lambda st: st.held, y, self.initial_held(y), is_leaf=lambda v: v is None)
 

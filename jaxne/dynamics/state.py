@@ -154,5 +154,5 @@ class LoopState(eqx.Module):
     def estimates(self) -> Float[Array, "... n n r"]:
         """``s`` with its diagonal set to ``eta`` (``chi_p`` of (TrackGrad) is row ``p``)."""
         n = self.eta.shape[-2]
-        eye = jnp.eye(n, dtype=bool)[..., None]
+        eye = np.eye(n, dtype=bool)[..., None]  # a constant: no program of its own outside jit
         return jnp.where(eye, self.eta[..., None, :, :], self.s)

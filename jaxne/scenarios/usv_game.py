@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -75,7 +76,7 @@ class SwarmCost(eqx.Module):
     @classmethod
     def from_spec(cls, sw: SwarmSpec) -> SwarmCost:
         """The arrays of a :class:`SwarmSpec`."""
-        f = lambda a: jnp.asarray(np.asarray(a, dtype=float))
+        f = lambda a: jax.device_put(np.asarray(a, dtype=float))  # no copy program per shape
         return cls(f(sw.intruder_weights), f(sw.defender_weights), f(sw.delta), f(sw.attack_angles),
                    f(sw.command_centre), int(sw.n_intruders), tuple(int(k) for k in sw.assignments))
 
