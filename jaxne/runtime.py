@@ -2,9 +2,12 @@
 
 - :func:`use_all_cpu_cores`: one CPU device per core, so Monte Carlo shards its samples;
 - :func:`enable_compilation_cache`: JAX's persistent compilation cache on disk, so a second
-  ``jaxne run`` of the same problem skips XLA's compilation (measured here: a one-second
-  ``jaxne run usv-monotone`` from 37 s to 20 s of wall time, the rest being tracing, the oracle
-  and the figures). The folder is ``$JAXNE_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxne/xla``,
+  ``jaxne run`` of the same problem skips most of XLA's compilation (measured on 2 cores: a
+  one-second ``jaxne run usv-monotone`` from 17.8 s to 13.6-14.0 s of wall time, the rest
+  being tracing, the oracle and the figures). The rollout itself is not kept: diffrax checks
+  ``SaveAt(ts)`` with ``eqx.error_if``, a host callback, and JAX does not cache programs with
+  host callbacks (``EQX_ON_ERROR=nan`` lifts that, at the price of equinox's error semantics:
+  measured 11.4 s instead of 14.5 s). The folder is ``$JAXNE_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxne/xla``,
   else ``~/.cache/jaxne/xla``; ``JAXNE_NO_COMPILATION_CACHE=1`` turns it off.
 """
 
