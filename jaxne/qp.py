@@ -136,11 +136,32 @@ def polish(M, q, A, c, z, y):
 
 
 def _on_active_set(M, q, A, c, act):
-    """``(z, y_act)`` solving ``M z + q + A_act^T y_act = 0``, ``A_act z = c_act``: an LU solve,
-    or least squares where that system is singular (dependent active rows)."""
-    nv, Aa = M.shape[0], A[act]
-    K = np.block([[M, Aa.T], [Aa, np.zeros((len(act), len(act)))]])
-    rhs = np.concatenate([-q, c[act]])
+    """``(z, y_act)`` solving ``M z + q + A_act^T y_act = 0``, ``A_act z = c_act``.
+
+    Active rows with one nonzero (bounds, most rows of a boxed game) fix their variable: the
+    system is solved on the free variables and the other active rows only, and each bound's
+    multiplier is read off its variable's stationarity row (at 120 agents a 190-row system
+    instead of 540: 0.5 ms instead of 4 ms per solve, measured). Two active bounds on one
+    variable, or dependent rows, go to the whole system (least squares where it is singular).
+    """
+    act = np.asarray(act, dtype=int)
+    Aa = A[act]
+    nz = Aa != 0
+    single = nz.sum(axis=1) == 1
+    cols = np.argmax(nz[single], axis=1)
+    if single.any() and len(np.unique(cols)) == len(cols):
+        sol = _on_bounds(M, q, A, c, act, single, cols)
+        if sol is not None:
+            return sol
+    return _kkt_solve(M, q, Aa, c[act])
+
+
+def _kkt_solve(M, q, G, g):
+    """``(z, y)`` with ``M z + q + G^T y = 0``, ``G z = g``: an LU solve, or least squares where
+    the system is singular (or the LU's residual is not at rounding level)."""
+    nv, k = M.shape[0], G.shape[0]
+    K = np.block([[M, G.T], [G, np.zeros((k, k))]])
+    rhs = np.concatenate([-q, g])
     try:
         sol = np.linalg.solve(K, rhs)
         good = np.all(np.isfinite(sol)) and np.linalg.norm(K @ sol - rhs) <= 1e-10 * (
@@ -150,6 +171,35 @@ def _on_active_set(M, q, A, c, act):
     if not good:
         sol = np.linalg.lstsq(K, rhs, rcond=None)[0]
     return sol[:nv], sol[nv:]
+
+
+def _on_bounds(M, q, A, c, act, single, cols):
+    """:func:`_on_active_set` with the single-entry active rows as fixed variables, or ``None``
+    when the reduced system is not solved to rounding level (the caller then solves it whole)."""
+    nv = M.shape[0]
+    brows, grows = act[single], act[~single]
+    fixed = np.zeros(nv, bool)
+    fixed[cols] = True
+    free = np.flatnonzero(~fixed)
+    zfix = c[brows] / A[brows, cols]
+    G = A[np.ix_(grows, free)]
+    rhs_q = q[free] + M[np.ix_(free, cols)] @ zfix
+    g = c[grows] - A[np.ix_(grows, cols)] @ zfix
+    if len(free):
+        zf, yg = _kkt_solve(M[np.ix_(free, free)], rhs_q, G, g)
+    else:
+        zf, yg = np.zeros(0), np.zeros(len(grows))  # every variable fixed: checked below
+    z = np.empty(nv)
+    z[free], z[cols] = zf, zfix
+    st = M @ z + q + A[grows].T @ yg  # the fixed variables' rows: + a_k y_k = 0
+    y = np.empty(len(act))
+    y[~single] = yg
+    y[single] = -st[cols] / A[brows, cols]
+    Aa = A[act]
+    res = max(np.abs(M @ z + q + Aa.T @ y).max(initial=0.0), np.abs(Aa @ z - c[act]).max(initial=0.0))
+    scale = np.abs(M).max() * np.abs(z).sum() + np.abs(Aa).max(initial=0.0) * np.abs(y).sum() \
+        + np.abs(q).max(initial=0.0) + np.abs(c[act]).max(initial=0.0) + 1e-300
+    return (z, y) if np.all(np.isfinite(z)) and np.all(np.isfinite(y)) and res <= 1e-10 * scale else None
 
 
 def strongly_monotone(M: np.ndarray, margin: float = 1e-6) -> bool:

@@ -94,7 +94,12 @@ def declared_form(game) -> tuple[np.ndarray, np.ndarray] | None:
     if P.shape != (game.n, nr, nr) or p.shape != (game.n, nr):
         fail("cost.quadratic_form", f"returned P of shape {P.shape} and p of shape {p.shape}",
              f"return P: (n, n r, n r) = {(game.n, nr, nr)} and p: (n, n r) = {(game.n, nr)}")
-    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(p))):
+    # a finite sum has no inf or NaN entry (one read of P, where isfinite writes 124 MB of
+    # flags at 120 agents); a sum that overflows is checked entry by entry
+    with np.errstate(over="ignore", invalid="ignore"):
+        sums = np.isfinite(P.sum()) and np.isfinite(p.sum())
+    if not sums and not (
+            np.all(np.isfinite(P)) and np.all(np.isfinite(p))):
         fail("cost.quadratic_form", "returned non-finite entries", "return finite P and p")
     return P, p
 

@@ -185,6 +185,16 @@ def test_declared_quadratic_form_is_the_autodiff_model_and_a_wrong_one_is_refuse
         "quadratic_form": lambda self: (self.P[:, :2], self.p)})(cost.P, cost.p, cost.own, 0.0))
     with pytest.raises(jaxne.errors.ValidationError, match=r"cost\.quadratic_form: returned P of shape"):
         short.is_quadratic()
+    for where, bad_value in (((1, 2, 3), np.inf), ((0, 5, 1), np.nan)):
+        P = np.array(cost.P)
+        P[where] = bad_value
+        nonfinite = eqx.tree_at(lambda g: g.cost, game, QuadraticCost(jnp.asarray(P), cost.p, cost.own, 0.0))
+        with pytest.raises(jaxne.errors.ValidationError, match=r"cost\.quadratic_form: returned non-finite"):
+            nonfinite.declared_quadratic()
+    P = np.array(cost.P)
+    P[0, 0, 0] = P[1, 2, 3] = 1e308  # finite entries whose sum overflows: checked one by one
+    huge = eqx.tree_at(lambda g: g.cost, game, QuadraticCost(jnp.asarray(P), cost.p, cost.own, 0.0))
+    assert np.all(np.isfinite(huge.declared_quadratic()[0]))
 
 
 def test_active_set_answers_equal_the_interior_point_qp(monkeypatch):
@@ -252,3 +262,36 @@ def test_fast_paths_keep_the_old_answers_where_they_do_not_apply():
 
     big = eqx.tree_at(lambda g: g.cost, g0, Offset(g0.cost.P, g0.cost.p, g0.cost.own, 0.0))
     assert big.is_quadratic() and big.declared_quadratic() is not None
+
+
+def test_active_set_solves_bounds_as_fixed_variables_and_degenerate_boxes_whole(monkeypatch):
+    """Active single-entry rows (bounds) are solved as fixed variables: the answers equal the
+    interior-point QP's where every variable sits on a bound, where a box has lo = hi (two
+    active bounds on one variable, solved whole) and with a general row active too."""
+    from jaxne import qp
+
+    rng = np.random.default_rng(4)
+    n = 8
+    Z = rng.normal(size=(n, n))
+    M = Z @ Z.T / n + np.eye(n) + 0.3 * (Z - Z.T)  # strongly monotone, not symmetric
+    E = np.eye(n)
+    cases = {
+        "all on their upper bound": (-100.0 * np.ones(n), -np.ones(n), np.ones(n), None),
+        "lo = hi for two variables": (rng.normal(size=n) * 5, np.r_[0.3, -0.2, -np.ones(n - 2)],
+                                      np.r_[0.3, -0.2, np.ones(n - 2)], None),
+        "bounds and a coupling row": (rng.normal(size=n) * 5 - 3, -np.ones(n), np.ones(n),
+                                      (np.ones(n), 0.5)),
+    }
+    for name, (q, lo, hi, row) in cases.items():
+        A, c = np.vstack([E, -E]), np.r_[hi, -lo]
+        if row is not None:
+            A, c = np.vstack([A, row[0]]), np.r_[c, row[1]]
+        fast = qp.active_set_vi(M, q, A, c)
+        assert fast is not None, name
+        z, y = fast
+        assert qp.kkt_error(M @ z + q, A, c, z, y) <= 1e-11 * (1 + np.abs(q).max()), name
+        with monkeypatch.context() as m:
+            m.setattr(qp, "active_set_vi", lambda *a, **k: None)
+            zs, _, _ = qp.affine_vi_kkt(M, q, A, c)
+        assert np.abs(z - zs).max() <= 1e-7 * (1 + np.abs(zs).max()), name
+        assert (c - A @ z <= 1e-12).sum() >= 2, name  # bounds are active: not a trivial case
