@@ -86,3 +86,15 @@ __all__ = [
     "theory",
     "trig",
 ]
+
+
+def __getattr__(name: str):
+    """The other submodules on first use (``jaxne.montecarlo.montecarlo``, ``jaxne.tune.tune``,
+    ``jaxne.random_games``, ...) without an ``import jaxne.NAME``: importing them all with
+    jaxne would load matplotlib, optax and cvxpy for every ``import jaxne``."""
+    import importlib
+    import importlib.util
+
+    if not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

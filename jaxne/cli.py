@@ -75,6 +75,7 @@ def _montecarlo(args) -> int:
     from .montecarlo import montecarlo
     from .plots import montecarlo_figures
     from .scenarios import load
+    from .scenarios.tables import parse_overrides
 
     _check_montecarlo_flags(args)
     output_folder(args.out, create=False)
@@ -86,7 +87,8 @@ def _montecarlo(args) -> int:
     sc = load(args.scenario, args.overrides)
     try:
         res = montecarlo(sc, args.samples, args.seed, chunk=args.chunk, t1=args.t1, out=args.out,
-                         resume=args.resume, progress=not args.quiet)
+                         resume=args.resume, progress=not args.quiet,
+                         overrides=parse_overrides(args.overrides))
     except KeyboardInterrupt:
         raise _Interrupted(f"the finished chunks are kept in {pathlib.Path(args.out) / 'chunks'}; "
                            "run the same command with --resume to go on from there") from None
@@ -114,8 +116,9 @@ def _sweep(args) -> int:
     from .errors import fail
     from .files import atomic_write_json, output_folder
     from .plots import sweep_figure
-    from .provenance import provenance
+    from .provenance import Phases, provenance
     from .scenarios import load
+    from .scenarios.tables import parse_overrides
     from .sweeps import sweep
 
     key, sep, text = args.sweep.partition("=")
@@ -131,12 +134,15 @@ def _sweep(args) -> int:
         fail("--sweep", "a sweep runs in one process and keeps no chunk files",
              "leave out --resume and --coordinator")
     sc = load(args.scenario, args.overrides)
-    res = sweep(sc, key.strip(), values, args.samples, args.seed, chunk=args.chunk, t1=args.t1,
-                progress=not args.quiet)
+    phases = Phases()
+    with phases.compiling("samples", "compilation"):
+        res = sweep(sc, key.strip(), values, args.samples, args.seed, chunk=args.chunk, t1=args.t1,
+                    progress=not args.quiet)
+    prov = provenance(sc, phases=phases, overrides=parse_overrides(args.overrides), argv=_command(args))
     out = output_folder(args.out, "out")
     atomic_write_json(out / "sweep.json", {"scenario": sc.name, "setting": res.setting,
                                            "samples": args.samples, "seed": args.seed,
-                                           "rows": res.rows(), "provenance": provenance(sc)})
+                                           "rows": res.rows(), "provenance": prov})
     sweep_figure([res], out / "sweep.png", name=sc.name)
     fmt = lambda v: "n/a" if v is None else f"{v:.3g}"  # noqa: E731
     for r in res.rows():
@@ -172,17 +178,18 @@ def _check_montecarlo_flags(args) -> None:
 
 
 def _tune(args) -> int:
-    from .provenance import provenance
+    from .provenance import Phases, provenance
     from .scenarios import load
     from .scenarios.tables import parse_overrides
     from .tune.report import tune_and_report
 
     sc = load(args.scenario, args.overrides)
+    phases = Phases()
     prov = provenance(sc, overrides=parse_overrides(args.overrides), argv=_command(args))
     tune_and_report(sc, args.out, steps=args.steps, batch=args.batch, t1=args.t1, lr=args.lr,
                     heldout=args.heldout, seed=args.seed, gains=args.gains,
                     peak_limit=args.peak_limit, with_sensitivity=args.sensitivity,
-                    pareto_k=args.pareto, progress=not args.quiet, provenance=prov)
+                    pareto_k=args.pareto, progress=not args.quiet, provenance=prov, phases=phases)
     return 0
 
 

@@ -46,7 +46,7 @@ from .lock import folder_lock
 from .memory import check_fits
 from .metrics import effort_rate, norm, peak_control, relative_error, time_to
 from .progress import progress_bar
-from .provenance import provenance
+from .provenance import Phases, provenance
 from .results import montecarlo_dataset
 from .simulate import check_horizon, save_grid, stepping
 
@@ -333,7 +333,8 @@ def check_sampled_plants(loop, x0, mus, indices) -> None:
 def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | None = None,
                out=None, resume: bool = False, config: MCConfig | None = None, gains=None,
                devices=None, progress: bool = True, process_index: int | None = None,
-               process_count: int | None = None, on_chunk=None) -> MCResult | None:
+               process_count: int | None = None, on_chunk=None,
+               overrides: dict | None = None) -> MCResult | None:
     """Run ``n_samples`` closed-loop rollouts of ``problem`` over random disturbances and plants.
 
     **Arguments:** ``problem`` (a :class:`jaxne.Problem`, e.g. from :func:`jaxne.scenarios.load`;
@@ -347,13 +348,16 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
     ``process_index``/``process_count`` (default from ``jax.process_index()`` /
     ``jax.process_count()``: with several processes each runs its own chunks); ``on_chunk``
     (called as ``on_chunk(index, arrays)`` after each chunk this process computes, once its
-    file is written: progress reports, or a test that stops a run half-way).
+    file is written: progress reports, or a test that stops a run half-way); ``overrides``
+    (the ``--set`` values ``problem`` was loaded with: recorded in the files' provenance, as
+    are the start and end time and the wall time of each phase).
 
     **Returns:** an :class:`MCResult` once every chunk exists (``None`` on a process whose
     peers have not finished yet: aggregate later with ``resume=True``).
     """
     from .oracle import solve_ne
 
+    phases = Phases()
     if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 1:
         fail("n_samples", f"must be a positive integer, got {n_samples!r}", "pass --samples N >= 1")
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
@@ -374,8 +378,9 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
     _check_memory(problem, n_samples, width, t1, float(options.save_every), cfg)
     out = None if out is None else output_folder(out, "out", create=False)
     ts = jnp.asarray(save_grid(t1, float(options.save_every)))
-    x_star = solve_ne(problem.game).x
-    loop, y0, xs = setup(problem, t1, cfg, x_star)
+    with phases("oracle and set-up"):
+        x_star = solve_ne(problem.game).x
+        loop, y0, xs = setup(problem, t1, cfg, x_star)
     sharding = NamedSharding(sample_mesh(devices), PartitionSpec("samples"))
     n_chunks = -(-n_samples // chunk)
     pi = jax.process_index() if process_index is None else process_index
@@ -398,19 +403,21 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
         if existing and not resume and not peers:  # a peer process of this run may write first
             fail("out", f"{out} already holds {len(existing)} chunk files",
                  "pass --resume to continue that run, or choose another --out")
-        results = _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, sharding,
-                              width, range(pi, n_chunks, pc), n_samples, chunk, cdir, expect,
-                              meta_common, pi, progress, on_chunk)
+        with phases.compiling("samples", "compilation"):
+            results = _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, sharding,
+                                  width, range(pi, n_chunks, pc), n_samples, chunk, cdir, expect,
+                                  meta_common, pi, progress, on_chunk)
         for k in range(n_chunks):
             if k not in results:
                 path = cdir / f"chunk_{k:05d}.npz"
                 if not path.exists():
                     return None  # another process has not written it yet
                 results[k] = load_chunk(path, {**expect, "chunk_index": k})
-        result = aggregate(results, n_chunks, ts)
-        save_chunk(out / "montecarlo.npz", {"ts": result.ts, **{f: getattr(result, f) for f in FIELDS}},
-                    meta_common)
-        prov = provenance(problem)
+        with phases("aggregate"):
+            result = aggregate(results, n_chunks, ts)
+            save_chunk(out / "montecarlo.npz", {"ts": result.ts, **{f: getattr(result, f) for f in FIELDS}},
+                       meta_common)
+        prov = provenance(problem, phases=phases, overrides=overrides)
         with atomic_path(out / "montecarlo.nc") as tmp:  # the per-sample series, for xarray
             montecarlo_dataset(result, names=problem.game.names,
                                attrs={"scenario": problem.name, "provenance": prov}).to_netcdf(tmp)

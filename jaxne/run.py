@@ -21,11 +21,12 @@ from .certificate import certify
 from .errors import JaxneError
 from .files import atomic_write_json, output_folder, staged_folder
 from .oracle import solve_ne
+from .plants import ELPlant
 from .provenance import Phases, provenance
 from .simulate import check_horizon, check_saved_size
 
-__all__ = ["VERDICTS", "Analysis", "analyse", "classify", "run_scenario", "summarise", "time_to",
-           "verdict", "write"]
+__all__ = ["VERDICTS", "Analysis", "analyse", "classify", "run_scenario", "saved_floats", "summarise",
+           "time_to", "verdict", "write"]
 
 
 TRAJECTORY_FILE = "trajectory.nc"
@@ -191,7 +192,8 @@ def summarise(problem, traj, analysis: Analysis, *, gains=None, wall: float | No
     zeta_sum = np.asarray(traj.states.zeta).sum(axis=1)
     if traj.status != "ok":
         warnings.append(traj.message)
-    if len(ts) > 2 and dhat[-1].mean() > dhat[len(ts) // 2].mean() * 1.05:
+    mid = dhat[len(ts) // 2].mean() if len(ts) > 2 else 0.0
+    if len(ts) > 2 and dhat[-1].mean() - mid > max(0.05 * abs(mid), 1e-9):  # not rounding noise
         rate = (dhat[-1].mean() - dhat[len(ts) // 2].mean()) / (ts[-1] - ts[len(ts) // 2])
         warnings.append(f"d_hat keeps growing ({rate:.3g} per second over the second half, mean "
                         f"{dhat[-1].mean():.3g} at the end): the discrete-time chattering of the "
@@ -254,6 +256,20 @@ def write(out, problem, traj, analysis: Analysis, summary: dict, *,
     return summary["figures"]
 
 
+def saved_floats(problem) -> int:
+    """Numbers a run of ``problem`` keeps per saved time, counted before the loop is built: the
+    state (``x, xdot, eta, theta``: ``n r`` each; ``mu_hat``: ``n v``; ``d_hat``: ``n``;
+    ``omega``: ``n q``; ``lam, rho``: ``n p``; ``xi, zeta``: ``n m r``; ``s``: ``n^2 r``) twice
+    (the chunks, then joined) and the controls ``u, e`` (what :func:`jaxne.simulate` counts from
+    the built state, less the sampled effects' held values)."""
+    g = problem.game
+    n, r, m = g.n, g.r, max(len(c) for c in g.coalitions)
+    plants = problem.plants
+    v = (plants if isinstance(plants, ELPlant) else list(plants)[0]).num_params
+    state = n * (4 * r + v + 1 + g.q + 2 * g.p + 2 * m * r) + n * n * r
+    return 2 * state + 2 * n * r
+
+
 def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
                  progress: bool = True, echo=print, overrides=None, argv=None) -> dict:
     """Run one problem end to end (:func:`analyse`, simulate, :func:`summarise`, :func:`write`).
@@ -270,9 +286,7 @@ def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
     gains = gains or problem.gains
     t1 = None if t1 is None else check_horizon(t1)
     output_folder(out, "out", create=False)  # a file is never replaced by the run's folder
-    n, r = problem.game.n, problem.game.r  # the saved states (about n^2 r + 6 n r numbers) and u, e
-    check_saved_size(t1 or float(problem.t1), float(problem.options.save_every), 2 * (n * n * r + 6 * n * r)
-                     + 2 * n * r)
+    check_saved_size(t1 or float(problem.t1), float(problem.options.save_every), saved_floats(problem))
     phases = Phases()
     with phases("oracle and assumption checks"):
         analysis = analyse(problem, gains)

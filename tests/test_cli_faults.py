@@ -145,6 +145,19 @@ def test_horizons_are_numbers_and_must_fit_in_memory(tmp_path):
         pr.simulate(t1=1e12, progress=False)
     with pytest.raises(ValidationError, match=big):
         run_scenario(pr, t1=1e12, out=tmp_path / "big", progress=False)
+    # the README's example of this refusal, as quoted (the machine's own memory elided there)
+    import re
+
+    readme = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    quoted = re.search(r"`jaxne run usv-monotone --t1 1e12` says `(t1 / save_every: .*? more than 50% of "
+                       r"this machine's) \.\.\. GiB", readme).group(1)
+    mono = load("usv-monotone")
+    with pytest.raises(ValidationError) as err:
+        run_scenario(mono, t1=1e12, out=tmp_path / "big", progress=False)
+    assert str(err.value).startswith(quoted), (quoted, str(err.value))
+    with pytest.raises(ValidationError) as built:  # the same count once the loop is built
+        mono.simulate(t1=1e12, progress=False)
+    assert str(built.value) == str(err.value)
     tiny_steps = pr.replace(options=jaxne.SimulationOptions(save_every=1e-9))
     with pytest.raises(ValidationError, match=r"saved every 1e-09 s .*raise save_every"):
         tiny_steps.simulate(t1=60.0, progress=False)

@@ -67,6 +67,19 @@ def test_readme_quotes_the_scenarios_computed_margins():
     reason = jaxne.theory.gain_bounds(mono.game, mono.coalition_graphs, mono.global_graph)["reasons"]["kappa"]
     lam, eig = (float(v) for v in re.findall(r"= (-[0-9.]+)", reason)[:2])  # same digraph as usv-paper
     assert f"`lambda_min(Xi (L + L^T) Xi^T) = {lam:.2g}`" in text and f"`-Xi L Xi^T` = {eig:.2g})" in text
+    # usv-paper's own-action convexity, and Theorem 1's bounds for usv-monotone, to the digits quoted
+    conv = jaxne.certify(paper.game, paper.x0, exploitability=False).coalition_convexity
+    assert "own-action convexity per coalition: " + ", ".join(f"{v:.4g}" for v in conv) + ")" in text
+    bounds = jaxne.theory.gain_bounds(mono.game, mono.coalition_graphs, mono.global_graph)
+    m = re.search(r"alpha > ([0-9.e]+) and beta > ([0-9.e]+) with the Lipschitz\s+constant that covers "
+                  r"the tracker inputs \(l = ([0-9.]+)\), or alpha > ([0-9.]+) and beta > ([0-9.]+) with\s+"
+                  r"`l = l_F = ([0-9.]+)`", text)
+    want = (bounds["alpha"], bounds["beta"], bounds["constants"]["ell"], bounds["with_ell_F"]["alpha"],
+            bounds["with_ell_F"]["beta"], bounds["constants"]["ell_F"])
+    assert m, "Theorem 1's bounds for usv-monotone are not quoted in the expected form"
+    for quoted, value in zip(m.groups(), want):
+        digits = len(quoted.split("e")[0].replace(".", "").lstrip("0"))
+        assert float(quoted) == float(f"{value:.{digits}g}"), (quoted, value)
 
 
 def test_readme_gallery_numbers_are_the_gallery_runs():
@@ -84,6 +97,10 @@ def test_readme_gallery_numbers_are_the_gallery_runs():
     text = (root / "README.md").read_text()
     assert text.count(f"{gallery.START}{gallery.sentence(summary)}{gallery.END}") == text.count(gallery.START) == 2
     assert summary["verdict"] == "settled at the NE" and summary["time_to_1e-3"] < summary["simulated_time_s"]
+    # the intruders' supply-line positions in the gallery caption: the first agent of each
+    # swarm (red1, blue1, intruders) at the gallery run's reference NE
+    ne = summary["reference_ne"]
+    assert f"(red at x = {ne[0][0]:.0f} m, blue at x = {ne[6][0]:.0f} m)" in text
 
 
 def test_readme_measured_remarks_match_their_sources():
@@ -178,3 +195,23 @@ def test_readme_oracle_table_is_the_saved_run():
     block = text.split("<!-- oracle -->", 1)[1].split("<!-- /oracle -->", 1)[0]
     results = json.loads((root / "benchmarks" / "results.json").read_text())
     assert block.strip() == table(results["oracle"]).strip()
+
+
+def test_every_jaxne_name_the_readme_quotes_resolves_after_a_plain_import():
+    """`jaxne.montecarlo.montecarlo`, `jaxne.tune.tune`, `jaxne.sweeps.sweep`, ...: every dotted
+    name the README quotes is reachable from ``import jaxne`` alone (a fresh process, where no
+    test has imported the submodules)."""
+    import pathlib
+    import re
+    import subprocess
+    import sys
+
+    text = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    names = sorted(set(re.findall(r"`(jaxne(?:\.[A-Za-z_][A-Za-z0-9_]*)+)", text)))
+    assert len(names) >= 20 and "jaxne.montecarlo.montecarlo" in names
+    code = ("import functools, sys, jaxne\nbad = []\nfor n in sys.argv[1:]:\n    try:\n"
+            "        functools.reduce(getattr, n.split('.')[1:], jaxne)\n"
+            "    except AttributeError as e:\n        bad.append(f'{n}: {e}')\nprint(bad)\n")
+    out = subprocess.run([sys.executable, "-c", code, *names], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "[]", out.stdout

@@ -72,11 +72,17 @@ def test_every_verb_runs_on_a_user_problem(tmp_path):
     summary = json.loads((run / "custom-game" / "summary.json").read_text())
     assert summary["scenario"] == "custom-game" and summary["status"] == "ok"
     assert summary["final_relative_error"] < 1.0 and "battlefield.png" in summary["figures"]
+    # d_hat stays at rounding level here (no disturbance): not reported as growing
+    assert not [w for w in summary["warnings"] if "d_hat keeps growing" in w], summary["warnings"]
     mc = tmp_path / "mc"
     assert main(["montecarlo", str(CUSTOM), "--samples", "2", "--chunk", "2", "--t1", "0.3",
-                 "--out", str(mc), "--quiet"]) == 0
-    stats = json.loads((mc / "montecarlo_summary.json").read_text())["stats"]
+                 "--out", str(mc), "--quiet", "--set", "gains.alpha=3.5"]) == 0
+    mc_summary = json.loads((mc / "montecarlo_summary.json").read_text())
+    stats, prov = mc_summary["stats"], mc_summary["provenance"]
     assert stats["samples"] == 2 and stats["non_finite"] == 0
+    # the provenance README "Results that last" promises, for every verb
+    assert prov["overrides"] == {"gains.alpha": 3.5} and mc_summary["gains"]["alpha"] == 3.5
+    assert prov["start_time"] <= prov["end_time"] and "samples" in prov["wall_time_s_per_phase"]
     tu = tmp_path / "tune"
     # two held-out samples at t1 = 0.3: the Monte Carlo batch above, compiled once for both
     # the verb without a training step (training on a user problem: tests/test_tune.py, whose
@@ -85,6 +91,8 @@ def test_every_verb_runs_on_a_user_problem(tmp_path):
                  "--out", str(tu), "--quiet"]) == 0
     doc = json.loads((tu / "tuned_gains.json").read_text())
     assert doc["scenario"] == "custom-game" and set(doc["gains"]) == set(GAIN_NAMES)
+    prov = doc["provenance"]
+    assert prov["start_time"] <= prov["end_time"] and "tuning" in prov["wall_time_s_per_phase"]
     for k in ("paper", "theory", "tuned"):
         assert doc["evaluation"][k]["heldout_loss"] is not None and doc["evaluation"][k]["peak_control"] > 0
     assert (tu / "tune_loss.png").exists() and (tu / "tune_gains.png").exists()

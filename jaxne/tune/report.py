@@ -6,6 +6,7 @@ import pathlib
 
 from .. import theory
 from ..files import atomic_write_json
+from ..provenance import Phases
 from .figures import pareto_figure, sensitivity_figure, tuning_figures
 from .pareto import pareto
 from .sensitivity import sensitivity
@@ -34,34 +35,41 @@ def sensitivity_table(sens: dict) -> str:
 
 def tune_and_report(sc, out, *, steps, batch, t1, lr, heldout, seed, gains, peak_limit,
                     with_sensitivity: bool, pareto_k: int | None, progress: bool,
-                    provenance: dict) -> dict:
-    """Tune ``sc`` (a :class:`jaxne.Problem`) and write everything ``jaxne tune`` promises."""
+                    provenance: dict, phases: Phases | None = None) -> dict:
+    """Tune ``sc`` (a :class:`jaxne.Problem`) and write everything ``jaxne tune`` promises;
+    ``phases`` (started by the caller) adds the start and end time and the wall time of each
+    phase to ``provenance``."""
+    phases = Phases() if phases is None else phases
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
     bounds = theory.gain_bounds(sc.game, sc.coalition_graphs, sc.global_graph)
     theory_gains, theory_note = theory.sufficient_gains(bounds, sc.gains)
     figs, sens, front = [], None, None
     if with_sensitivity:
-        sens = sensitivity(sc, t1=t1, samples=heldout, key=seed, peak_limit=peak_limit)
+        with phases("sensitivity"):
+            sens = sensitivity(sc, t1=t1, samples=heldout, key=seed, peak_limit=peak_limit)
         atomic_write_json(out / "sensitivity.json", sens)
         figs.append(sensitivity_figure(sens, out / "sensitivity.png", name=sc.name))
         print(sensitivity_table(sens))
     kw = dict(steps=steps, batch=batch, key=seed, t1=t1, learning_rate=lr, heldout=heldout,
               gains=gains, progress=progress)
-    res = tune(sc, peak_limit=peak_limit, theory_gains=theory_gains, **kw)
+    with phases.compiling("tuning", "compilation"):
+        res = tune(sc, peak_limit=peak_limit, theory_gains=theory_gains, **kw)
     if theory_gains is None:
         res.evaluation["theory"] = {"heldout_loss": None, "time_to_1e-3": None,
                                     "peak_control": None, "note": theory_note}
     else:
         res.evaluation["theory"]["note"] = theory_note
     if pareto_k:
-        front = pareto(sc, pareto_k, theory_gains=theory_gains, **kw)
+        with phases("pareto"):
+            front = pareto(sc, pareto_k, theory_gains=theory_gains, **kw)
         atomic_write_json(out / "pareto.json", front)
         figs.append(pareto_figure(front, out / "pareto.png", name=sc.name))
     doc = {"scenario": sc.name, "gains": None if res.gains is None else res.gains.to_dict(),
            "evaluation": res.evaluation, "peak_limit": res.peak_limit, "sensitivity": sens,
            "rollouts_used": res.rollouts_used, "pareto": None if front is None else "pareto.json",
-           "settings": res.settings, "history": res.history, "provenance": provenance}
+           "settings": res.settings, "history": res.history,
+           "provenance": {**provenance, **phases.to_dict()}}
     atomic_write_json(out / "tuned_gains.json", doc)
     figs = tuning_figures(res.history, out, name=sc.name, peak_limit=res.peak_limit) + figs
     how = "the scenario gains' held-out peak" if peak_limit is None else "given"
