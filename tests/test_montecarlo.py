@@ -108,7 +108,14 @@ def _files_equal(a: pathlib.Path, b: pathlib.Path):
         assert sorted(za.files) == sorted(zb.files)
         for k in za.files:
             assert np.array_equal(za[k], zb[k]), k
-    assert (a / "montecarlo_summary.json").read_text() == (b / "montecarlo_summary.json").read_text()
+    # the summaries equal in everything but when each run happened and how long its phases took
+    when = ("start_time", "end_time", "wall_time_s_per_phase")
+    sa, sb = (json.loads((d / "montecarlo_summary.json").read_text()) for d in (a, b))
+    assert all(k in s["provenance"] for s in (sa, sb) for k in when)
+    for s in (sa, sb):
+        for k in when:
+            del s["provenance"][k]
+    assert json.dumps(sa, sort_keys=True) == json.dumps(sb, sort_keys=True)
 
 
 def test_kill_after_first_chunk_then_resume(tmp_path):
