@@ -133,6 +133,30 @@ def test_cli_run_writes_summary_trajectory_and_figures_and_replots_them(tmp_path
     assert main(["plot", str(tmp_path)]) == 2  # no saved run there: a one-line error
 
 
+@pytest.mark.slow  # the paper's whole 200-s run (about 25 s)
+def test_paper_run_of_200_s_is_judged_by_its_motion_as_the_readme_says(tmp_path):
+    """README, "What the printed example does": usv-paper's 200-s run has no NE, so its verdict
+    comes from its motion: the intruders end on the box edges and corners, held there by their
+    local multipliers, and keep moving ever more slowly (``converging``)."""
+    from jaxne.run import run_scenario
+
+    paper = jaxne.scenarios.load("usv-paper")
+    summary = run_scenario(paper, out=tmp_path, progress=False)
+    assert paper.t1 == 200.0 and summary["status"] == "ok" and summary["verdict"] == "converging"
+    traj = jaxne.load_trajectory(tmp_path / "trajectory.nc")
+    g = paper.game
+    sc = g.stacked_constraints()
+    x = np.asarray(traj.x[-1])
+    slack = (sc.c - sc.A @ x.reshape(-1))[:sc.n_local].reshape(g.n, g.q).min(axis=1)
+    omega = np.asarray(traj.local_multipliers[-1]).max(axis=1)
+    on_box = np.flatnonzero(slack < 5.0)  # within 5 m of a box edge (primal-dual: not exactly on it)
+    assert len(on_box) >= 4 and {g.names[a][:3] for a in on_box} >= {"red", "blu"}
+    assert np.all(omega[on_box] > 10.0) and np.all(omega[slack > 100.0] < 5.0)  # held by omega
+    speed = np.linalg.norm(np.asarray(traj.states.xdot)[:, :, :2], axis=-1).max(axis=1)
+    tail = speed[int(0.8 * len(speed)):]
+    assert 0 < tail[-1] < tail[0]  # still moving, ever more slowly
+
+
 def test_cli_paper_reports_failed_assumption(tmp_path, capsys):
     rc = main(["run", "usv-paper", "--t1", "1.0", "--out", str(tmp_path), "--quiet"])
     assert rc == 0
