@@ -3,9 +3,10 @@
 XLA:CPU evaluates float64 ``sin`` and ``cos`` one element at a time through a libm-style
 routine: measured here (``python -m benchmarks.trig``) about 9 ns per element against about
 1 ns for this module's version, which XLA vectorises like any other polynomial. A Monte Carlo
-batch of the 12-USV swarm calls them about 160 times per sample and evaluation (the random
-disturbances' ``sin(w t + phi)`` and every ship's heading), so in float64 they were nearly half
-of the batch's time (``python -m benchmarks``: 16.6 against 8.5 ms per sample).
+batch of the 12-USV swarm evaluates them at 132 angles per sample and evaluation (the random
+disturbances' ``sin(w t + phi)`` and the ships' headings; ``tests/test_trig.py`` counts them),
+so in float64 they were nearly half of the batch's time (``python -m benchmarks``: 16.6
+against 8.5 ms per sample).
 
 The method is textbook: Cody-Waite reduction ``r = x - k pi/2`` with ``pi/2`` split into three
 parts (``k pi/2`` is exact in the first two for ``|x| < 2e8``), then the Taylor polynomials of

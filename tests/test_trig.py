@@ -55,3 +55,38 @@ def test_other_dtypes_use_jnp():
     assert trig.sin(x32).dtype == jnp.float32
     np.testing.assert_array_equal(np.asarray(trig.cos(x32)), np.asarray(jnp.cos(x32)))
     assert abs(float(trig.sin(1)) - np.sin(1.0)) <= ULP1  # a Python int
+
+
+def test_readme_counts_the_angles_a_monte_carlo_sample_evaluates():
+    """README (Benchmarks, "Sine and cosine"): the angles one Monte Carlo sample of usv-monotone
+    passes to jaxne.trig per evaluation of the field, counted in its jaxpr; no jnp.sin/cos left."""
+    import pathlib
+    import re
+
+    import jax.extend.core as jc
+    import jax.numpy as jnp
+
+    import jaxne
+    from jaxne.montecarlo import MCConfig, setup
+
+    problem = jaxne.scenarios.load("usv-monotone")
+    loop, y0, _ = setup(problem, 2.0, problem.sampling or MCConfig(), np.asarray(problem.x0))
+    jaxpr = jax.make_jaxpr(lambda t, y, g: loop(t, y, g))(jnp.asarray(0.5), y0, problem.gains)
+    angles, plain = [], []
+
+    def walk(jx):
+        for eqn in jx.eqns:
+            if eqn.params.get("name") == "_sincos_f64":
+                angles.append(int(np.prod(eqn.invars[0].aval.shape)))
+                continue
+            if eqn.primitive.name in ("sin", "cos"):
+                plain.append(eqn)
+            for v in eqn.params.values():
+                for u in (v if isinstance(v, (tuple, list)) else (v,)):
+                    if isinstance(u, (jc.ClosedJaxpr, jc.Jaxpr)):
+                        walk(u.jaxpr if isinstance(u, jc.ClosedJaxpr) else u)
+
+    walk(jaxpr.jaxpr)
+    text = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    quoted = int(re.search(r"evaluates them at (\d+) angles per sample and evaluation", text).group(1))
+    assert sum(angles) == quoted and not plain, (angles, plain)
