@@ -54,8 +54,8 @@ GOAL = 10.0  # issue 18's target: solve_ne and certificate 10x NashOpt's fastest
 
 def game_for(n: int, seed: int = 0):
     """The benchmark's game with ``n`` agents (a new object each call: no cached verdicts),
-    its arrays on the device before it is returned (``jnp.asarray`` of the 120-agent game's
-    124 MB of cost matrices returns before the copy ends; NashOpt's matrices are ready too)."""
+    its arrays on the device before it is returned (the transfer of the 120-agent game's 124 MB
+    of cost matrices returns before the copy ends; NashOpt's matrices are ready too)."""
     game = random_quadratic_game(seed, n, 3, 4, p=2)
     jax.block_until_ready(eqx.filter(game, eqx.is_array))
     return game

@@ -55,10 +55,9 @@ class NoDisturbance(eqx.Module):
 
 def paper_disturbance(n: int) -> Sinusoids:
     """Section VI: ``d_ij = col(2 sin(0.5 t), 3 sin(0.3 t), 0.1 sin(0.1 t))`` for every agent."""
-    amp = np.broadcast_to(np.array([2.0, 3.0, 0.1])[:, None], (n, 3, 1))
-    freq = np.broadcast_to(np.array([0.5, 0.3, 0.1])[:, None], (n, 3, 1))
-    return Sinusoids(jax.device_put(np.ascontiguousarray(amp)), jax.device_put(np.ascontiguousarray(freq)),
-                     jax.device_put(np.zeros((n, 3, 1))))
+    amp = np.tile(np.array([2.0, 3.0, 0.1])[:, None], (n, 1, 1))
+    freq = np.tile(np.array([0.5, 0.3, 0.1])[:, None], (n, 1, 1))
+    return Sinusoids(*jax.device_put((amp, freq, np.zeros((n, 3, 1)))))
 
 
 def random_sinusoids(key, n: int, r: int, *, amplitude: float = 3.0, max_frequency: float = 1.0,

@@ -150,7 +150,7 @@ def _on_active_set(M, q, A, c, act):
     single = nz.sum(axis=1) == 1
     cols = np.argmax(nz[single], axis=1)
     if single.any() and len(np.unique(cols)) == len(cols):
-        sol = _on_bounds(M, q, A, c, act, single, cols)
+        sol = _on_bounds(M, q, A, c, act, Aa, single, cols)
         if sol is not None:
             return sol
     return _kkt_solve(M, q, Aa, c[act])
@@ -173,7 +173,7 @@ def _kkt_solve(M, q, G, g):
     return sol[:nv], sol[nv:]
 
 
-def _on_bounds(M, q, A, c, act, single, cols):
+def _on_bounds(M, q, A, c, act, Aa, single, cols):
     """:func:`_on_active_set` with the single-entry active rows as fixed variables, or ``None``
     when the reduced system is not solved to rounding level (the caller then solves it whole)."""
     nv = M.shape[0]
@@ -191,12 +191,12 @@ def _on_bounds(M, q, A, c, act, single, cols):
         zf, yg = np.zeros(0), np.zeros(len(grows))  # every variable fixed: checked below
     z = np.empty(nv)
     z[free], z[cols] = zf, zfix
-    st = M @ z + q + A[grows].T @ yg  # the fixed variables' rows: + a_k y_k = 0
+    Fz = M @ z + q
+    st = Fz + A[grows].T @ yg  # the fixed variables' rows: + a_k y_k = 0
     y = np.empty(len(act))
     y[~single] = yg
     y[single] = -st[cols] / A[brows, cols]
-    Aa = A[act]
-    res = max(np.abs(M @ z + q + Aa.T @ y).max(initial=0.0), np.abs(Aa @ z - c[act]).max(initial=0.0))
+    res = max(np.abs(Fz + Aa.T @ y).max(initial=0.0), np.abs(Aa @ z - c[act]).max(initial=0.0))
     scale = np.abs(M).max() * np.abs(z).sum() + np.abs(Aa).max(initial=0.0) * np.abs(y).sum() \
         + np.abs(q).max(initial=0.0) + np.abs(c[act]).max(initial=0.0) + 1e-300
     return (z, y) if np.all(np.isfinite(z)) and np.all(np.isfinite(y)) and res <= 1e-10 * scale else None

@@ -194,7 +194,7 @@ def summarise(problem, traj, analysis: Analysis, *, gains=None, wall: float | No
         warnings.append(traj.message)
     mid = dhat[len(ts) // 2].mean() if len(ts) > 2 else 0.0
     if len(ts) > 2 and dhat[-1].mean() - mid > max(0.05 * abs(mid), 1e-9):  # not rounding noise
-        rate = (dhat[-1].mean() - dhat[len(ts) // 2].mean()) / (ts[-1] - ts[len(ts) // 2])
+        rate = (dhat[-1].mean() - mid) / (ts[-1] - ts[len(ts) // 2])
         warnings.append(f"d_hat keeps growing ({rate:.3g} per second over the second half, mean "
                         f"{dhat[-1].mean():.3g} at the end): the discrete-time chattering of the "
                         "exact sgn feeds the adaptive law (EL_controller c); it grows with dt")
