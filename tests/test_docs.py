@@ -215,3 +215,24 @@ def test_every_jaxne_name_the_readme_quotes_resolves_after_a_plain_import():
     out = subprocess.run([sys.executable, "-c", code, *names], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_readme_fault_table_states_the_fuzz_tests_case_counts():
+    """The fault table's "(250 hypothesis cases; 2,500 under ...)" is the loader fuzz test's own
+    setting (``examples(full)``, a tenth of ``full`` by default: tests/conftest.py), and the
+    Realism section's dt of the sampled-every-step check is that test's."""
+    import pathlib
+    import re
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    src = (root / "tests" / "test_fuzz_loader.py").read_text()
+    full = int(re.search(r"max_examples=examples\((\d+)\)[^\n]*\n(?:@[^\n]*\n)*"
+                         r"def test_edited_scenarios_raise_only_jaxne_errors", src).group(1))
+    quoted = f"({max(5, full // 10)} hypothesis cases; {full:,} under `HYPOTHESIS_PROFILE=explore`)"
+    readme = (root / "README.md").read_text()
+    assert quoted in readme, quoted
+    # and the step of the slow sampled-every-step check, which Realism's guarantees quote
+    src = (root / "tests" / "test_realism.py").read_text()
+    body = src[src.index("def test_usv_monotone_sampled_every_step_is_within_1e3"):]
+    dt = re.search(r'"simulation\.dt": ([0-9.e-]+)', body).group(1)
+    assert f"sampled every step of `simulation.dt = {dt}`" in readme, dt
