@@ -1,1 +1,1 @@
-"""jaxne's benchmarks (``python -m benchmarks``); the numpy + scipy baseline lives in ``jaxne.baseline``."""
+"""jaxne's benchmarks (``python -m benchmarks``); the numpy + scipy baseline is ``benchmarks.baseline``."""

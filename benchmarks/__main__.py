@@ -127,7 +127,7 @@ def main(argv=None):
                                                                        reference=results["batch"])
     if "oracle" in only:
         results["oracle"] = oracle_vs_nashopt((12, 24), 1) if args.quick else oracle_vs_nashopt()
-    from jaxne.files import atomic_write_json
+    from jaxne.io import atomic_write_json
 
     atomic_write_json(args.out, results)
     table = results_table(results)

@@ -14,11 +14,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
-from jaxne.montecarlo import MCConfig, batch_rollout, sample_batch, sample_mesh
-from jaxne.montecarlo import setup as mc_setup
-from jaxne.oracle import solve_ne
+from jaxne import solve_ne
+from jaxne.batch import MCConfig, batch_rollout, sample_batch, sample_mesh, save_grid
+from jaxne.batch import setup as mc_setup
 from jaxne.scenarios import load
-from jaxne.simulate import save_grid
 
 
 def setup(scenario: str, t1: float):

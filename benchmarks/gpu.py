@@ -25,7 +25,7 @@ import time
 
 import jax
 
-from jaxne.files import atomic_write_json
+from jaxne.io import atomic_write_json
 
 from .batch import batch_sweep
 from .scaling import matmul_peak, measure, summarise

@@ -116,8 +116,12 @@ def time_split(game) -> dict:
     import cvxpy as cp
     from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
 
-    from jaxne import certificate, memo, oracle, qp, quadratic
-    from jaxne import game as game_mod
+    from jaxne import _game as game_mod
+    from jaxne import _memo as memo
+    from jaxne import _quadratic as quadratic
+    from jaxne.equilibrium import _certificate as certificate
+    from jaxne.equilibrium import _oracle as oracle
+    from jaxne.equilibrium import _qp as qp
 
     sp = _Split()
     targets = [
@@ -265,7 +269,7 @@ def main(argv=None):
     path = pathlib.Path(a.out)
     results = json.loads(path.read_text()) if path.exists() else {}
     results["oracle"] = res
-    from jaxne.files import atomic_write_json
+    from jaxne.io import atomic_write_json
 
     atomic_write_json(path, results)
     text = table(res)

@@ -12,10 +12,13 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxne.dynamics.action_estimation import estimate_actions
-from jaxne.dynamics.controller import adaptive_el_controller
-from jaxne.dynamics.gradient_tracking import track_coalition_gradient
-from jaxne.dynamics.multipliers import coupling_multiplier_consensus, local_multiplier_flow
+from jaxne.dynamics import (
+    adaptive_el_controller,
+    coupling_multiplier_consensus,
+    estimate_actions,
+    local_multiplier_flow,
+    track_coalition_gradient,
+)
 from jaxne.scenarios import load
 
 from .timing import in_loop, per_call

@@ -38,12 +38,11 @@ import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
 import jaxne  # noqa: F401  (float64)
-from jaxne.files import atomic_write_json
-from jaxne.montecarlo import MCConfig, batch_rollout, sample_batch, sample_mesh
-from jaxne.montecarlo import setup as mc_setup
-from jaxne.oracle import solve_ne
+from jaxne import solve_ne
+from jaxne.batch import MCConfig, batch_rollout, sample_batch, sample_mesh, save_grid
+from jaxne.batch import setup as mc_setup
+from jaxne.io import atomic_write_json
 from jaxne.scenarios import load
-from jaxne.simulate import save_grid
 from jaxne.sweeps import swept_stack
 
 from .readme import README, update_readme

@@ -117,7 +117,7 @@ def plot(result: dict, path) -> None:
     """Log-log plot of time per evaluation and per simulated second, with n and n^2 guides."""
     import matplotlib.pyplot as plt
 
-    from jaxne.plots import finish
+    from jaxne.figures import finish
 
     ns = np.array(result["sizes"], float)
     fig, ax = plt.subplots(figsize=(6, 4))

@@ -22,7 +22,7 @@ error at 600 s is set by the loop's convergence, the same within 2 % at the larg
   jitted call), both compiled first, timed alternately; also the plain ``simulate`` at dt =
   1e-3 (the configuration before the schedule, which the check must fail);
 - ``full_horizon``: 600 s, per fixed Heun step (exact sgn) against the numpy baseline's Heun
-  loop (:mod:`jaxne.baseline`), with jaxne's fixed cost per call apart from its cost per step.
+  loop (:mod:`benchmarks.baseline`), with jaxne's fixed cost per call apart from its cost per step.
 
 ``python -m benchmarks.schedule`` prints the numbers.
 """

@@ -66,7 +66,7 @@ def batch_effect(samples: int = 256, t1: float = 2.0, singles: int = 8,
     ``jaxne.trig``; compilation excluded, caches cleared between the two. ``reference``: the
     ``jaxne.trig`` side already measured in this process (``batch_vs_sequential``'s result),
     so only the ``jnp`` side is run."""
-    from jaxne.montecarlo import sample_batch
+    from jaxne.batch import sample_batch
 
     from .batch import setup, sharded
 

@@ -81,7 +81,7 @@ def main(argv=None):
     path = pathlib.Path(args.out)
     doc = json.loads(path.read_text()) if path.exists() else {}
     doc["tune_vs_grid"] = r
-    from jaxne.files import atomic_write_json
+    from jaxne.io import atomic_write_json
 
     atomic_write_json(path, doc)
     print(json.dumps({k: v for k, v in r.items() if k != "grid"}, indent=1, default=str))

@@ -14,15 +14,15 @@ import time
 import numpy as np
 
 import jaxne
-from jaxne.baseline import NumpyClosedLoop, NumpyUSV, numpy_disturbance, quadratic_model
-from jaxne.plants.usv import USV_PARAM_NAMES
 from jaxne.scenarios import load
+
+from .baseline import NumpyClosedLoop, NumpyUSV, numpy_disturbance, quadratic_model
 
 
 def baseline(sc, sign):
     game = sc.game
     H, h0 = quadratic_model(game)
-    mu = [float(sc.plants.mu[k]) for k in USV_PARAM_NAMES]
+    mu = [float(sc.plants.mu[k]) for k in jaxne.plants.TABLE_I]  # Table I's order
     Lc = np.zeros((game.n, game.n))
     for i, g in enumerate(sc.coalition_graphs):
         s = game.coalition_starts[i]

@@ -10,7 +10,7 @@ import argparse
 import pathlib
 
 import jaxne
-from jaxne import plots
+from jaxne.figures import _plots as plots
 from jaxne.run import run_scenario
 
 README = pathlib.Path(__file__).resolve().parents[1] / "README.md"

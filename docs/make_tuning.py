@@ -23,8 +23,8 @@ def run(seed: int, t1: float = 60.0) -> pathlib.Path:
     sys.path.insert(0, str(ROOT / "examples"))
     from sparse_arms import build_problem
 
-    from jaxne.provenance import provenance
-    from jaxne.tune.report import tune_and_report
+    from jaxne.io import provenance
+    from jaxne.tune import tune_and_report
 
     sc = build_problem(seed)
     out = HERE / f"sparse-arms-{seed}"
@@ -110,7 +110,7 @@ def sensitivity_block() -> str:
     path = HERE / "sparse-arms-3" / "sensitivity.json"
     if not path.exists():
         return "(no docs/tuning/sparse-arms-3/sensitivity.json yet)"
-    from jaxne.tune.report import sensitivity_table
+    from jaxne.tune import sensitivity_table
 
     s = json.loads(path.read_text())
     return (f"`jaxne tune examples/sparse-arms.toml --t1 {s['settings']['t1']:g} --sensitivity` "

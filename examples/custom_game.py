@@ -16,8 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxne
+from jaxne.figures import error_plot
 from jaxne.plants import TwoLinkArm
-from jaxne.plots import error_plot
 
 HOME = jnp.array([[-0.8, 0.6], [-0.8, 0.0], [-0.8, -0.6], [0.9, 0.5], [0.9, -0.5]])
 
@@ -56,7 +56,7 @@ def main(out: pathlib.Path, t1: float):
     ne = jaxne.solve_ne(game)
     print("NE joint angles:\n", np.round(ne.x, 4), "\n", ne.certificate)
     assert ne.certificate.ok(1e-8, 1e-7), "the NE failed its certificate"
-    bounds = jaxne.theory.gain_bounds(game, *graphs)
+    bounds = jaxne.gain_bounds(game, *graphs)
     print("Theorem 1 sufficient gains:", {k: bounds[k] for k in ("alpha", "beta", "gamma", "kappa")})
     traj = problem.simulate(t1=t1, x_star=ne.x)
     err = np.asarray(traj.error_to(ne.x))
@@ -65,7 +65,7 @@ def main(out: pathlib.Path, t1: float):
     error_plot(traj.ts, err, out / "error.png", title="two-link arms: distance to the NE",
                ylabel="||x(t) - x*|| / ||x(0) - x*||")
     summary = {"ne": ne.to_dict(), "gain_bounds": bounds, "final_relative_error": float(err[-1]),
-               "assumptions": jaxne.assumptions.check_assumptions(game, ne.x, *graphs)}
+               "assumptions": jaxne.check_assumptions(game, ne.x, *graphs)}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"wrote {out / 'summary.json'} and {out / 'error.png'}")
     return err

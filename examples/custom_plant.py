@@ -14,8 +14,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxne
+from jaxne.figures import error_plot
 from jaxne.plants import ELPlant
-from jaxne.plots import error_plot
 from jaxne.random_games import random_quadratic_game
 
 

@@ -12,8 +12,8 @@ import json
 import pathlib
 
 import jaxne
+from jaxne.figures import montecarlo_figures
 from jaxne.montecarlo import MCConfig, montecarlo
-from jaxne.plots import montecarlo_figures
 
 
 def main(samples: int, chunk: int, t1: float, out: pathlib.Path, resume: bool = False,

@@ -15,7 +15,7 @@ import json
 import pathlib
 
 import jaxne
-from jaxne.plots import sweep_figure
+from jaxne.figures import sweep_figure
 from jaxne.sweeps import sweep, sweep_table
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

@@ -12,8 +12,8 @@ import pathlib
 import jax.numpy as jnp
 
 import jaxne
-from jaxne.files import atomic_write_json
-from jaxne.plots import tuning_figures
+from jaxne.figures import tuning_figures
+from jaxne.io import atomic_write_json
 from jaxne.tune import tune
 
 

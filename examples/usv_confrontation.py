@@ -13,8 +13,8 @@ import pathlib
 import numpy as np
 
 import jaxne
+from jaxne.figures import battlefield, error_plot
 from jaxne.metrics import time_to
-from jaxne.plots import battlefield, error_plot
 
 
 def main(name: str, t1: float, out: pathlib.Path):
@@ -23,10 +23,10 @@ def main(name: str, t1: float, out: pathlib.Path):
     ne = jaxne.solve_ne(sc.game)  # raises NotMonotoneError on usv-paper (Assumption 1 fails)
     print(f"reference NE: relative KKT residual {ne.certificate.kkt_residual:.1e}, relative "
           f"exploitability {ne.certificate.relative_exploitability:.1e}")
-    checks = jaxne.assumptions.check_assumptions(sc.game, ne.x, sc.coalition_graphs, sc.global_graph)
+    checks = jaxne.check_assumptions(sc.game, ne.x, sc.coalition_graphs, sc.global_graph)
     for key, value in checks.items():
         print(f"  {key}: holds = {value.get('holds')}")
-    bounds = jaxne.theory.gain_bounds(sc.game, sc.coalition_graphs, sc.global_graph)
+    bounds = jaxne.gain_bounds(sc.game, sc.coalition_graphs, sc.global_graph)
     print("Theorem 1 asks for", {k: bounds[k] for k in ("alpha", "beta", "gamma", "kappa")},
           "; the paper uses", sc.gains.to_dict())
     traj = sc.simulate(t1=t1, x_star=ne.x)  # exact sgn, Heun, the scenario's options

@@ -19,8 +19,8 @@ __all__ = ["main", "use_all_cpu_cores"]
 
 def _run(args) -> int:
     from .errors import fail
-    from .files import folder_name, output_folder
-    from .provenance import resolved_toml
+    from .io._files import folder_name, output_folder
+    from .io._provenance import resolved_toml
     from .run import run_scenario
     from .scenarios import load
     from .scenarios.tables import parse_overrides
@@ -70,10 +70,10 @@ def _command(args) -> list[str]:
 def _montecarlo(args) -> int:
     import jax
 
-    from .distributed import connect
-    from .files import output_folder
+    from ._distributed import connect
+    from .figures._plots import montecarlo_figures
+    from .io._files import output_folder
     from .montecarlo import montecarlo
-    from .plots import montecarlo_figures
     from .scenarios import load
     from .scenarios.tables import parse_overrides
 
@@ -114,9 +114,9 @@ def _sweep(args) -> int:
     import tomllib
 
     from .errors import fail
-    from .files import atomic_write_json, output_folder
-    from .plots import sweep_figure
-    from .provenance import Phases, provenance
+    from .figures._plots import sweep_figure
+    from .io._files import atomic_write_json, output_folder
+    from .io._provenance import Phases, provenance
     from .scenarios import load
     from .scenarios.tables import parse_overrides
     from .sweeps import sweep
@@ -178,7 +178,7 @@ def _check_montecarlo_flags(args) -> None:
 
 
 def _tune(args) -> int:
-    from .provenance import Phases, provenance
+    from .io._provenance import Phases, provenance
     from .scenarios import load
     from .scenarios.tables import parse_overrides
     from .tune.report import tune_and_report
@@ -260,7 +260,7 @@ def _scenario_flags(p, nargs=None):
 
 def parser() -> argparse.ArgumentParser:
     """The ``jaxne`` argument parser (every verb, flag, default and example)."""
-    from . import __version__
+    from ._version import __version__
 
     ap = _Parser(prog="jaxne", formatter_class=_Help, description="Distributed NE "
                                  "seeking in coalition games of uncertain Euler-Lagrange agents.")
@@ -350,20 +350,20 @@ def main(argv=None) -> int:
         if args.verb == "montecarlo":
             return _montecarlo(args)
         if args.verb == "tune":
-            from .files import output_folder
+            from .io._files import output_folder
 
             _check_t1(args.t1)
             _check_seed(args.seed)
             output_folder(args.out, create=False)
             return _tune(args)
         if args.verb == "plot":
-            from .replot import replot
+            from .figures._replot import replot
 
             figs = replot(args.result, args.out)
             print(f"wrote {len(figs)} figures to {args.out or args.result}: " + ", ".join(figs))
             return 0
         if args.verb == "animate":
-            from .replot import animate
+            from .figures._replot import animate
 
             path = animate(args.result, args.out, frames=args.frames, fps=args.fps)
             print(f"wrote {path}")

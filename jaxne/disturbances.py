@@ -14,7 +14,7 @@ from jaxtyping import Array, Float
 
 from .trig import sin
 
-__all__ = ["NoDisturbance", "Sinusoids", "SquareWaves", "paper_disturbance", "random_sinusoids"]
+__all__ = ["NoDisturbance", "Sinusoids", "SquareWaves", "paper_disturbance"]
 
 
 class Sinusoids(eqx.Module):

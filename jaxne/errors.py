@@ -44,3 +44,6 @@ class AccuracyWarning(UserWarning):
 def fail(argument: str, problem: str, fix: str, cls: type[JaxneError] = ValidationError):
     """Raise ``cls`` with the project's message layout: ``argument: problem. Fix: fix.``"""
     raise cls(f"{argument}: {problem}. Fix: {fix}.")
+
+__all__ = ["AccuracyWarning", "GraphError", "InfeasibleError", "JaxneError", "NoEquilibriumError",
+           "NotMonotoneError", "SolverError", "ValidationError"]

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-__all__ = ["effort_rate", "norm", "peak_control", "relative_error", "time_to"]
+__all__ = ["effort_rate", "peak_control", "relative_error", "time_to"]
 
 
 @functools.partial(jax.jit, static_argnames="axis")
@@ -60,7 +60,7 @@ def time_to(ts: Float[Array, " T"], err: Float[Array, "*S T"], threshold: float)
 
     **Returns:** a float array of the leading shape (a 0-d array for one curve), ``NaN`` where
     the last value is not below the threshold. ``float(...)`` of it, or
-    :func:`jaxne.files.atomic_write_json` (NaN -> null), gives the reported value.
+    :func:`jaxne.io._files.atomic_write_json` (NaN -> null), gives the reported value.
     """
     ts, err = np.asarray(ts, dtype=float), np.asarray(err, dtype=float)
     if err.shape[-1] == 0:

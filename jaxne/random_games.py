@@ -17,12 +17,12 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._game import CoalitionGame
+from ._graphs import Graph
 from .errors import fail
-from .game import CoalitionGame
-from .graphs import Graph
 
-__all__ = ["NeighbourCost", "QuadraticCost", "random_connected_graph", "random_quadratic_game",
-           "random_sparse_game", "random_strong_digraph", "split_coalitions"]
+__all__ = ["QuadraticCost", "random_connected_graph", "random_quadratic_game",
+           "random_sparse_game", "random_strong_digraph"]
 
 
 def _check_sizes(seed, n, r, num_coalitions, counts=(), reals=()) -> None:

@@ -15,18 +15,18 @@ import time
 import jax
 import numpy as np
 
-from . import metrics, theory
-from .assumptions import check_assumptions, slater_margins
-from .certificate import certify
+from . import metrics
+from ._options import check_horizon, check_saved_size
+from .equilibrium import _theory as theory
+from .equilibrium._assumptions import check_assumptions, slater_margins
+from .equilibrium._certificate import certify
+from .equilibrium._oracle import solve_ne
 from .errors import JaxneError
-from .files import atomic_write_json, output_folder, staged_folder
-from .oracle import solve_ne
+from .io._files import atomic_write_json, output_folder, staged_folder
+from .io._provenance import Phases, provenance
 from .plants import ELPlant
-from .provenance import Phases, provenance
-from .simulate import check_horizon, check_saved_size
 
-__all__ = ["VERDICTS", "Analysis", "analyse", "classify", "run_scenario", "saved_floats", "summarise",
-           "time_to", "verdict", "write"]
+__all__ = ["classify", "run_scenario"]
 
 
 TRAJECTORY_FILE = "trajectory.nc"
@@ -89,7 +89,7 @@ def classify(ts, err=None, *, x=None, xdot=None, status: str = "ok") -> str:
 
 
 def verdict(traj, err=None) -> str:
-    """:func:`classify` of a :class:`jaxne.simulate.Trajectory` (``err``: its relative error to
+    """:func:`classify` of a :class:`jaxne.Trajectory` (``err``: its relative error to
     the reference NE, ``None`` when there is none)."""
     return classify(traj.ts, err, x=traj.x, xdot=traj.states.xdot, status=traj.status)
 
@@ -236,9 +236,9 @@ def summarise(problem, traj, analysis: Analysis, *, gains=None, wall: float | No
 
 def write(out, problem, traj, analysis: Analysis, summary: dict, *,
           phases: Phases | None = None) -> list[str]:
-    """Write ``trajectory.nc`` (:func:`jaxne.results.save_trajectory`, with the summary's
+    """Write ``trajectory.nc`` (:func:`jaxne._trajectory.save_trajectory`, with the summary's
     provenance), the figures and ``summary.json`` (with the file names) into ``out``."""
-    from .plots import plot_all
+    from .figures._plots import plot_all
 
     out = output_folder(out)
     phases = phases or Phases()
@@ -278,7 +278,7 @@ def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
     line) go into the summary's ``provenance`` with the wall time of each phase. ``t1`` and the
     size of the saved trajectory are checked before any work; the files are written into a
     temporary folder beside ``out`` that replaces ``out`` whole at the end
-    (:func:`jaxne.files.staged_folder`): an interrupted run leaves ``out`` as it was. A final
+    (:func:`jaxne.io._files.staged_folder`): an interrupted run leaves ``out`` as it was. A final
     state that cannot be certified is recorded (``certificate.final_state.failed``), not fatal.
 
     **Returns:** the summary dict (also written to ``out/summary.json``).

@@ -18,7 +18,7 @@ import pathlib
 
 import jax
 
-__all__ = ["cache_dir", "enable_compilation_cache", "use_all_cpu_cores"]
+__all__ = ["use_all_cpu_cores"]
 
 
 def use_all_cpu_cores(count: int | None = None) -> None:

@@ -16,22 +16,16 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
-from .chunks import FIELDS, as_key
+from ._options import check_horizon, save_grid
+from ._progress import progress_bar
+from .batch._chunks import FIELDS, as_key
+from .batch._draws import MCConfig, check_sampled_plants, sample_batch
+from .batch._rollout import batch_rollout, sample_mesh, setup
+from .batch._stats import aggregate
 from .errors import fail
 from .metrics import time_to
-from .montecarlo import (
-    MCConfig,
-    aggregate,
-    batch_rollout,
-    check_sampled_plants,
-    sample_batch,
-    sample_mesh,
-    setup,
-)
-from .progress import progress_bar
-from .simulate import check_horizon, save_grid
 
-__all__ = ["SweepResult", "sweep", "swept_stack", "sweep_table"]
+__all__ = ["SweepResult", "sweep", "sweep_table", "swept_stack"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,7 +87,7 @@ def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | Non
     differences between values are the setting's). A setting that changes the compiled program
     (which effects are on, the delay, a mode, a seed) cannot be batched and is refused.
     """
-    from .oracle import solve_ne
+    from .equilibrium._oracle import solve_ne
 
     values = list(values)
     if not values:

@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-__all__ = ["sincos", "sin", "cos"]
+__all__ = ["sin", "cos"]
 
 _HALF_PI = Fraction("1.5707963267948966192313216916397514420985846996875529104874722961")
 

@@ -1,6 +1,6 @@
 """The first release's numpy baseline, kept verbatim as a reference for its vectorised rewrite.
 
-``jaxne.baseline`` replaced these Python loops over agents by array operations; the test
+``benchmarks.baseline`` replaced these Python loops over agents by array operations; the test
 ``tests/test_closed_loop.py::test_vectorised_baseline_equals_the_loop_reference`` checks that
 the two right-hand sides agree to 1e-12 at random states. Not used anywhere else.
 """

@@ -43,7 +43,7 @@ def _strong(n, senders, receivers):
 def test_assumption_numbers_of_usv_monotone():
     sc = jaxne.scenarios.load("usv-monotone")
     x_star = jaxne.solve_ne(sc.game).x
-    out = jaxne.assumptions.check_assumptions(sc.game, x_star, sc.coalition_graphs, sc.global_graph)
+    out = jaxne.check_assumptions(sc.game, x_star, sc.coalition_graphs, sc.global_graph)
     J = fd_pseudo_jacobian(sc.game, x_star)
     a1, a2 = out["assumption_1_strong_monotonicity"], out["assumption_2_lipschitz"]
     assert a1["holds"] and np.isclose(a1["monotonicity_margin"], np.linalg.eigvalsh(0.5 * (J + J.T)).min(),

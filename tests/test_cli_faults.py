@@ -50,7 +50,7 @@ def test_interrupted_or_failed_run_keeps_the_previous_folder_whole(tmp_path, cap
     """Each run is written into a temporary folder and moved into place whole: Ctrl-C or a disk
     fault while the figures are drawn leaves the previous run's folder exactly as it was, with
     no temporary folder left behind, and a one-line message."""
-    from jaxne import plots
+    from jaxne.figures import _plots as plots
 
     out = tmp_path / "out"
     argv = ["run", str(TINY), "--t1", "0.2", "--out", str(out), "--quiet"]
@@ -94,13 +94,13 @@ def test_failed_final_certificate_keeps_the_run(tmp_path):
 def test_unwritable_out_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
     """A read-only --out (here: every probe write fails, as on a read-only mount; root ignores
     permission bits) is refused by every verb before it loads or simulates anything."""
-    from jaxne import files
+    from jaxne.io import _files as files
 
     ro = tmp_path / "ro"
     ro.mkdir()
     monkeypatch.setattr(files, "writable", lambda folder: pathlib.Path(folder) != ro)
     monkeypatch.setattr("jaxne.run.run_scenario", lambda *a, **k: pytest.fail("simulated"))
-    monkeypatch.setattr("jaxne.oracle.solve_ne", lambda *a, **k: pytest.fail("solved"))
+    monkeypatch.setattr("jaxne.equilibrium._oracle.solve_ne", lambda *a, **k: pytest.fail("solved"))
     for argv in (["run", str(TINY), "--out", str(ro)], ["run", str(TINY), "--out", str(ro / "new")],
                  ["montecarlo", str(TINY), "--samples", "2", "--out", str(ro)],
                  ["tune", str(TINY), "--out", str(ro / "t")]):
@@ -119,9 +119,9 @@ def test_unwritable_out_is_refused_before_any_work(tmp_path, capsys, monkeypatch
 def test_horizons_are_numbers_and_must_fit_in_memory(tmp_path):
     """t1 as a numpy integer or a 0-d array is accepted, True is not; a horizon or save interval
     whose saved points cannot fit in memory is refused up front with the estimate and the fix."""
+    from jaxne._options import check_horizon
     from jaxne.montecarlo import montecarlo
     from jaxne.run import run_scenario
-    from jaxne.simulate import check_horizon
 
     assert check_horizon(np.int64(2)) == 2.0 and check_horizon(np.array(1.5)) == 1.5
     for bad in (True, np.bool_(True), "1", np.array([1.0, 2.0]), float("inf"), 0):
@@ -168,7 +168,7 @@ def test_horizons_are_numbers_and_must_fit_in_memory(tmp_path):
 def test_stopped_solve_message_fits_the_solver():
     """max_steps is an adaptive solver's limit: its message names the scenario's and the API's
     field; a fixed-step solve never suggests switching to the fixed-step solver it is."""
-    from jaxne.simulate import stopped_message
+    from jaxne._options import stopped_message
 
     adaptive = stopped_message(jaxne.SimulationOptions(solver="tsit5", max_steps=50), 0.0, 1.0)
     assert "max_steps = 50 exhausted" in adaptive and "[simulation] max_steps" in adaptive

@@ -17,8 +17,8 @@ from conftest import examples
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from jaxne._distributed import parse_address
 from jaxne.cli import main
-from jaxne.distributed import parse_address
 
 TINY = str(pathlib.Path(__file__).with_name("data") / "tiny.toml")
 
@@ -104,9 +104,9 @@ def test_random_argument_lists_give_status_0_or_2_and_one_line(data, places, mon
     root = places[0]
     monkeypatch.chdir(root)  # a default --out (results/...) lands here
     monkeypatch.setattr("jaxne.run.analyse", _reached)  # run: after its t1 and memory checks
-    monkeypatch.setattr("jaxne.oracle.solve_ne", _reached)  # montecarlo: after every argument check
-    monkeypatch.setattr("jaxne.theory.gain_bounds", _reached)  # tune: after the CLI's checks
-    monkeypatch.setattr("jaxne.distributed.connect", lambda address, *a: (parse_address(address), _reached()))
+    monkeypatch.setattr("jaxne.equilibrium._oracle.solve_ne", _reached)  # montecarlo: after every argument check
+    monkeypatch.setattr("jaxne.equilibrium._theory.gain_bounds", _reached)  # tune: after the CLI's checks
+    monkeypatch.setattr("jaxne._distributed.connect", lambda address, *a: (parse_address(address), _reached()))
     argv = _argv(data.draw, places)
     err, out = io.StringIO(), io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):

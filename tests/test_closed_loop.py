@@ -6,7 +6,7 @@ import pytest
 from conftest import point_mass_problem
 
 import jaxne
-from jaxne.baseline import NumpyClosedLoop, NumpyUSV, numpy_disturbance, quadratic_model
+from benchmarks.baseline import NumpyClosedLoop, NumpyUSV, numpy_disturbance, quadratic_model
 from jaxne.disturbances import NoDisturbance, Sinusoids, SquareWaves, paper_disturbance
 from jaxne.dynamics import ClosedLoop, Gains
 from jaxne.plants import USV3DOF, TwoLinkArm
@@ -61,7 +61,7 @@ def test_matches_independent_scipy_implementation():
 
 
 def test_vectorised_baseline_equals_the_loop_reference():
-    """jaxne.baseline's array right-hand side computes what the first release's Python loop over
+    """benchmarks.baseline's array right-hand side computes what the first release's Python loop over
     agents (tests/baseline_loop_reference.py) computes, to 1e-12, at random states, times, games
     (3 coalitions of unequal sizes, box and coupling constraints), graphs and plants, both signs."""
     from baseline_loop_reference import LoopClosedLoop, LoopUSV

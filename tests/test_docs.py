@@ -64,13 +64,13 @@ def test_readme_quotes_the_scenarios_computed_margins():
     m = re.search(r"margin \+([0-9.]+), Lipschitz ([0-9.]+)\.", text)
     assert m and m.group(1) == f"{cert.monotonicity_margin:.3g}" and m.group(2) == f"{cert.lipschitz:.4g}"
     # the digraph numbers of Fig. 2(c), from Theorem 1's bound computation
-    reason = jaxne.theory.gain_bounds(mono.game, mono.coalition_graphs, mono.global_graph)["reasons"]["kappa"]
+    reason = jaxne.gain_bounds(mono.game, mono.coalition_graphs, mono.global_graph)["reasons"]["kappa"]
     lam, eig = (float(v) for v in re.findall(r"= (-[0-9.]+)", reason)[:2])  # same digraph as usv-paper
     assert f"`lambda_min(Xi (L + L^T) Xi^T) = {lam:.2g}`" in text and f"`-Xi L Xi^T` = {eig:.2g})" in text
     # usv-paper's own-action convexity, and Theorem 1's bounds for usv-monotone, to the digits quoted
     conv = jaxne.certify(paper.game, paper.x0, exploitability=False).coalition_convexity
     assert "own-action convexity per coalition: " + ", ".join(f"{v:.4g}" for v in conv) + ")" in text
-    bounds = jaxne.theory.gain_bounds(mono.game, mono.coalition_graphs, mono.global_graph)
+    bounds = jaxne.gain_bounds(mono.game, mono.coalition_graphs, mono.global_graph)
     m = re.search(r"alpha > ([0-9.e]+) and beta > ([0-9.e]+) with the Lipschitz\s+constant that covers "
                   r"the tracker inputs \(l = ([0-9.]+)\), or alpha > ([0-9.]+) and beta > ([0-9.]+) with\s+"
                   r"`l = l_F = ([0-9.]+)`", text)

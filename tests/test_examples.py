@@ -88,7 +88,7 @@ def test_gallery_script(tmp_path):
     spec = importlib.util.spec_from_file_location("make_gallery", EXAMPLES.parent / "docs" / "make_gallery.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    from jaxne import plots
+    from jaxne.figures import _plots as plots
 
     try:
         summary = mod.main(tmp_path, t1=1.0)

@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 
 import jaxne
-from jaxne import files, qp
+from jaxne.equilibrium import _qp as qp
 from jaxne.errors import AccuracyWarning, SolverError, ValidationError
+from jaxne.io import _files as files
 from jaxne.plants import TwoLinkArm
 from jaxne.random_games import random_quadratic_game
 from jaxne.scenarios import load
@@ -186,7 +187,8 @@ def test_bad_montecarlo_and_tune_arguments():
 
 @pytest.mark.xdist_group("test_montecarlo")  # the tiny batch of test_montecarlo.py
 def test_diverging_monte_carlo_sample_is_flagged():
-    from jaxne.montecarlo import MCConfig, montecarlo
+    from jaxne.batch._draws import MCConfig
+    from jaxne.montecarlo import montecarlo
 
     sc = load(pathlib.Path(__file__).with_name("data") / "tiny.toml")
     res = montecarlo(sc, 2, 0, chunk=2, t1=0.3, config=MCConfig(amplitude=1e200), progress=False)

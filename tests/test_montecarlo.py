@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import jaxne
-from jaxne.montecarlo import MCConfig, montecarlo, sample_inputs
+from jaxne.batch._draws import MCConfig, sample_inputs
+from jaxne.montecarlo import montecarlo
 from jaxne.scenarios import load
 
 WORKER = str(pathlib.Path(__file__).with_name("mc_worker.py"))
@@ -387,7 +388,7 @@ def test_sampled_plants_get_the_inertia_check():
     tight = pr.replace(plants=TwoLinkArm(dict(p1=2.0, p2=1.0, p3=0.9, p4=1.0, p5=1.0)))
     import jax
 
-    from jaxne.montecarlo import sample_batch
+    from jaxne.batch._draws import sample_batch
 
     _, mus = sample_batch(tight, jax.random.PRNGKey(0), range(8), 0.3, MCConfig(mu_spread=0.5))
     mu = {k: np.asarray(v) for k, v in mus.items()}
@@ -418,7 +419,7 @@ def test_chunk_wider_than_the_samples_is_cut(tmp_path, monkeypatch):
 
 def test_sample_index_out_of_range_is_refused_not_wrapped():
     sc = load(TINY)
-    mu = jaxne.montecarlo.nominal_mu(sc)
+    mu = jaxne.batch._draws.nominal_mu(sc)
     for bad in (-1, 2**32 + 5):
         with pytest.raises(jaxne.errors.ValidationError, match="index"):
             sample_inputs(jax.random.PRNGKey(0), bad, sc.game.n, sc.game.r, mu, 0.3, MCConfig())

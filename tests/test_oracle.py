@@ -129,8 +129,8 @@ def test_quadratic_model_is_the_linearisation_at_the_origin():
     """solve_ne takes a quadratic game's model from is_quadratic's own Jacobian at 0 instead of
     differentiating again: the same matrix, hence the same NE and certificate verdicts as the
     model computed afresh."""
-    from jaxne.certificate import certify, split_multipliers
-    from jaxne.qp import affine_vi_kkt
+    from jaxne.equilibrium._certificate import certify, split_multipliers
+    from jaxne.equilibrium._qp import affine_vi_kkt
 
     declared = random_quadratic_game(1, 9, 2, 3, p=2)
     cost = declared.cost
@@ -203,7 +203,7 @@ def test_active_set_answers_equal_the_interior_point_qp(monkeypatch):
     coupling rows."""
     import cvxpy as cp
 
-    from jaxne import qp
+    from jaxne.equilibrium import _qp as qp
 
     game = random_quadratic_game(3, 24, 3, 4, p=2)
     calls, real = [], cp.Problem.solve
@@ -228,7 +228,7 @@ def test_fast_paths_keep_the_old_answers_where_they_do_not_apply():
     of size 1e16 passed its KKT test); (2) a game whose numpy arrays are written in place is
     solved afresh, not from a memo; (3) a correct declaration with a large constant in J is
     accepted (the check's scale includes |J(0)|)."""
-    from jaxne import qp
+    from jaxne.equilibrium import _qp as qp
     from jaxne.errors import NoEquilibriumError
     from jaxne.random_games import QuadraticCost
 
@@ -268,7 +268,7 @@ def test_active_set_solves_bounds_as_fixed_variables_and_degenerate_boxes_whole(
     """Active single-entry rows (bounds) are solved as fixed variables: the answers equal the
     interior-point QP's where every variable sits on a bound, where a box has lo = hi (two
     active bounds on one variable, solved whole) and with a general row active too."""
-    from jaxne import qp
+    from jaxne.equilibrium import _qp as qp
 
     rng = np.random.default_rng(4)
     n = 8

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import jaxne
+from jaxne.batch._draws import nominal_mu, sample_batch
 from jaxne.cli import main
 from jaxne.dynamics import GAIN_NAMES
 from jaxne.errors import ValidationError
-from jaxne.montecarlo import nominal_mu, sample_batch
 
 EXAMPLES = pathlib.Path(__file__).resolve().parents[1] / "examples"
 CUSTOM = EXAMPLES / "custom_game.toml"

@@ -97,8 +97,8 @@ def test_figures_say_what_they_show(tmp_path, tiny_run, monkeypatch):
     """Roles in the battlefield's legend, labels of coincident agents apart, the coupling limit
     named as a limit on the mean, multipliers divided by cost_scale (said on the axis), and
     whole-number counts on the Monte Carlo histograms."""
-    import jaxne.plots as plots
-    from jaxne.montecarlo import MCResult, statistics
+    import jaxne.figures._plots as plots
+    from jaxne.batch._stats import MCResult, statistics
 
     figures = {}
     monkeypatch.setattr(plots, "atomic_savefig", lambda fig, path, **kw: figures.__setitem__(path.name, fig))

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import jaxne
+from jaxne._integrate import stepping
 from jaxne.disturbances import paper_disturbance
 from jaxne.plants import USV3DOF
 from jaxne.random_games import random_quadratic_game
-from jaxne.simulate import stepping
 
 
 def _problem(sign="tanh"):

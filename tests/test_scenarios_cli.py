@@ -36,7 +36,7 @@ def test_paper_scenario_has_every_printed_value():
     J = fd_pseudo_jacobian(sc.game, sc.x0)  # from cost values alone
     margin = np.linalg.eigvalsh(0.5 * (J + J.T)).min()
     assert np.isclose(cert.monotonicity_margin, margin, rtol=1e-6) and round(margin, 1) == -14.3  # NOTES 7
-    assert all(m > 0 for m in jaxne.assumptions.slater_margins(sc.game))
+    assert all(m > 0 for m in jaxne.equilibrium.slater_margins(sc.game))
 
 
 def test_monotone_scenario_certified():

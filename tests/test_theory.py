@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 
 import jaxne
 from jaxne import Graph
+from jaxne.equilibrium._theory import estimator_lambda, gain_bounds
 from jaxne.errors import GraphError
 from jaxne.random_games import random_quadratic_game
-from jaxne.theory import estimator_lambda, gain_bounds
 
 
 def _hand_game():
@@ -195,7 +195,7 @@ def _edges(draw, m, directed, connected=None):
 def test_graph_validation_matches_connectivity(m1, m2, data):
     """validate_graphs raises GraphError exactly when a graph breaks Assumption 4 (scipy's
     connected components decide which)."""
-    from jaxne.graphs import validate_graphs
+    from jaxne._graphs import validate_graphs
 
     n = m1 + m2
     every = True if data.draw(st.booleans()) else None  # all three connected half of the time

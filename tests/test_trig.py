@@ -67,7 +67,8 @@ def test_readme_counts_the_angles_a_monte_carlo_sample_evaluates():
     import jax.numpy as jnp
 
     import jaxne
-    from jaxne.montecarlo import MCConfig, setup
+    from jaxne.batch._draws import MCConfig
+    from jaxne.batch._rollout import setup
 
     problem = jaxne.scenarios.load("usv-monotone")
     loop, y0, _ = setup(problem, 2.0, problem.sampling or MCConfig(), np.asarray(problem.x0))

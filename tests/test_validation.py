@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import jaxne
-from jaxne.assumptions import slater_margins
+from jaxne.equilibrium._assumptions import slater_margins
 from jaxne.errors import InfeasibleError, JaxneError, ValidationError
 
 

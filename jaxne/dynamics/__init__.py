@@ -21,3 +21,8 @@ from .state import PAPER_GAIN_NAMES as PAPER_GAIN_NAMES
 from .state import FactoredGains as FactoredGains
 from .state import Gains as Gains
 from .state import LoopState as LoopState
+
+__all__ = ["Actuators", "ClosedLoop", "Communication", "Control", "Gains", "LoopOptions",
+           "LoopOutputs", "LoopState", "Realism", "Sensing", "adaptive_el_controller",
+           "coupling_multiplier_consensus", "estimate_actions", "local_multiplier_flow",
+           "ne_seeking_auxiliary", "track_coalition_gradient"]

@@ -15,9 +15,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._game import CoalitionGame
+from .._graphs import Graph, validate_graphs
 from ..errors import fail
-from ..game import CoalitionGame
-from ..graphs import Graph, validate_graphs
 from ..plants.base import ELPlant
 from .action_estimation import estimate_actions
 from .auxiliary import ne_seeking_auxiliary

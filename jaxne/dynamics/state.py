@@ -44,7 +44,7 @@ class Gains(eqx.Module):
       ``lambda' = ... - sigma (L rho + L P_+(lambda))``, ``rho' = sigma L P_+(lambda)``.
       ``sigma = 1`` (the default) is the paper's loop bit for bit. On sparse coalition graphs
       this consensus is what sets the pace (README, "Tuning the gains"); Theorem 1's proof
-      covers only ``sigma = 1`` (:mod:`jaxne.theory`).
+      covers only ``sigma = 1`` (:mod:`jaxne.equilibrium`).
 
     Gains given as arrays (one entry per batch member, to ``vmap`` over) get a ``sigma`` of the
     same shape when it is not given.

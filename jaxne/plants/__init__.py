@@ -7,4 +7,4 @@ from .usv import TABLE_I as TABLE_I
 from .usv import TABLE_I_PRINTED as TABLE_I_PRINTED
 from .usv import USV3DOF as USV3DOF
 
-__all__ = ["ELPlant", "TABLE_I", "TABLE_I_PRINTED", "TwoLinkArm", "USV3DOF", "arm_parameters"]
+__all__ = ["ELPlant", "TABLE_I", "TwoLinkArm", "USV3DOF"]

@@ -18,16 +18,17 @@ from __future__ import annotations
 
 import pathlib
 
+from .._problem import Problem
 from ..dynamics import LoopOptions, Realism
 from ..errors import fail
-from ..problem import Problem
 from .python_kind import build_python
 from .settings import read_gains, read_realism, read_simulation
-from .tables import Table, apply_overrides, extend, parse, parse_overrides, read_tables, scenario_dirs
+from .tables import Table, apply_overrides, extend, parse, parse_overrides, read_tables
+from .tables import scenario_dirs as scenario_dirs
 from .usv_game import SwarmSpec as SwarmSpec
 from .usv_game import usv_confrontation_game as usv_confrontation_game
 
-__all__ = ["Scenario", "from_dict", "load", "loads", "read_tables", "scenario_dirs"]
+__all__ = ["Scenario", "load", "loads"]
 
 #: The first release's name for a loaded scenario; it is now a :class:`jaxne.Problem`.
 Scenario = Problem

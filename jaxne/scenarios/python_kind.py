@@ -19,7 +19,7 @@ __all__ = ["build_python"]
 
 def build_python(spec: str, folder: pathlib.Path):
     """``(problem, source_info)`` from ``"FILE.py:FUNCTION"`` resolved against ``folder``."""
-    from ..problem import Problem
+    from .._problem import Problem
 
     if spec.count(":") != 1 or not spec.split(":")[0].endswith(".py") or not spec.split(":")[1]:
         fail("scenario.build", f"expected 'FILE.py:FUNCTION', got {spec!r}",

@@ -17,9 +17,9 @@ from __future__ import annotations
 import dataclasses
 import types
 
+from .._options import SimulationOptions, check_options
 from ..dynamics import GAIN_NAMES, Actuators, Communication, Control, Gains, LoopOptions, Realism, Sensing
 from ..errors import JaxneError, fail
-from ..simulate import SimulationOptions, check_options
 from .tables import Table
 
 __all__ = ["read_gains", "read_realism", "read_simulation"]

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..game import CoalitionGame
+from .._game import CoalitionGame
 
 __all__ = ["SwarmCost", "SwarmSpec", "USVConfrontationCost", "usv_confrontation_game"]
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._graphs import Graph
+from .._problem import Scene
 from ..disturbances import NoDisturbance, Sinusoids, SquareWaves, paper_disturbance
 from ..errors import InfeasibleError, fail
-from ..graphs import Graph
 from ..plants import USV3DOF
 from ..plants.usv import TABLE_I, TABLE_I_PRINTED, USV_PARAM_NAMES, check_usv_parameters
-from ..problem import Scene
 from .usv_game import SwarmSpec, usv_confrontation_game
 
 __all__ = ["build_usv"]
@@ -89,7 +89,7 @@ def _check_supply_lines(red, blue, box, line_r, line_b):
 
 def build_usv(top) -> dict:
     """Build the USV confrontation's game, plants, graphs, initial state, disturbance and the
-    :class:`jaxne.problem.Scene` its figures draw (box, command centres, supply lines)."""
+    :class:`jaxne.Scene` its figures draw (box, command centres, supply lines)."""
     bf = top.table("battlefield")
     box = tuple(bf.get(k, float) for k in ("x_min", "x_max", "y_min", "y_max"))
     if not (box[0] < box[1] and box[2] < box[3]):

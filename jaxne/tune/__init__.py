@@ -12,26 +12,14 @@ derivative and a jump's effect on a trajectory is missing from autodiff, diffrax
 every evaluation uses the exact sgn, on samples never trained on.
 """
 
-from .loss import (
-                   HELDOUT_OFFSET,
-                   PART_NAMES,
-                   VALIDATION_OFFSET,
-                   BatchLoss,
-                   DefaultLoss,
-                   default_loss,
-                   evaluate_gains,
-                   loss_and_gradient,
-                   loss_parts,
-                   training_loss,
-                   with_parameters,
-)
-from .pareto import front_loss, pareto
-from .sensitivity import COLUMNS, PARAMETER_NAMES, PartsAndPeak, sensitivity
-from .train import PEAK_SLACK, TuneResult, default_optimizer, tune
+from .loss import evaluate_gains as evaluate_gains
+from .pareto import pareto as pareto
+from .report import sensitivity_table as sensitivity_table
+from .report import tune_and_report as tune_and_report
+from .sensitivity import sensitivity as sensitivity
+from .train import PEAK_SLACK as PEAK_SLACK
+from .train import TuneResult as TuneResult
+from .train import tune as tune
 
-__all__ = ["PEAK_SLACK", "BatchLoss", "COLUMNS", "DefaultLoss", "HELDOUT_OFFSET",
-           "PARAMETER_NAMES",
-           "PART_NAMES", "PartsAndPeak", "TuneResult", "VALIDATION_OFFSET", "default_loss",
-           "default_optimizer",
-           "evaluate_gains", "front_loss", "loss_and_gradient", "loss_parts", "pareto",
-           "sensitivity", "training_loss", "tune", "with_parameters"]
+__all__ = ["PEAK_SLACK", "TuneResult", "evaluate_gains", "pareto", "sensitivity", "sensitivity_table", "tune",
+           "tune_and_report"]

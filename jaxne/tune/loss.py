@@ -33,12 +33,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._options import save_grid
+from ..batch._draws import MCConfig, sample_batch
+from ..batch._rollout import batch_rollout, setup
 from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES, FactoredGains, Gains
+from ..equilibrium._oracle import solve_ne
 from ..errors import fail
 from ..metrics import time_to
-from ..montecarlo import MCConfig, batch_rollout, sample_batch, setup
-from ..oracle import solve_ne
-from ..simulate import save_grid
 
 __all__ = ["PART_NAMES", "HELDOUT_OFFSET", "VALIDATION_OFFSET", "loss_parts", "default_loss",
            "DefaultLoss", "BatchLoss", "loss_and_gradient", "training_loss", "evaluate_gains",

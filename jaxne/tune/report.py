@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pathlib
 
-from .. import theory
-from ..files import atomic_write_json
-from ..provenance import Phases
-from .figures import pareto_figure, sensitivity_figure, tuning_figures
+from ..equilibrium import _theory as theory
+from ..figures._tuning import pareto_figure, sensitivity_figure, tuning_figures
+from ..io._files import atomic_write_json
+from ..io._provenance import Phases
 from .pareto import pareto
 from .sensitivity import sensitivity
 from .train import tune

@@ -20,8 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..batch._draws import MCConfig, sample_batch
 from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES
-from ..montecarlo import MCConfig, sample_batch
 from .loss import (
     HELDOUT_OFFSET,
     PART_NAMES,

@@ -9,10 +9,10 @@
    fresh minibatch of random disturbances and plants each step, with the smooth sign
    ``tanh(e/epsilon)`` and forward-mode derivatives (``jax.jacfwd`` through
    ``diffrax.ForwardMode``: with five parameters the cheapest mode, about 5x a forward pass
-   against 6-7x for checkpointed reverse mode, DESIGN.md), by optax: normalised gradient descent with momentum
-   (:func:`default_optimizer`; why not adam is said there). A penalty needs no projection (the
-   feasible set in gain space is not known in closed form) and its gradient is the
-   derivative of the peak itself, so the optimiser learns which gains move the peak.
+   against 6-7x for checkpointed reverse mode, ``docs/architecture.md``), by optax: normalised
+   gradient descent with momentum (:func:`default_optimizer`; why not adam is said there). A
+   penalty needs no projection (the feasible set in gain space is not known in closed form)
+   and its gradient is the derivative of the peak itself, so the optimiser learns which gains move the peak.
 2. *Acceptance on validation samples*, exact sgn: every proposed step is scored on a fixed
    validation set (sample indices disjoint from training and held-out) with the exact sgn
    the evaluation uses; the step is accepted only if the validation loss does not rise and
@@ -69,11 +69,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from .._options import check_horizon, check_saved_size
+from .._progress import progress_bar
+from ..batch._draws import MCConfig, sample_batch
 from ..dynamics import GAIN_NAMES, Gains
 from ..errors import fail
-from ..montecarlo import MCConfig, sample_batch
-from ..progress import progress_bar
-from ..simulate import check_horizon, check_saved_size
 from .loss import (
     HELDOUT_OFFSET,
     VALIDATION_OFFSET,

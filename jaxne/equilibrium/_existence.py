@@ -16,9 +16,9 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.optimize import linprog
 
-from .errors import JaxneError, NoEquilibriumError
-from .qp import Projector
-from .scope import feasible_set_bounded
+from ..errors import JaxneError, NoEquilibriumError
+from ._qp import Projector
+from ._scope import feasible_set_bounded
 
 __all__ = ["unbounded_game_error"]
 

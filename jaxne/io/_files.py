@@ -12,7 +12,7 @@ import pathlib
 import shutil
 import tempfile
 
-from .errors import fail
+from ..errors import fail
 
 __all__ = ["atomic_path", "atomic_write_text", "atomic_write_json", "atomic_savefig", "folder_name",
            "json_ready", "output_folder", "readable", "staged_folder", "writable"]

@@ -11,7 +11,7 @@ and so does any netCDF tool (ncdump, Panoply, MATLAB, R). The run's provenance i
 attributes (JSON text). Why netCDF: self-describing named dimensions and units, a standard
 that outlives this package, lazy reading of long runs; ``.npz`` has none of these.
 
-:func:`load_trajectory` reads a file back as a :class:`jaxne.simulate.Trajectory` (its
+:func:`load_trajectory` reads a file back as a :class:`jaxne.Trajectory` (its
 ``loop`` is ``None``; ``controls()`` returns the saved ones), enough to re-draw every figure.
 """
 
@@ -20,12 +20,18 @@ from __future__ import annotations
 import json
 import pathlib
 
+import equinox as eqx
+import jax
+import jax.numpy as jnp
 import numpy as np
+from jaxtyping import Array, Float
 
-from .dynamics import LoopOutputs, LoopState
+from .dynamics import ClosedLoop, Gains, LoopOutputs, LoopState
 from .errors import fail
+from .io._files import atomic_path
+from .metrics import relative_error
 
-__all__ = ["load_trajectory", "montecarlo_dataset", "save_trajectory", "trajectory_dataset"]
+__all__ = ["Trajectory", "load_trajectory", "save_trajectory", "trajectory_dataset"]
 
 #: LoopState field -> (dimensions after time, long name, units)
 _FIELDS = {
@@ -54,7 +60,7 @@ def _coords(game, r: int, plant) -> dict:
 
 
 def trajectory_dataset(traj, game, *, x_star=None, attrs: dict | None = None):
-    """The :class:`xarray.Dataset` of a :class:`jaxne.simulate.Trajectory` of ``game``
+    """The :class:`xarray.Dataset` of a :class:`jaxne.Trajectory` of ``game``
     (``x_star``: the reference NE, adds ``error`` and ``x_star``; ``attrs``: JSON-ready
     metadata, stored as JSON text)."""
     import xarray as xr
@@ -94,7 +100,6 @@ def trajectory_dataset(traj, game, *, x_star=None, attrs: dict | None = None):
 def save_trajectory(traj, path, game, *, x_star=None, attrs: dict | None = None) -> pathlib.Path:
     """Write :func:`trajectory_dataset` to ``path`` (netCDF), atomically (temporary name, then
     rename): an interrupted write leaves no half file."""
-    from .files import atomic_path
 
     path = pathlib.Path(path)
     ds = trajectory_dataset(traj, game, x_star=x_star, attrs=attrs)
@@ -104,7 +109,7 @@ def save_trajectory(traj, path, game, *, x_star=None, attrs: dict | None = None)
 
 
 def load_trajectory(path):
-    """Read a trajectory file back as a :class:`jaxne.simulate.Trajectory`.
+    """Read a trajectory file back as a :class:`jaxne.Trajectory`.
 
     The loop is not stored (``loop`` is ``None``): ``controls()`` returns the saved ``u`` and
     ``e``. The file's provenance is in its attributes: ``xarray.open_dataset(p).attrs``.
@@ -112,8 +117,6 @@ def load_trajectory(path):
     """
     import xarray as xr
 
-    from .dynamics import Gains
-    from .simulate import Trajectory
 
     fix = "pass a trajectory.nc written by jaxne run (or Trajectory.save); re-run to make a new one"
     if not pathlib.Path(path).is_file():
@@ -138,29 +141,100 @@ def load_trajectory(path):
                       saved_outputs=saved)
 
 
-def montecarlo_dataset(result, *, names=None, attrs: dict | None = None):
-    """The per-sample series of a :class:`jaxne.montecarlo.MCResult` as a Dataset with a
-    ``sample`` dimension (``error`` and ``effort`` over ``time``; ``peak_u``, ``finite``;
-    ``d_hat`` and ``mu_error`` per agent at ``t1``)."""
-    import xarray as xr
+class Trajectory(eqx.Module):
+    """A saved rollout: ``ts`` ``(T,)`` and ``states`` (a :class:`LoopState` with a time axis).
 
-    n = np.asarray(result.d_hat).shape[1]
-    data = {
-        "error": (("sample", "time"), np.asarray(result.error, dtype=float),
-                  {"long_name": "relative error ||x - x*|| / ||x(0) - x*||", "units": "1"}),
-        "effort": (("sample", "time"), np.asarray(result.effort, dtype=float),
-                   {"long_name": "integrated control effort int sum ||u||^2 dt", "units": "plant units^2 s"}),
-        "peak_u": (("sample",), np.asarray(result.peak_u, dtype=float),
-                   {"long_name": "peak ||u_a|| over agents and saved times", "units": "plant units"}),
-        "finite": (("sample",), np.asarray(result.finite, dtype=np.int8),
-                   {"long_name": "1 when every output is finite and the solve succeeded", "units": "1"}),
-        "d_hat": (("sample", "agent"), np.asarray(result.d_hat, dtype=float),
-                  {"long_name": "final disturbance-bound estimate d_hat", "units": "plant units"}),
-        "mu_error": (("sample", "agent"), np.asarray(result.mu_error, dtype=float),
-                     {"long_name": "final ||mu_hat - mu||", "units": "plant units"}),
-    }
-    agents = list(names) if names else [f"agent {a}" for a in range(n)]
-    return xr.Dataset(data, coords={"time": ("time", np.asarray(result.ts, dtype=float), {"units": "s"}),
-                                    "sample": np.arange(len(result.error)), "agent": agents},
-                      attrs={"stats": json.dumps(result.stats),
-                             "jaxne": json.dumps(attrs or {}, default=str)})
+    ``status`` is ``"ok"``, ``"diverged"``, ``"non-finite"`` or ``"max_steps"``; ``message``
+    says what happened, ``t_fault`` when and ``fault_agents`` where. Saved times after a fault
+    are dropped.
+    """
+
+    ts: np.ndarray
+    states: LoopState
+    status: str
+    message: str
+    t_fault: float | None
+    fault_agents: tuple[int, ...]
+    wall_time: float
+    loop: ClosedLoop | None
+    gains: Gains
+    saved_outputs: LoopOutputs | None = None
+
+    @property
+    def x(self) -> Float[Array, "T n r"]:
+        """Plant configurations ``x(t)``."""
+        return self.states.x
+
+    @property
+    def positions(self) -> Float[Array, "T n 2"]:
+        """The first two coordinates of ``x`` (a USV's position)."""
+        return self.states.x[..., :2]
+
+    @property
+    def headings(self) -> Float[Array, "T n"]:
+        """The third coordinate of ``x`` (a USV's heading, radians)."""
+        return self.states.x[..., 2]
+
+    @property
+    def local_multipliers(self) -> Float[Array, "T n q"]:
+        """``omega(t)``, the local-constraint multipliers (LagMulti)."""
+        return self.states.omega
+
+    @property
+    def coupling_multipliers(self) -> Float[Array, "T n p"]:
+        """``P_+(lambda(t))``, the coupling-constraint multipliers (LagMulti)."""
+        return jax.nn.relu(self.states.lam)
+
+    @property
+    def estimates(self) -> Float[Array, "T n n r"]:
+        """``s(t)`` with ``s_pp = eta_p``: every agent's estimate of every action (EstAct)."""
+        return self.states.estimates()
+
+    @property
+    def eta(self) -> Float[Array, "T n r"]:
+        """The auxiliary NE-seeking states ``eta(t)``."""
+        return self.states.eta
+
+    def error_to(self, x_star) -> Float[Array, " T"]:
+        """``||x(t) - x*|| / ||x(0) - x*||`` (:func:`jaxne.metrics.relative_error`)."""
+        return relative_error(self.states.x, x_star)
+
+    def controls(self) -> tuple[Float[Array, "T n r"], Float[Array, "T n r"]]:
+        """``(u(t), e(t))`` re-evaluated at the saved states (EL coordinates); a trajectory read
+        from a file (:func:`jaxne.load_trajectory`) returns the saved ones."""
+        if self.saved_outputs is not None:
+            return self.saved_outputs.u, self.saved_outputs.e
+        out = _outputs(self.loop, jnp.asarray(self.ts), self.states, self.gains)
+        return out.u, out.e
+
+    def inputs(self) -> Float[Array, "T n r"]:
+        """The physical input applied to each plant at the saved times, after the actuator
+        limits (:class:`jaxne.Actuators`), in the plant's own input coordinates
+        (:meth:`jaxne.plants.ELPlant.physical_input`: the USV's body-frame surge force, sway
+        force and yaw moment; an arm's joint torques). With sampled control it is the command
+        held over the step that ends at the saved time. A trajectory read from a file returns
+        the saved ones."""
+        if self.saved_outputs is not None and self.saved_outputs.tau is not None:
+            return self.saved_outputs.tau
+        if self.loop is None:
+            fail("trajectory", "this trajectory has no loop and no saved inputs",
+                 "re-run it with this jaxne (its files store the inputs as 'tau')")
+        return _inputs(self.loop, jnp.asarray(self.ts), self.states, self.gains)
+
+    def save(self, path, game, *, x_star=None, attrs: dict | None = None):
+        """Write this trajectory of ``game`` to a netCDF file (:func:`jaxne._trajectory.save_trajectory`)."""
+        return save_trajectory(self, path, game, x_star=x_star, attrs=attrs)
+
+
+@eqx.filter_jit
+def _outputs(loop, ts, states, gains):
+    return jax.vmap(loop.outputs, in_axes=(0, 0, None))(ts, states, gains)
+
+
+@eqx.filter_jit
+def _inputs(loop, ts, states, gains):
+    out = jax.vmap(loop.outputs, in_axes=(0, 0, None))(ts, states, gains)
+    if out.tau is not None:
+        return out.tau
+    phys = lambda p, x, u: p.physical_input(x, u)
+    return jax.vmap(lambda x, u: jax.vmap(phys)(loop.plant, x, u))(states.x, out.u)

@@ -23,7 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import memo, quadratic
+from . import _memo as memo
+from . import _quadratic as quadratic
 from .errors import ValidationError, fail
 
 __all__ = ["CoalitionGame", "StackedConstraints"]
@@ -111,7 +112,7 @@ class CoalitionGame(eqx.Module):
     The constructor checks shapes, the partition, and that ``cost`` returns shape ``(n,)``;
     each failure raises :class:`jaxne.errors.ValidationError` naming the argument and the fix.
     Feasibility and Slater's condition (Assumption 3) are checked by
-    :func:`jaxne.assumptions.slater_margins`.
+    :func:`jaxne.equilibrium.slater_margins`.
     """
 
     coalitions: tuple[tuple[int, ...], ...] = eqx.field(static=True)
@@ -300,7 +301,7 @@ class CoalitionGame(eqx.Module):
         ``J`` itself at a random point, and its declaration is believed; otherwise this
         compares ``dF/dx`` at the origin and at two random points (spread over the scale of
         the constraint data): equal to ``rtol`` means affine. Cached on first call
-        (:func:`jaxne.quadratic.verdict`).
+        (:func:`jaxne._quadratic.verdict`).
         """
         return quadratic.verdict(self, rtol, seed)[0]
 
@@ -326,7 +327,7 @@ class CoalitionGame(eqx.Module):
         again does not recompute them. A game with an unhashable static part is keyed by its
         identity; a game holding tracers (inside ``jit``) has no key: ``None``, do not cache.
         Computed once per game object, unless the game holds numpy arrays (which can be
-        written in place: then on every call, see :func:`jaxne.memo.memo`)."""
+        written in place: then on every call, see :func:`jaxne._memo.memo`)."""
         kept = memo.memo(self)
         if "key" not in kept:
             kept["key"] = memo.content_key(self)

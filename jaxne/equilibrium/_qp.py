@@ -15,20 +15,22 @@ import warnings
 
 import numpy as np
 
-from .errors import SolverError
+from ..errors import SolverError
 
 #: Clarabel settings used everywhere: tighter than the defaults (1e-8) because the
 #: certificates promise relative KKT residuals of 1e-8 and exploitability of 1e-7.
 CLARABEL_SETTINGS = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, max_iter=400)
 
 
+_FEASIBLE = "check that the constraints are feasible (jaxne.equilibrium.slater_margins(game))"
 _STATUS_FIX = {
-    "infeasible": "check that the constraints are feasible (game.check_slater())",
-    "infeasible_inaccurate": "check that the constraints are feasible (game.check_slater())",
+    "infeasible": _FEASIBLE,
+    "infeasible_inaccurate": _FEASIBLE,
     "unbounded": "check that the game is monotone (jaxne.certify) and the constraints bounded",
     "unbounded_inaccurate": "check that the game is monotone (jaxne.certify)",
-    "user_limit": "clarabel hit its iteration limit: raise jaxne.qp.CLARABEL_SETTINGS['max_iter'] "
-                   "or rescale the costs and lengths towards 1",
+    "user_limit": "clarabel hit its iteration limit: raise "
+                  "jaxne.equilibrium.CLARABEL_SETTINGS['max_iter'] or rescale the costs and lengths "
+                  "towards 1",
 }
 
 
@@ -52,8 +54,7 @@ def solve(problem, what: str, *, allow_inaccurate: bool = True) -> str:
     status = problem.status
     ok = {cp.OPTIMAL} | ({cp.OPTIMAL_INACCURATE} if allow_inaccurate else set())
     if status not in ok:
-        fix = _STATUS_FIX.get(status, "check that the constraints are feasible (game.check_slater()) "
-                              "and the game is monotone (jaxne.certify)")
+        fix = _STATUS_FIX.get(status, _FEASIBLE + " and the game is monotone (jaxne.certify)")
         raise SolverError(f"{what}: clarabel reported '{status}'. Fix: {fix}")
     return status
 
@@ -82,7 +83,7 @@ def linprog(cost: np.ndarray, A: np.ndarray, b: np.ndarray, what: str):
         kind = str(sol.status)
         fix = ("the programme is unbounded: check the constraint data for huge numbers"
                if "DualInfeasible" in kind else
-               "check that the constraints are feasible (game.check_slater())"
+               "check that the constraints are feasible (jaxne.equilibrium.slater_margins(game))"
                if "Infeasible" in kind else "rescale the constraint data towards 1")
         raise SolverError(f"{what}: clarabel reported '{sol.status}'. Fix: {fix}")
     return np.asarray(sol.x), status

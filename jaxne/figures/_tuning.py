@@ -8,7 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ..dynamics import GAIN_NAMES
-from ..plots import COALITION_COLOURS, finish
+from ._plots import COALITION_COLOURS, finish
 
 __all__ = ["tuning_figures", "sensitivity_figure", "pareto_figure"]
 

@@ -17,7 +17,7 @@ import pathlib
 import socket
 import time
 
-from .errors import fail
+from ..errors import fail
 
 __all__ = ["folder_lock", "holder_alive"]
 

@@ -14,7 +14,7 @@ from their parameters (:func:`numpy_disturbance`).
 The first release looped over agents in Python; that version is kept as a reference in
 ``tests/baseline_loop_reference.py``, and a test checks that both right-hand sides agree to
 1e-12. Used by the tests (trajectories agree with jaxne's to 1e-6, smooth sign) and as the
-baseline of ``python -m benchmarks``. It lives in the package so that both can import it;
+baseline of ``python -m benchmarks``. It lives with the benchmarks, which the tests import too;
 nothing in jaxne's own code path does.
 """
 
@@ -24,7 +24,7 @@ import jax
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .disturbances import NoDisturbance, Sinusoids, SquareWaves
+from jaxne.disturbances import NoDisturbance, Sinusoids, SquareWaves
 
 __all__ = ["NumpyUSV", "NumpyClosedLoop", "numpy_disturbance", "quadratic_model"]
 

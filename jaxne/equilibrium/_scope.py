@@ -28,8 +28,8 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.optimize import linprog
 
-from .errors import JaxneError, ValidationError
-from .qp import box_qp_min, psd_part
+from ..errors import JaxneError, ValidationError
+from ._qp import box_qp_min, psd_part
 
 __all__ = ["CoalitionEvidence", "feasible_set_bounded", "hit_and_run", "sample_coalitions"]
 

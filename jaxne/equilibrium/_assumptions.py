@@ -5,7 +5,7 @@
 - Assumption 2 (Lipschitz gradients): ``||dF/dx||_2``.
 - Assumption 3 (Slater): one LP per coalition, :func:`slater_margins`.
 - Assumption 4 (graphs): coalition graphs undirected and connected, the global graph
-  strongly connected, :func:`jaxne.graphs.validate_graphs`.
+  strongly connected, :func:`jaxne._graphs.validate_graphs`.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import InfeasibleError, SolverError, fail
-from .game import CoalitionGame
-from .graphs import Graph
-from .qp import linprog
+from .._game import CoalitionGame
+from .._graphs import Graph
+from ..errors import InfeasibleError, SolverError, fail
+from ._qp import linprog
 
 __all__ = ["slater_margins", "check_assumptions"]
 
@@ -93,7 +93,7 @@ def _report(game, i, problem, value, raise_on_failure):
 def check_assumptions(game: CoalitionGame, x, coalition_graphs: Sequence[Graph] | None = None,
                       global_graph: Graph | None = None) -> dict:
     """Check Assumptions 1-4 at ``x`` and return a JSON-ready dict of verdicts and numbers."""
-    from .certificate import certify
+    from ._certificate import certify
 
     cert = certify(game, x, exploitability=False)
     slater = slater_margins(game, raise_on_failure=False)

@@ -13,7 +13,7 @@ off the model (:func:`jaxne.certify`). The model comes from one of two places:
 
 Every function takes the :class:`jaxne.CoalitionGame`; its methods ``is_quadratic``,
 ``declared_quadratic`` and ``quadratic_model`` call them. Results are kept per game object
-(:func:`jaxne.memo.memo`) and, for the autodiff verdict, per content key, so that a scenario
+(:func:`jaxne._memo.memo`) and, for the autodiff verdict, per content key, so that a scenario
 loaded again does not pay the Jacobians again.
 """
 
@@ -22,8 +22,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from ._memo import memo
 from .errors import fail
-from .memo import memo
 
 __all__ = ["check_declaration", "declared_form", "declared_model", "exact_model",
            "model_of_form", "monotonicity_margin", "verdict"]

@@ -17,7 +17,7 @@ import subprocess
 import sys
 import time
 
-from .files import json_ready
+from ._files import json_ready
 
 __all__ = ["Phases", "git_commit", "provenance", "resolved_toml"]
 
@@ -117,7 +117,7 @@ def provenance(problem, *, phases: Phases | None = None, overrides=None, argv=No
     """The provenance dict of a run of ``problem`` (JSON-ready)."""
     import jax
 
-    from . import __version__
+    from .._version import __version__
 
     versions = {}
     for lib in _LIBRARIES:

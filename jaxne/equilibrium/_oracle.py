@@ -2,7 +2,7 @@
 
 For a quadratic game (detected by :meth:`CoalitionGame.is_quadratic`) the pseudo-gradient is
 affine, ``F(x) = M x + q``, and the NE conditions (the paper's KKT lemma, constraint_ija-ijf)
-are one convex QP when ``M + M^T >= 0`` (:func:`jaxne.qp.affine_vi_kkt`, which tries a
+are one convex QP when ``M + M^T >= 0`` (:func:`jaxne.equilibrium._qp.affine_vi_kkt`, which tries a
 primal-dual active-set method first and keeps its answer only at rounding-level KKT error;
 ``M`` and ``q`` come from the cost's declared matrices when it has them,
 :meth:`CoalitionGame.declared_quadratic`). For smooth
@@ -23,13 +23,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import quadratic
-from .assumptions import slater_margins
-from .certificate import Certificate, certify, split_multipliers
-from .errors import AccuracyWarning, NotMonotoneError, SolverError
-from .existence import unbounded_game_error
-from .game import CoalitionGame
-from .qp import Projector, affine_vi_kkt
+from .. import _quadratic as quadratic
+from .._game import CoalitionGame
+from ..errors import AccuracyWarning, NotMonotoneError, SolverError
+from ._assumptions import slater_margins
+from ._certificate import Certificate, certify, split_multipliers
+from ._existence import unbounded_game_error
+from ._qp import Projector, affine_vi_kkt
 
 __all__ = ["NEResult", "solve_ne"]
 
@@ -165,7 +165,7 @@ def solve_ne(
 
 
 def _raise_if_unbounded(game, A, c, x, quadratic, found, cause, gross=True) -> None:
-    """Raise :func:`jaxne.existence.unbounded_game_error`'s error when it has one (an
+    """Raise :func:`jaxne.equilibrium._existence.unbounded_game_error`'s error when it has one (an
     unbounded feasible set explains why no NE was found)."""
     err = unbounded_game_error(game, A, c, x, quadratic, found, gross=gross)
     if err is not None:

@@ -10,8 +10,9 @@ benchmarks are layers on it.
 
 **Default solver, and why.** With the exact ``sgn`` of (EL_controller) the vector field is
 discontinuous on ``e = 0``, where the loop slides; adaptive steppers then collapse their step
-(DESIGN.md: Tsit5 + PID needed 15,055 steps where tanh needed 90; diffrax treats a
-discontinuous field as invalid input unless the jump times are known). So:
+(``docs/architecture.md``: Tsit5 + PID needed 15,055 steps where tanh needed 90; diffrax treats
+a discontinuous field as invalid input unless the jump times are known). So, by the one rule of
+:func:`jaxne._options.default_solver_name`:
 
 - ``sign = "exact"`` (the paper): fixed-step Heun (``diffrax.Heun`` + ``ConstantStepSize``);
   the chattering amplitude is proportional to ``dt``;
@@ -37,10 +38,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ._options import SimulationOptions, default_solver_name, whole_multiple
 from .dynamics import ClosedLoop, Gains, LoopState
 from .errors import fail
 
-__all__ = ["Substepped", "default_controller", "default_solver", "rollout"]
+__all__ = ["Substepped", "default_controller", "default_solver", "rollout", "stepping"]
 
 _FIXED = (diffrax.Heun, diffrax.Euler)
 
@@ -114,14 +116,14 @@ class Substepped(diffrax.AbstractSolver):
 
 def default_solver(loop: ClosedLoop) -> diffrax.AbstractSolver:
     """Heun for the exact ``sgn`` (fixed steps), Tsit5 for the smooth ``tanh`` sign."""
-    return diffrax.Heun() if loop.options.sign == "exact" else diffrax.Tsit5()
+    return diffrax.Heun() if default_solver_name(loop.options.sign) == "heun" else diffrax.Tsit5()
 
 
 def default_controller(loop: ClosedLoop, solver=None, *, rtol: float = 1e-6,
                        atol: float = 1e-8) -> diffrax.AbstractStepSizeController:
     """``ConstantStepSize`` for the exact ``sgn`` or a fixed-step solver, else a PID controller."""
     solver = default_solver(loop) if solver is None else solver
-    if loop.options.sign == "exact" or isinstance(solver, _FIXED + (Substepped,)):
+    if default_solver_name(loop.options.sign) != "tsit5" or isinstance(solver, _FIXED + (Substepped,)):
         return diffrax.ConstantStepSize()
     return diffrax.PIDController(rtol=rtol, atol=atol)
 
@@ -210,3 +212,38 @@ def rollout(loop: ClosedLoop, y0: LoopState, gains: Gains, *, t1, dt=1e-3, t0=0.
     return diffrax.diffeqsolve(term, solver, t0, t1, dt, state0, args=gains, saveat=saveat,
                                stepsize_controller=stepsize_controller, adjoint=adjoint,
                                max_steps=max_steps, throw=throw, **kw)
+
+
+def stepping(o: SimulationOptions, span: float, *, schedule: bool = False):
+    """``(solver, controller, dt0, max_steps)`` for solves of at most ``span`` seconds whose
+    save times lie on multiples of ``o.save_every``.
+
+    Adaptive (``tsit5``): Tsit5 with a PID controller at ``o.rtol``/``o.atol``, ``o.max_steps``.
+    Fixed (``heun``, ``euler``): when ``save_every`` is a whole number ``k`` of steps,
+    :class:`jaxne.Substepped` over ``k`` steps (diffrax steps of ``k dt``), else the
+    plain diffrax solver at ``dt``. With a step schedule (``o.dt_after``; only a caller that
+    passes ``schedule=True`` and each solve's own ``dt0`` from :func:`phase_step` handles one),
+    ``k`` is the largest number of steps that every phase's save interval holds a whole number
+    of times, and ``max_steps`` suits the smallest step: one compilation serves every phase.
+    """
+    if o.dt_after and not schedule:
+        fail("options.dt_after", "a step schedule is used by simulate only (its chunks end at the "
+             "schedule's times); this run steps at dt throughout",
+             "drop dt_after (SimulationOptions(dt_after=()), [simulation] dt_after) for this run")
+    if o.solver == "tsit5":
+        return diffrax.Tsit5(), diffrax.PIDController(rtol=o.rtol, atol=o.atol), o.dt, o.max_steps
+    inner = diffrax.Heun() if o.solver == "heun" else diffrax.Euler()
+    if o.dt_after:  # every dt divides save_every (checked): k = gcd of the steps per save
+        counts = [int(round(o.save_every / h)) for h in (o.dt, *(h for _, h in o.dt_after))]
+        if not whole_multiple(o.save_every, o.dt):
+            fail("options.dt", f"with a step schedule save_every = {o.save_every:g} s must be a "
+                 f"whole number of steps dt = {o.dt:g} s", "choose dt dividing save_every")
+        k = math.gcd(*counts)
+        small = min(h for h in (o.dt, *(h for _, h in o.dt_after)))
+        return (Substepped(inner, k), diffrax.ConstantStepSize(), k * o.dt,
+                int(math.ceil(span / (k * small))) + 16)
+    k = int(round(o.save_every / o.dt))
+    if k >= 1 and abs(k * o.dt - o.save_every) <= 1e-9 * o.save_every:
+        return (Substepped(inner, k), diffrax.ConstantStepSize(), k * o.dt,
+                int(math.ceil(span / (k * o.dt))) + 16)
+    return inner, diffrax.ConstantStepSize(), o.dt, int(math.ceil(span / o.dt)) + 16

@@ -44,9 +44,9 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from .errors import fail
-from .game import CoalitionGame
-from .graphs import Graph, validate_graphs
+from .._game import CoalitionGame
+from .._graphs import Graph, validate_graphs
+from ..errors import fail
 
 __all__ = ["gain_bounds", "sufficient_gains", "tracker_matrix", "estimator_lambda"]
 
@@ -181,7 +181,7 @@ def sufficient_gains(bounds: dict, gains, factor: float = 1.01):
     kappa bound on a digraph that is not weight-balanced) keeps its value in ``gains``, and
     the note says so. No alpha bound (a game that is not strongly monotone): ``None``.
     """
-    from .dynamics import Gains
+    from ..dynamics import Gains
 
     if bounds.get("alpha") is None:
         return None, f"no sufficient gains: {bounds['reasons'].get('alpha')}"

@@ -6,7 +6,7 @@ Two levels, for two reasons:
   content key, the quadratic verdict and model and the stacked constraints a dozen times, and
   hashing a 120-agent game's arrays alone takes 0.2 s.
 - :func:`content_key`: a key equal for two games with the same structure and the same numbers,
-  which the caches shared between equal games use (:mod:`jaxne.quadratic`'s verdicts, the
+  which the caches shared between equal games use (:mod:`jaxne._quadratic`'s verdicts, the
   closed loop's affine tracker model): loading a scenario again does not recompute them.
 
 A game holding a numpy array (which can be written in place) is never memoised, and a game

@@ -21,9 +21,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .dynamics import stack_plants
-from .errors import fail
-from .files import readable
+from ..dynamics import stack_plants
+from ..errors import fail
+from ..io._files import readable
 
 __all__ = ["FIELDS", "as_key", "config_hash", "load_chunk", "problem_fingerprint", "save_chunk"]
 

@@ -9,10 +9,10 @@ import pathlib
 
 import numpy as np
 
-from .errors import fail
-from .files import atomic_path, output_folder
-from .problem import Scene
-from .results import load_trajectory
+from .._problem import Scene
+from .._trajectory import load_trajectory
+from ..errors import fail
+from ..io._files import atomic_path, output_folder
 
 __all__ = ["MAX_FRAMES", "SavedGame", "animate", "load_result", "replot"]
 
@@ -71,7 +71,7 @@ def _tuples(v):
 
 def replot(folder, out=None) -> list[str]:
     """Re-draw every figure of a saved run into ``out`` (default: the run's folder)."""
-    from .plots import plot_all
+    from ._plots import plot_all
 
     traj, game, x_star, scene, name, cost_scale = load_result(folder)
     return plot_all(traj, game, output_folder(out or folder), x_star=x_star, scene=scene, name=name,
@@ -90,7 +90,7 @@ def animate(folder, out=None, *, frames: int = 60, fps: int = 12) -> pathlib.Pat
     import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    from .plots import COALITION_COLOURS
+    from ._plots import COALITION_COLOURS
 
     if not (isinstance(frames, int) and 2 <= frames <= MAX_FRAMES):
         fail("--frames", f"invalid value {frames!r}", f"pass an integer from 2 to {MAX_FRAMES}")

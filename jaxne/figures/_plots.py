@@ -3,7 +3,7 @@
 Every figure has a title, axis labels with units, a legend, and one colour per swarm
 (coalition): red and blue for the USV confrontation, a colour cycle otherwise. What is drawn
 besides the trajectories (a box, centres, lines, coalition names) comes from the problem's
-:class:`jaxne.problem.Scene`. The backend is matplotlib's own choice (the CLI selects Agg).
+:class:`jaxne.Scene`. The backend is matplotlib's own choice (the CLI selects Agg).
 """
 
 from __future__ import annotations
@@ -15,14 +15,14 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
-from .files import atomic_savefig
-from .metrics import time_to
+from ..io._files import atomic_savefig
+from ..metrics import time_to
 
 #: Resolution of every saved figure (dots per inch); docs/make_gallery.py lowers it.
 DPI = 110
 
 __all__ = ["COALITION_COLOURS", "battlefield", "error_plot", "finish", "montecarlo_figures", "plot_all",
-           "sweep_figure", "tuning_figures"]
+           "sweep_figure"]
 
 COALITION_COLOURS = ["#be1e2d", "#003366", "#316745", "#d08c00", "#6a3d9a"]
 
@@ -83,7 +83,7 @@ def _name(game, a):
 
 def battlefield(traj, game, path, *, x_star=None, scene=None, title="Battlefield"):
     """Trajectories in the plane, start (circle), end (square), NE (cross), and the scene's box,
-    centres and lines (:class:`jaxne.problem.Scene`)."""
+    centres and lines (:class:`jaxne.Scene`)."""
     box = None if scene is None else scene.box
     centres = None if scene is None else scene.centres
     supply = None if scene is None else scene.lines
@@ -173,7 +173,7 @@ def error_plot(ts, err, path, *, title, ylabel, levels=(1e-2, 1e-3)):
 def plot_all(traj, game, out, *, x_star=None, scene=None, name="", cost_scale: float = 1.0) -> list[str]:
     """Write every figure of a run to ``out`` and return their file names.
 
-    ``scene`` (:class:`jaxne.problem.Scene`) adds the box, centres, lines and coalition names.
+    ``scene`` (:class:`jaxne.Scene`) adds the box, centres, lines and coalition names.
     The multipliers are drawn in the paper's units: the loop's ``omega`` and ``lambda`` divided
     by ``cost_scale`` (every cost is scaled by it, so are its multipliers; ``summary.json``
     reports them the same way), as the axis says.
@@ -267,13 +267,6 @@ def montecarlo_figures(result, out, *, name="") -> list[str]:
     atomic_savefig(fig, out / "mc_histograms.png", dpi=DPI)
     plt.close(fig)
     return ["mc_fan_chart.png", "mc_histograms.png"]
-
-
-def tuning_figures(history, out, *, name="", peak_limit=None) -> list[str]:
-    """The tuning figures (kept here for old imports): :func:`jaxne.tune.figures.tuning_figures`."""
-    from .tune.figures import tuning_figures as figures
-
-    return figures(history, out, name=name, peak_limit=peak_limit)
 
 
 def sweep_figure(sweeps, path, *, name="", labels=None) -> str:

@@ -10,7 +10,7 @@ user's guess). It measures, in float64:
   ``P_K(x - F(x)/l)``, which are exact at an NE.
 - **Exploitability** ``sum_i [J_i(x) - min_{z_i in K_i} J_i(z_i, x_-i)]``, each best response
   solved as a QP for quadratic costs, a sequential QP for smooth convex ones (each QP by
-  :func:`jaxne.qp.box_qp_min`: the active-set method, kept when its KKT conditions hold to
+  :func:`jaxne.equilibrium._qp.box_qp_min`: the active-set method, kept when its KKT conditions hold to
   rounding, else clarabel), or a stated reason why it cannot be (the coalition cost is not
   convex in its own actions). For a quadratic game ``F`` and ``dF/dx`` are its exact affine
   model (:meth:`CoalitionGame.quadratic_model`), not autodiff at ``x``.
@@ -20,7 +20,7 @@ user's guess). It measures, in float64:
 - The **scope** of these claims. ``"global"``: they hold on the whole feasible set, so an
   exploitability of 0 proves an NE; for a quadratic game (constant Hessian, detected by
   :meth:`CoalitionGame.is_quadratic`) whose coalition costs are convex in their own actions
-  this is exact; for other costs it rests on sampled evidence (:mod:`jaxne.scope`: convexity
+  this is exact; for other costs it rests on sampled evidence (:mod:`jaxne.equilibrium._scope`: convexity
   at hit-and-run samples of each bounded feasible set). ``"local"``: the numbers describe
   ``x``'s neighbourhood only; an exploitability is then given only as a proven lower bound (a
   cheaper feasible point found by a multi-start search), never as 0.
@@ -39,11 +39,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from . import quadratic
-from .errors import JaxneError, SolverError, fail
-from .game import CoalitionGame
-from .qp import Projector, box_qp_min
-from .scope import sample_coalitions
+from .. import _quadratic as quadratic
+from .._game import CoalitionGame
+from ..errors import JaxneError, SolverError, fail
+from ._qp import Projector, box_qp_min
+from ._scope import sample_coalitions
 
 __all__ = ["Certificate", "certify", "join_multipliers", "split_multipliers"]
 

@@ -1,4 +1,5 @@
-"""A :class:`Problem`: everything a verb needs (game, plants, graphs, x0, gains, options).
+"""A :class:`Problem`: everything a verb needs (game, plants, graphs, x0, gains, options), and
+:func:`simulate`, the rollout of a Problem (or of its parts) in checked chunks.
 
 Every verb (:func:`jaxne.simulate`, ``jaxne run``, :func:`jaxne.montecarlo`,
 :func:`jaxne.tune`, the benchmarks) takes a Problem. The USV confrontation is one builder of
@@ -15,16 +16,19 @@ Python directly::
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import equinox as eqx
 import numpy as np
 
+from ._graphs import validate_graphs
+from ._options import SimulationOptions, as_gains, as_options, check_horizon, default_options
+from ._simulate import simulate_loop
+from ._trajectory import Trajectory
 from .dynamics import ClosedLoop, Gains, LoopOptions, LoopState, Realism
 from .errors import fail
-from .graphs import validate_graphs
-from .simulate import SimulationOptions, Trajectory, as_gains, as_options, check_horizon, simulate_loop
 
-__all__ = ["Problem", "Scene"]
+__all__ = ["Problem", "Scene", "simulate"]
 
 
 class Scene(eqx.Module):
@@ -97,7 +101,7 @@ class Problem(eqx.Module):
             self.options = as_options(self.options, base, "problem.options")
 
     def __check_init__(self):
-        from .game import CoalitionGame
+        from ._game import CoalitionGame
 
         if not isinstance(self.game, CoalitionGame):
             fail("problem.game", f"expected a jaxne.CoalitionGame, got {type(self.game).__name__}",
@@ -194,9 +198,60 @@ class Problem(eqx.Module):
     cost_scale = property(lambda self: self.loop.cost_scale, doc="``loop.cost_scale``.")
 
 
-def default_options(loop: LoopOptions, base: SimulationOptions | None = None) -> SimulationOptions:
-    """``base`` (default :class:`SimulationOptions`) with the solver that suits ``loop.sign``:
-    Heun for the exact sgn, Tsit5 for tanh."""
-    base = SimulationOptions() if base is None else base
-    want = "heun" if loop.sign == "exact" else "tsit5"
-    return dataclasses.replace(base, solver=want)
+_LOOP_KEYS = tuple(f.name for f in dataclasses.fields(LoopOptions))
+
+
+
+def simulate(game, plants=None, coalition_graphs=None, global_graph=None, x0=None, t1=None, *,
+             gains: Gains | None = None, disturbance=None, loop: LoopOptions | None = None,
+             options: SimulationOptions | None = None, saveat: float | None = None, xdot0=None,
+             x_star=None, progress: bool = True, **loop_options) -> Trajectory:
+    """Simulate the paper's distributed algorithm.
+
+    Either ``simulate(problem, t1=None, ...)`` with a :class:`jaxne.Problem`, or the parts:
+    ``simulate(game, plants, coalition_graphs, global_graph, x0, t1, ...)``.
+
+    **Arguments:** ``game``; ``plants`` (one ELPlant or one per agent); ``coalition_graphs``;
+    ``global_graph``; ``x0`` ``(n, r)`` initial configurations; ``t1`` horizon (s);
+    ``gains`` (:class:`jaxne.Gains`, or a dict of some gains replacing the problem's or the
+    paper's); ``disturbance`` (``d(t) -> (n, r)``, default none; its shape is checked);
+    ``loop`` (:class:`jaxne.LoopOptions`); ``options`` (:class:`SimulationOptions`, or a dict
+    of some of its fields replacing the defaults); ``saveat``
+    seconds between saved states (overrides ``options.save_every``); ``xdot0``; ``x_star``
+    (``(n, r)``, checked; enables the divergence test on the error); ``progress`` (a tqdm bar
+    over chunks). ``loop_options``: :class:`LoopOptions` fields as keywords (``sign="tanh"``,
+    ``eta0="x0"``, ...; the first release's way, still accepted).
+
+    **Returns:** a :class:`Trajectory`.
+    """
+    unknown = sorted(set(loop_options) - set(_LOOP_KEYS))
+    if unknown:
+        fail(unknown[0], "unknown keyword argument",
+             f"use one of {list(_LOOP_KEYS)} or pass loop=LoopOptions(...)")
+    if saveat is not None and (isinstance(saveat, bool) or not isinstance(saveat, (int, float))
+                               or not (math.isfinite(saveat) and saveat > 0)):
+        fail("saveat", f"must be a finite positive number of seconds, got {saveat!r}",
+             "pass saveat > 0")
+    if isinstance(game, Problem):
+        pr = game.replace(**loop_options) if loop_options else game
+        if loop is not None:
+            pr = pr.replace(loop=loop)
+        t1 = pr.t1 if (t1 is None and plants is None) else (t1 if t1 is not None else plants)
+        opts = as_options(options, default_options(pr.loop, pr.options) if "sign" in loop_options
+                          else pr.options)
+        if saveat is not None:
+            opts = dataclasses.replace(opts, save_every=float(saveat))
+        lp, y = pr.build(disturbance=disturbance)
+        if xdot0 is not None:
+            y = lp.initial_state(pr.x0, xdot0)
+        return simulate_loop(lp, y, as_gains(gains, pr.gains), t1, options=opts,
+                             x_star=x_star, progress=progress)
+    t1 = check_horizon(t1)
+    lo = dataclasses.replace(loop or LoopOptions(), **loop_options)
+    opts = as_options(options, default_options(lo))
+    if saveat is not None:
+        opts = dataclasses.replace(opts, save_every=float(saveat))
+    lp = ClosedLoop(game, plants, coalition_graphs, global_graph, disturbance, lo)
+    y = lp.initial_state(x0, xdot0)
+    return simulate_loop(lp, y, as_gains(gains), t1, options=opts, x_star=x_star,
+                         progress=progress)

@@ -1,0 +1,98 @@
+"""The batched rollout the verbs share: one sample on the problem's own solver, a ``vmap`` of
+them, and the 1-D device mesh a batch is sharded over."""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh
+
+from .._integrate import rollout, stepping
+from ..metrics import effort_rate, norm, peak_control, relative_error
+from ._draws import MCConfig, nominal_mu, sample_inputs
+
+__all__ = ["batch_rollout", "sample_mesh", "sample_rollout", "setup"]
+
+
+def setup(problem, t1: float, cfg: MCConfig, x_star):
+    """``(loop, y0, x_star)`` for sampled rollouts of ``problem``: the loop carries a template
+    disturbance of the sampled kind (each sample swaps in its own, and its own plant ``mu``)."""
+    game = problem.game
+    template, _ = sample_inputs(jax.random.PRNGKey(0), 0, game.n, game.r, nominal_mu(problem), t1, cfg)
+    loop, y0 = problem.build(disturbance=template)
+    return loop, y0, jnp.asarray(x_star)
+
+
+
+def sample_rollout(loop, y0, x_star, gains, dist, mu, ts, t1: float, options, *, adjoint=None,
+                   stream=None, realism=None) -> dict:
+    """One sample on the problem's own solver (:func:`jaxne._integrate.stepping`): the loop with
+    disturbance ``dist`` and true parameters ``mu``, the integrated effort accumulated along it.
+    ``stream``: the sample's index, mixed into the random draws of the loop's sampled effects
+    (dropouts, sensing noise: :class:`jaxne.Realism`); ``realism``: other values of the
+    loop's :class:`jaxne.Realism` (a swept setting, :func:`sweep`).
+
+    **Returns:** ``error`` ``(T,)`` relative error at ``ts``, ``effort`` ``(T,)``, ``peak_u``,
+    ``d_hat`` ``(n,)`` and ``mu_error`` ``(n,)`` at ``t1``, and ``finite`` (every output finite
+    and the solve successful). ``adjoint`` defaults to diffrax's checkpointed reverse mode;
+    tuning passes ``ForwardMode``.
+    """
+    lp = loop.with_plant_parameters(mu).with_disturbance(dist)
+    if realism is not None:
+        lp = lp.with_realism(realism)
+    if stream is not None:
+        lp = lp.with_realism(eqx.tree_at(lambda R: R.stream, lp.realism,
+                                         jnp.asarray(stream, jnp.uint32)))
+
+    def save(t, z, args):
+        y, eff = z
+        return relative_error(y.x, x_star, y0.x), eff, peak_control(lp.outputs(t, y, args).u)
+
+    solver, controller, dt0, max_steps = stepping(options, t1)
+    sol = rollout(lp, y0, gains, t1=t1, dt=dt0, solver=solver, stepsize_controller=controller,
+                  saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=save),
+                                              diffrax.SubSaveAt(t1=True)]),
+                  adjoint=adjoint, max_steps=max_steps, running_cost=effort_rate)
+    (err, eff, peak), (yT, _) = sol.ys
+    yT = jax.tree.map(lambda a: a[-1], yT)
+    mu_true = jax.vmap(lambda p: p.mu_vector())(lp.plant)
+    finite = (jnp.all(jnp.isfinite(err)) & jnp.all(jnp.isfinite(eff)) & jnp.all(jnp.isfinite(peak))
+              & jnp.all(jnp.isfinite(yT.d_hat)) & jnp.all(jnp.isfinite(yT.mu_hat))
+              & (sol.result == diffrax.RESULTS.successful))
+    return dict(error=err, effort=eff, peak_u=jnp.max(peak), d_hat=yT.d_hat,
+                mu_error=norm(yT.mu_hat - mu_true, axis=-1), finite=finite)
+
+
+
+@eqx.filter_jit
+def batch_rollout(loop, y0, x_star, gains, dists, mus, ts, t1: float, options, *, adjoint=None,
+                  streams=None, settings=None):
+    """:func:`sample_rollout` vmapped over a leading sample axis of ``dists`` and ``mus`` (and
+    of ``streams``, the samples' indices, and ``settings``, a ``(gains, realism)`` pair with a
+    leading axis, when given: a swept setting). Either half of ``settings`` may be ``None``:
+    not swept, ``gains`` and the loop's own realism apply to every sample unbatched. That
+    matters for speed: what does not vary stays one computation for the whole batch (the
+    NE-seeking dynamics never see the plant, so with the gains unbatched and no per-sample
+    packet losses ``vmap`` computes them once)."""
+    if settings is None:
+        f = lambda d, m, s: sample_rollout(loop, y0, x_star, gains, d, m, ts, t1, options,
+                                           adjoint=adjoint, stream=s)
+        return jax.vmap(f)(dists, mus, streams)
+    g_swept, r_swept = settings
+    f = lambda d, m, s, g, r: sample_rollout(loop, y0, x_star, gains if g is None else g, d, m, ts,
+                                             t1, options, adjoint=adjoint, stream=s, realism=r)
+    axes = (0, 0, 0, None if g_swept is None else 0, None if r_swept is None else 0)
+    return jax.vmap(f, in_axes=axes)(dists, mus, streams, g_swept, r_swept)
+
+
+
+def sample_mesh(devices):
+    """A 1-D mesh named ``samples`` over ``devices`` (auto axis types: diffrax needs them)."""
+    try:
+        from jax.sharding import AxisType
+        return Mesh(np.array(devices), ("samples",), axis_types=(AxisType.Auto,))
+    except (ImportError, TypeError):  # older jax: Auto is the default
+        return Mesh(np.array(devices), ("samples",))
