@@ -1,6 +1,7 @@
-"""Results that depend only on a game, computed once: a per-object memo and content keys.
+"""Results that depend only on a game, computed once: the package's one cache mechanism.
 
-Two levels, for two reasons:
+:func:`shared` is what every cache of a game's results goes through (the quadratic verdict, the
+closed loop's affine tracker model, tuning's reference NE). It has two levels, for two reasons:
 
 - :func:`memo`: one dict per game *object*, dropped with it. One ``solve_ne`` asks for the
   content key, the quadratic verdict and model and the stacked constraints a dozen times, and
@@ -22,7 +23,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["content_key", "memo"]
+__all__ = ["content_key", "memo", "shared"]
+
+#: Entries kept by :func:`shared` across games (oldest dropped first).
+SHARED_LIMIT = 64
+#: (name, content key) -> (the game, kept alive with its value; the value).
+_SHARED: dict[tuple, tuple] = {}
 
 #: id(obj) -> (weak reference to obj, {what: value}).
 _MEMO: dict[int, tuple] = {}
@@ -80,3 +86,27 @@ def content_key(tree):
     except TypeError:
         return ("id", id(tree))
     return key
+
+
+def shared(game, name: str, compute):
+    """``compute()``, once per game object and once per game *content*, under ``name``.
+
+    First ``game``'s own :func:`memo`; then a cache shared between equal games (by
+    :meth:`~jaxne.CoalitionGame.content_key`, at most :data:`SHARED_LIMIT` entries); a game
+    with no content key (holding tracers) computes every time. ``compute`` takes no argument.
+    """
+    kept = memo(game)
+    if name in kept:
+        return kept[name]
+    key = game.content_key()
+    hit = None if key is None else _SHARED.get((name, key))
+    if hit is not None:
+        kept[name] = hit[1]
+        return hit[1]
+    value = compute()
+    if key is not None:
+        while len(_SHARED) >= SHARED_LIMIT:
+            _SHARED.pop(next(iter(_SHARED)))
+        _SHARED[(name, key)] = (game, value)
+    kept[name] = value
+    return value

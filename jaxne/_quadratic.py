@@ -22,16 +22,11 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ._memo import memo
+from ._memo import memo, shared
 from .errors import fail
 
 __all__ = ["check_declaration", "declared_form", "declared_model", "exact_model",
            "model_of_form", "monotonicity_margin", "verdict"]
-
-#: game.content_key() -> (game, is_quadratic, dF/dx at the origin, q or None): the test's own
-#: Jacobian is the exact affine model of a quadratic game, so :func:`exact_model` reuses it.
-_QUADRATIC_CACHE: dict[object, tuple] = {}
-
 
 def verdict(game, rtol: float = 1e-9, seed: int = 0) -> tuple:
     """``(is_quadratic, dF/dx at 0 or the declared M, the declared q or None)``, computed on
@@ -52,11 +47,13 @@ def verdict(game, rtol: float = 1e-9, seed: int = 0) -> tuple:
         check_declaration(game, *form, rng.normal(size=(game.n, game.r)) * scale, rtol)
         kept["quadratic"] = (True, *model_of_form(game, *form))
         return kept["quadratic"]
-    key = game.content_key()
-    cached = None if key is None else _QUADRATIC_CACHE.get(key)
-    if cached is not None:
-        kept["quadratic"] = cached[1:]
-        return kept["quadratic"]
+    kept["quadratic"] = shared(game, "quadratic verdict",
+                               lambda: _sampled_verdict(game, rng, scale, rtol))
+    return kept["quadratic"]
+
+
+def _sampled_verdict(game, rng, scale: float, rtol: float) -> tuple:
+    """``(is_quadratic, dF/dx at 0, None)``: ``dF/dx`` at the origin against two random points."""
     J0 = np.asarray(game.pseudo_gradient_jacobian(jnp.zeros((game.n, game.r))))
     result = bool(np.all(np.isfinite(J0)))  # a cost undefined at 0 is not quadratic
     for _ in range(2 if result else 0):
@@ -66,10 +63,7 @@ def verdict(game, rtol: float = 1e-9, seed: int = 0) -> tuple:
                 np.max(np.abs(J0)), np.max(np.abs(J1)), 1e-300):
             result = False
             break
-    if key is not None:
-        _QUADRATIC_CACHE[key] = (game, result, J0, None)
-    kept["quadratic"] = (result, J0, None)
-    return kept["quadratic"]
+    return (result, J0, None)
 
 
 def declared_model(game) -> tuple[np.ndarray, np.ndarray] | None:

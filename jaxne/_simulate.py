@@ -69,7 +69,8 @@ def _solve_chunk(loop, gains, y0, t0, t1, ts, ref, solver, controller, dt0, max_
 def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
                   options: SimulationOptions | None = None, x_star=None,
                   progress: bool = True) -> Trajectory:
-    """Simulate a built loop from ``y0`` (what :func:`simulate` and :meth:`Problem.simulate` call).
+    """Simulate a built loop from ``y0`` (what :func:`jaxne.simulate`, :meth:`jaxne.Problem.simulate`
+    and ``jaxne run`` call).
 
     **Arguments:** ``loop`` (:class:`jaxne.dynamics.ClosedLoop`), ``y0``, ``gains``, ``t1``;
     ``options`` (:class:`SimulationOptions`, default Heun for the exact sgn, Tsit5 for tanh);
@@ -87,69 +88,81 @@ def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
         fail("options.dt_after", "a step schedule with sampled effects (control, communication, "
              "sensing) is not supported: their instants are counted in steps of dt",
              "drop dt_after, or the sampled effects")
-    solver, controller, dt0, max_steps = stepping(opts, SAVES_PER_CALL * opts.save_every,
-                                                  schedule=True)
     grid = save_grid(t1, opts.save_every)
-    n_save = len(grid) - 1
-    per = min(max(-(-n_save // opts.chunks), min(MIN_SAVES_PER_CALL, n_save)), SAVES_PER_CALL)
-    spans = _chunk_spans(n_save, per, [int(round(t / opts.save_every)) for t, _ in opts.dt_after])
-    n_chunks = len(spans)
-    k_sub = solver.substeps if isinstance(solver, Substepped) else 1
     ref = None if x_star is None else np.asarray(loop.game.check_point(x_star, "x_star"))
     ref_arr = np.zeros(np.shape(y0.x)) if ref is None else ref
-    y = y0
-    x0v = np.asarray(y.x)
-    base = np.linalg.norm(x0v - ref_arr)
-    bound = opts.divergence_factor * (base + 1.0)
-    ts_all, ys_all = [grid[:1]], [jax.tree.map(lambda a: np.asarray(a)[None], y)]
-    status, message, t_fault, agents = "ok", "completed", None, ()
-    bar = progress_bar(n_chunks, "simulating", "chunk", progress)
+    bound = opts.divergence_factor * (np.linalg.norm(np.asarray(y0.x) - ref_arr) + 1.0)
+    ts_all, ys_all = [grid[:1]], [jax.tree.map(lambda a: np.asarray(a)[None], y0)]
+    fault = ("ok", "completed", None, ())
+    spans = _spans(opts, grid)
+    bar = progress_bar(len(spans), "simulating", "chunk", progress)
     start = time.perf_counter()
+    for ts, ys, bad, ok, dist in _chunks(loop, gains, y0, opts, grid, spans, ref_arr, bound):
+        if bad.any() or not ok:
+            i = int(np.argmax(bad)) if bad.any() else len(ts)
+            ts_all.append(ts[:i])
+            ys_all.append(jax.tree.map(lambda a, i=i: a[:i], ys))
+            fault = _fault(opts, ts, ys, i, ok, bad, dist, ref, bound)
+            break
+        ts_all.append(ts)
+        ys_all.append(ys)
+        bar.update(1)
+    bar.close()
+    wall = time.perf_counter() - start
+    status, message, t_fault, agents = fault
+    states = jax.tree.map(lambda *a: np.concatenate(a), *ys_all)
+    return Trajectory(ts=np.concatenate(ts_all), states=states, status=status, message=message,
+                      t_fault=t_fault, fault_agents=tuple(agents), wall_time=wall, loop=loop,
+                      gains=gains)
+
+
+def _spans(opts: SimulationOptions, grid) -> list[tuple[int, int]]:
+    """The chunks of the save ``grid``: 16 to 64 save points each (fewer only when the horizon
+    has fewer), at most ``opts.chunks`` of them, each ending at the step schedule's switches."""
+    n_save = len(grid) - 1
+    per = min(max(-(-n_save // opts.chunks), min(MIN_SAVES_PER_CALL, n_save)), SAVES_PER_CALL)
+    return _chunk_spans(n_save, per, [int(round(t / opts.save_every)) for t, _ in opts.dt_after])
+
+
+def _chunks(loop, gains, y, opts, grid, spans, ref, bound):
+    """Solve chunk after chunk, each from the last one's end: yields the chunk's save times,
+    saved states, which saved times are bad (non-finite, or ``||x - ref||`` past
+    ``bound``), whether the solve succeeded, and ``||x - ref||``."""
+    solver, controller, dt0, max_steps = stepping(opts, SAVES_PER_CALL * opts.save_every,
+                                                  schedule=True)
+    k_sub = solver.substeps if isinstance(solver, Substepped) else 1
     for lo, hi in spans:
         t0c, t1c = float(grid[lo]), float(grid[hi])
         if opts.dt_after:
             dt0 = k_sub * phase_step(opts, t0c)
         ts = grid[lo + 1: hi + 1]
         padded = np.concatenate([ts, np.full(SAVES_PER_CALL - len(ts), t1c)])
-        out = _solve_chunk(loop, gains, y, np.asarray(t0c), np.asarray(t1c), padded, ref_arr,
+        out = _solve_chunk(loop, gains, y, np.asarray(t0c), np.asarray(t1c), padded, ref,
                            solver, controller, np.asarray(float(dt0)), int(max_steps))
-        y_end = out[1]
         m = len(ts)
         ys, finite, dist, ok = jax.device_get((out[0], out[2], out[3], out[4]))
         ys = jax.tree.map(lambda a, m=m: a[:m], ys)
-        finite, dist, ok = finite[:m], dist[:m], bool(ok)
-        xs = ys.x
-        bad = (~finite) | (dist > bound)
-        if bad.any() or not ok:
-            i = int(np.argmax(bad)) if bad.any() else len(ts)
-            ts_all.append(ts[:i])
-            ys_all.append(jax.tree.map(lambda a, i=i: a[:i], ys))
-            if not ok and (not bad.any() or not np.isfinite(np.asarray(xs[i])).any()):
-                status = "max_steps"
-                message = stopped_message(opts, t0c, t1c)
-            elif not finite[i]:
-                status = "non-finite"
-                agents = _bad_agents(jax.tree.map(lambda a, i=i: a[i], ys))
-                message = f"the state became non-finite by t = {ts[i]:.4g} s at agents {list(agents)}"
-            else:
-                status = "diverged"
-                dev = np.linalg.norm(xs[i] - (ref if ref is not None else 0), axis=1)
-                agents = tuple(int(a) for a in np.argsort(-dev)[:3])
-                message = (f"diverged: ||x - {'x*' if ref is not None else '0'}|| = {dist[i]:.3e} "
-                           f"exceeded {bound:.3e} at t = {ts[i]:.4g} s (agents farthest out: "
-                           f"{list(agents)})")
-            t_fault = float(ts[i]) if i < len(ts) else t0c
-            break
-        ts_all.append(ts)
-        ys_all.append(ys)
-        y = y_end
-        bar.update(1)
-    bar.close()
-    wall = time.perf_counter() - start
-    states = jax.tree.map(lambda *a: np.concatenate(a), *ys_all)
-    return Trajectory(ts=np.concatenate(ts_all), states=states, status=status, message=message,
-                      t_fault=t_fault, fault_agents=tuple(agents), wall_time=wall, loop=loop,
-                      gains=gains)
+        finite, dist = finite[:m], dist[:m]
+        yield ts, ys, (~finite) | (dist > bound), bool(ok), (finite, dist, t0c, t1c)
+        y = out[1]
+
+
+def _fault(opts, ts, ys, i: int, ok: bool, bad, info, ref, bound) -> tuple:
+    """``(status, message, t_fault, agents)`` of a chunk that stopped at save index ``i``."""
+    finite, dist, t0c, t1c = info
+    xs = ys.x
+    t_fault = float(ts[i]) if i < len(ts) else t0c
+    if not ok and (not bad.any() or not np.isfinite(np.asarray(xs[i])).any()):
+        return "max_steps", stopped_message(opts, t0c, t1c), t_fault, ()
+    if not finite[i]:
+        agents = _bad_agents(jax.tree.map(lambda a: a[i], ys))
+        return ("non-finite", f"the state became non-finite by t = {ts[i]:.4g} s at agents "
+                f"{list(agents)}", t_fault, agents)
+    dev = np.linalg.norm(xs[i] - (ref if ref is not None else 0), axis=1)
+    agents = tuple(int(a) for a in np.argsort(-dev)[:3])
+    return ("diverged", f"diverged: ||x - {'x*' if ref is not None else '0'}|| = {dist[i]:.3e} "
+            f"exceeded {bound:.3e} at t = {ts[i]:.4g} s (agents farthest out: {list(agents)})",
+            t_fault, agents)
 
 
 def _chunk_spans(n_save: int, per: int, cuts) -> list[tuple[int, int]]:

@@ -28,23 +28,18 @@ import dataclasses
 import time
 
 import jax
-import jax.numpy as jnp
-import numpy as np
-from jax.sharding import NamedSharding, PartitionSpec
 
-from ._memory import check_fits
-from ._options import check_horizon, save_grid
 from ._progress import progress_bar
-from .batch._chunks import FIELDS, as_key, config_hash, load_chunk, save_chunk
-from .batch._draws import MCConfig, check_sampled_plants, sample_batch
-from .batch._rollout import batch_rollout, sample_mesh, setup
+from .batch._chunks import FIELDS, config_hash, load_chunk, save_chunk
+from .batch._draws import MCConfig
 from .batch._stats import MCResult, aggregate, montecarlo_dataset
+from .batch._study import Study, prepare
 from .errors import fail
 from .io._files import atomic_path, atomic_write_json, output_folder
 from .io._lock import folder_lock
 from .io._provenance import Phases, provenance
 
-__all__ = ["MCConfig", "MCResult", "montecarlo"]
+__all__ = ["MCConfig", "MCResult", "montecarlo", "write"]
 
 
 def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | None = None,
@@ -59,137 +54,134 @@ def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | Non
     (a ``jax.random`` key, used whole, or an integer seed of up to 64 bits); ``chunk`` samples
     per vmapped rollout (at most ``n_samples``: a wider chunk is cut to it);
     ``t1`` horizon (default the problem's); ``out`` folder for per-chunk files and the
-    aggregate (none: keep in memory); ``resume`` (reuse finished chunk files); ``config``
-    (:class:`MCConfig`); ``gains``; ``devices`` (default every local device: the sample axis
-    is sharded over them); ``progress`` (a bar over chunks with samples per second);
-    ``process_index``/``process_count`` (default from ``jax.process_index()`` /
-    ``jax.process_count()``: with several processes each runs its own chunks); ``on_chunk``
-    (called as ``on_chunk(index, arrays)`` after each chunk this process computes, once its
-    file is written: progress reports, or a test that stops a run half-way); ``overrides``
-    (the ``--set`` values ``problem`` was loaded with: recorded in the files' provenance, as
-    are the start and end time and the wall time of each phase).
+    aggregate (:func:`write` without the figures; none: keep in memory); ``resume`` (reuse
+    finished chunk files); ``config`` (:class:`MCConfig`); ``gains``; ``devices`` (default every
+    local device: the sample axis is sharded over them); ``progress`` (a bar over chunks with
+    samples per second); ``process_index``/``process_count`` (default from
+    ``jax.process_index()`` / ``jax.process_count()``: with several processes each runs its
+    own chunks); ``on_chunk`` (called as ``on_chunk(index, arrays)`` after each chunk this
+    process computes, once its file is written: progress reports, or a test that stops a run
+    half-way); ``overrides`` (the ``--set`` values ``problem`` was loaded with: recorded in the
+    files' provenance, as are the start and end time and the wall time of each phase).
 
     **Returns:** an :class:`MCResult` once every chunk exists (``None`` on a process whose
     peers have not finished yet: aggregate later with ``resume=True``).
     """
-    from .equilibrium._oracle import solve_ne
-
     phases = Phases()
-    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 1:
-        fail("n_samples", f"must be a positive integer, got {n_samples!r}", "pass --samples N >= 1")
-    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
-        fail("chunk", f"must be a positive integer, got {chunk!r}", "pass --chunk C >= 1")
-    n_samples = int(n_samples)
-    chunk = min(int(chunk), n_samples)  # a chunk wider than the run would only compute padding
-    key, seed, key_words = as_key(key)
-    t1 = check_horizon(problem.t1 if t1 is None else t1, "t1", "pass --t1 T > 0")
-    if problem.options.solver == "tsit5" and problem.sign == "exact":
-        fail("simulation.solver", "adaptive steps collapse on the exact sgn (see jaxne.rollout)",
-             "use solver = 'heun' with sign = 'exact', or sign = 'tanh'")
-    cfg = config or problem.sampling or MCConfig()
-    gains = gains or problem.gains
-    options = problem.options
-    devices = list(devices or jax.local_devices())
-    per_dev = -(-chunk // len(devices))
-    width = per_dev * len(devices)  # padded chunk width, divisible by the devices
-    _check_memory(problem, n_samples, width, t1, float(options.save_every), cfg)
-    out = None if out is None else output_folder(out, "out", create=False)
-    ts = jnp.asarray(save_grid(t1, float(options.save_every)))
+    check = None if out is None else (lambda: output_folder(out, "out", create=False))
     with phases("oracle and set-up"):
-        x_star = solve_ne(problem.game).x
-        loop, y0, xs = setup(problem, t1, cfg, x_star)
-    sharding = NamedSharding(sample_mesh(devices), PartitionSpec("samples"))
-    n_chunks = -(-n_samples // chunk)
+        study = prepare(problem, n_samples, key, chunk=chunk, t1=t1, config=config, gains=gains,
+                        devices=devices, check=check)
+    meta = _meta(study)
     pi = jax.process_index() if process_index is None else process_index
     pc = jax.process_count() if process_count is None else process_count
-    meta_common = {"seed": seed, "key": key_words, "n_samples": n_samples, "chunk": chunk, "t1": t1,
-                   "config": config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains)}
-    expect = {k: v for k, v in meta_common.items() if k != "seed"}  # an int seed or its key: one run
     if out is None:
-        return _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, sharding, width,
-                           range(n_chunks), n_samples, chunk, None, expect, meta_common, pi,
-                           progress, on_chunk)
-    output_folder(out, "out")
-    with folder_lock(out, config=meta_common["config"], process_index=pi, process_count=pc) as peers:
-        cdir = out / "chunks"
-        try:
-            cdir.mkdir(exist_ok=True)
-        except OSError as exc:
-            fail("out", f"cannot create {cdir} ({exc.strerror})", "pass a folder you can write to")
-        existing = sorted(cdir.glob("chunk_*.npz"))
-        if existing and not resume and not peers:  # a peer process of this run may write first
-            fail("out", f"{out} already holds {len(existing)} chunk files",
-                 "pass --resume to continue that run, or choose another --out")
+        results = _run_chunks(study, range(study.n_chunks), None, meta, pi, progress, on_chunk)
+        return _with_record(aggregate(results, study.n_chunks, study.ts), study, meta)
+    out = output_folder(out, "out")
+    with folder_lock(out, config=meta["config"], process_index=pi, process_count=pc) as peers:
+        cdir = _chunk_folder(out, resume, peers)
         with phases.compiling("samples", "compilation"):
-            results = _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, sharding,
-                                  width, range(pi, n_chunks, pc), n_samples, chunk, cdir, expect,
-                                  meta_common, pi, progress, on_chunk)
-        for k in range(n_chunks):
-            if k not in results:
-                path = cdir / f"chunk_{k:05d}.npz"
-                if not path.exists():
-                    return None  # another process has not written it yet
-                results[k] = load_chunk(path, {**expect, "chunk_index": k})
+            results = _run_chunks(study, range(pi, study.n_chunks, pc), cdir, meta, pi, progress,
+                                  on_chunk)
+        if not _load_the_others(results, study, cdir, meta):
+            return None  # another process has not written its chunks yet
         with phases("aggregate"):
-            result = aggregate(results, n_chunks, ts)
-            save_chunk(out / "montecarlo.npz", {"ts": result.ts, **{f: getattr(result, f) for f in FIELDS}},
-                       meta_common)
-        prov = provenance(problem, phases=phases, overrides=overrides)
-        with atomic_path(out / "montecarlo.nc") as tmp:  # the per-sample series, for xarray
-            montecarlo_dataset(result, names=problem.game.names,
-                               attrs={"scenario": problem.name, "provenance": prov}).to_netcdf(tmp)
-        atomic_write_json(out / "montecarlo_summary.json",
-                          {"scenario": problem.name, **meta_common, "mc_config": dataclasses.asdict(cfg),
-                           "gains": gains.to_dict(), "stats": result.stats, "provenance": prov})
+            result = _with_record(aggregate(results, study.n_chunks, study.ts), study, meta)
+        write(result, out, provenance=provenance(problem, phases=phases, overrides=overrides),
+              figures=False)
     return result
 
 
-def _check_memory(problem, n_samples, width, t1, every, cfg) -> None:
-    """Refuse a run whose results cannot fit in memory: every sample's saved series (kept per
-    chunk, joined, and written: three copies) and one chunk's inputs and outputs."""
-    n, r = problem.game.n, problem.game.r
-    T = t1 / every + 2
-    per_sample = 2 * T + 2 * n + 2  # error, effort, peak_u, d_hat, mu_error, finite
-    noise = (t1 / cfg.noise_interval + 2) * n * r  # the piecewise-constant noise of one sample
-    chunk = width * (noise + 3 * T + n * n * r + 6 * n * r)
-    check_fits(8.0 * (3 * n_samples * per_sample + chunk), "n_samples / t1",
-               f"{n_samples} samples over {t1:g} s saved every {every:g} s",
-               "run fewer samples per --out folder (--samples), a shorter --t1, or save less often "
-               "(a larger save_every)")
+def write(result: MCResult, out, *, provenance: dict | None = None, figures: bool = True) -> list[str]:
+    """Write a Monte Carlo ``result`` (from :func:`montecarlo`) into the folder ``out``:
+    ``montecarlo.npz`` (the per-sample arrays and the run's key, samples, chunk, horizon and
+    configuration hash), ``montecarlo.nc`` (the same series for xarray), ``montecarlo_summary.json``
+    (statistics, sampling bounds, gains, ``provenance``) and, with ``figures``, the fan chart
+    and histograms. Returns the file names."""
+    out = output_folder(out, "out")
+    rec = result.record or {}
+    meta = {k: rec[k] for k in ("seed", "key", "n_samples", "chunk", "t1", "config") if k in rec}
+    save_chunk(out / "montecarlo.npz", {"ts": result.ts, **{f: getattr(result, f) for f in FIELDS}},
+               meta)
+    with atomic_path(out / "montecarlo.nc") as tmp:  # the per-sample series, for xarray
+        montecarlo_dataset(result, names=rec.get("names"),
+                           attrs={"scenario": rec.get("scenario"), "provenance": provenance}).to_netcdf(tmp)
+    atomic_write_json(out / "montecarlo_summary.json",
+                      {"scenario": rec.get("scenario"), **meta, "mc_config": rec.get("mc_config"),
+                       "gains": rec.get("gains"), "stats": result.stats, "provenance": provenance})
+    files = ["montecarlo.npz", "montecarlo.nc", "montecarlo_summary.json"]
+    if figures:
+        from .figures._plots import montecarlo_figures
+
+        files += montecarlo_figures(result, out, name=rec.get("scenario") or "")
+    return files
 
 
-def _run_chunks(problem, key, loop, y0, xs, gains, ts, t1, options, cfg, sharding, width, mine,
-                n_samples, chunk, cdir, expect, meta_common, pi, progress, on_chunk) -> dict:
+def _meta(study: Study) -> dict:
+    """What every chunk file of ``study`` records (its configuration hash included)."""
+    return {"seed": study.seed, "key": study.key_words, "n_samples": study.n_samples,
+            "chunk": study.chunk, "t1": study.t1,
+            "config": config_hash(study.problem, study.n_samples, study.key_words, study.t1,
+                                  study.chunk, study.cfg, study.gains)}
+
+
+def _with_record(result: MCResult, study: Study, meta: dict) -> MCResult:
+    """``result`` with what :func:`write` records beside its arrays."""
+    record = {"scenario": study.problem.name, "names": study.problem.game.names, **meta,
+              "mc_config": dataclasses.asdict(study.cfg), "gains": study.gains.to_dict()}
+    return dataclasses.replace(result, record=record)
+
+
+def _expect(meta: dict, k: int) -> dict:
+    """What chunk ``k``'s file must record to belong to this run (an int seed or its key: one run)."""
+    return {**{key: v for key, v in meta.items() if key != "seed"}, "chunk_index": k}
+
+
+def _chunk_folder(out, resume: bool, peers):
+    """``out/chunks``, created; refuse a folder holding another run's chunks unless resuming."""
+    cdir = out / "chunks"
+    try:
+        cdir.mkdir(exist_ok=True)
+    except OSError as exc:
+        fail("out", f"cannot create {cdir} ({exc.strerror})", "pass a folder you can write to")
+    existing = sorted(cdir.glob("chunk_*.npz"))
+    if existing and not resume and not peers:  # a peer process of this run may write first
+        fail("out", f"{out} already holds {len(existing)} chunk files",
+             "pass --resume to continue that run, or choose another --out")
+    return cdir
+
+
+def _run_chunks(study: Study, mine, cdir, meta: dict, pi: int, progress: bool, on_chunk) -> dict:
     """Compute (or, with a chunk folder, load when written) the chunks ``mine``."""
     results: dict[int, dict] = {}
     bar = progress_bar(len(mine), "Monte Carlo", "chunk", progress)
     start, done_samples = time.perf_counter(), 0
     for k in mine:
         path = None if cdir is None else cdir / f"chunk_{k:05d}.npz"
-        lo, hi = k * chunk, min((k + 1) * chunk, n_samples)
         if path is not None and path.exists():
-            results[k] = load_chunk(path, {**expect, "chunk_index": k})
+            results[k] = load_chunk(path, _expect(meta, k))
             bar.update(1)
             continue
-        idx = list(range(lo, hi)) + [hi - 1] * (width - (hi - lo))  # pad by repeating the last
-        dists, mus = sample_batch(problem, key, idx, t1, cfg)
-        check_sampled_plants(loop, y0.x, mus, idx)
-        streams = jnp.asarray(idx, jnp.uint32)
-        dists, mus, streams = jax.device_put((dists, mus, streams), sharding)
-        res = batch_rollout(loop, y0, xs, gains, dists, mus, ts, t1, options, streams=streams)
-        arrays = {f: np.asarray(res[f])[: hi - lo] for f in FIELDS}
-        results[k] = arrays
+        lo, hi = study.span(k)
+        results[k] = arrays = study.run(k)
         if path is not None:
-            save_chunk(path, arrays, {**meta_common, "chunk_index": k,
-                                       "samples": [lo, hi], "process": pi})
+            save_chunk(path, arrays, {**meta, "chunk_index": k, "samples": [lo, hi], "process": pi})
         if on_chunk is not None:
             on_chunk(k, arrays)
         done_samples += hi - lo
         bar.update(1)
         bar.set_postfix(samples_per_s=f"{done_samples / (time.perf_counter() - start):.2f}")
     bar.close()
-    if cdir is None:
-        return aggregate(results, len(mine), ts)
     return results
 
 
+def _load_the_others(results: dict, study: Study, cdir, meta: dict) -> bool:
+    """Add the chunks other processes wrote to ``results``; ``False`` if one is missing."""
+    for k in range(study.n_chunks):
+        if k not in results:
+            path = cdir / f"chunk_{k:05d}.npz"
+            if not path.exists():
+                return False
+            results[k] = load_chunk(path, _expect(meta, k))
+    return True

@@ -1,9 +1,10 @@
 """``jaxne run``: analyse a problem, simulate it, summarise, write figures and summary.json.
 
-Three steps, each usable alone: :func:`analyse` (reference NE and its certificate, Assumptions
-1-4, Theorem 1's bounds, before any simulation), :func:`summarise` (a JSON-ready dict of what
-the run did) and :func:`write` (figures and ``summary.json``); :func:`run_scenario` does all
-three on any :class:`jaxne.Problem`.
+The verb as two steps, the same from Python and from the command line: :func:`compute` (on any
+:class:`jaxne.Problem`: :func:`analyse` the reference NE and its certificate, Assumptions 1-4
+and Theorem 1's bounds before any simulation; simulate; :func:`summarise` what the run did)
+returns a :class:`RunResult`, and :func:`write` puts its trajectory, figures and
+``summary.json`` into a folder. :func:`run_scenario` does both and prints :func:`report`.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 
 from . import metrics
 from ._options import check_horizon, check_saved_size
+from ._simulate import simulate_loop
 from .equilibrium import _theory as theory
 from .equilibrium._assumptions import check_assumptions, slater_margins
 from .equilibrium._certificate import certify
@@ -26,7 +28,7 @@ from .io._files import atomic_write_json, output_folder, staged_folder
 from .io._provenance import Phases, provenance
 from .plants import ELPlant
 
-__all__ = ["classify", "run_scenario"]
+__all__ = ["RunResult", "classify", "compute", "report", "run_scenario", "write"]
 
 
 TRAJECTORY_FILE = "trajectory.nc"
@@ -234,28 +236,6 @@ def summarise(problem, traj, analysis: Analysis, *, gains=None, wall: float | No
     }
 
 
-def write(out, problem, traj, analysis: Analysis, summary: dict, *,
-          phases: Phases | None = None) -> list[str]:
-    """Write ``trajectory.nc`` (:func:`jaxne._trajectory.save_trajectory`, with the summary's
-    provenance), the figures and ``summary.json`` (with the file names) into ``out``."""
-    from .figures._plots import plot_all
-
-    out = output_folder(out)
-    phases = phases or Phases()
-    with phases("trajectory file"):
-        traj.save(out / TRAJECTORY_FILE, problem.game, x_star=analysis.x_star,
-                  attrs={"scenario": problem.name, "provenance": summary.get("provenance")})
-    summary["trajectory_file"] = TRAJECTORY_FILE
-    with phases("figures"):
-        summary["figures"] = plot_all(traj, problem.game, out, x_star=analysis.x_star,
-                                      scene=problem.scene, name=problem.name,
-                                      cost_scale=float(problem.loop.cost_scale))
-    if "provenance" in summary:
-        summary["provenance"].update(phases.to_dict())
-    atomic_write_json(out / "summary.json", summary)
-    return summary["figures"]
-
-
 def saved_floats(problem) -> int:
     """Numbers a run of ``problem`` keeps per saved time, counted before the loop is built: the
     state (``x, xdot, eta, theta``: ``n r`` each; ``mu_hat``: ``n v``; ``d_hat``: ``n``;
@@ -270,32 +250,42 @@ def saved_floats(problem) -> int:
     return 2 * state + 2 * n * r
 
 
-def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
-                 progress: bool = True, echo=print, overrides=None, argv=None) -> dict:
-    """Run one problem end to end (:func:`analyse`, simulate, :func:`summarise`, :func:`write`).
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """What :func:`compute` found: the ``problem``, its :class:`Analysis`, the ``trajectory``
+    (a :class:`jaxne.Trajectory`), the JSON-ready ``summary`` (with its provenance) and the
+    wall-time ``phases``. :func:`write` puts it on disk."""
 
+    problem: object
+    analysis: Analysis
+    trajectory: object
+    summary: dict
+    phases: Phases
+
+
+def compute(problem, *, t1: float | None = None, gains=None, progress: bool = True, echo=None,
+            overrides=None, argv=None) -> RunResult:
+    """Analyse ``problem`` (:func:`analyse`), simulate it and summarise (:func:`summarise`).
+
+    ``t1`` overrides the problem's horizon; ``gains`` its gains; ``echo`` (a ``print``-like
+    function, default none) receives the assumption report before the simulation starts;
     ``overrides`` (the ``--set`` values the problem was loaded with) and ``argv`` (the command
-    line) go into the summary's ``provenance`` with the wall time of each phase. ``t1`` and the
-    size of the saved trajectory are checked before any work; the files are written into a
-    temporary folder beside ``out`` that replaces ``out`` whole at the end
-    (:func:`jaxne.io._files.staged_folder`): an interrupted run leaves ``out`` as it was. A final
-    state that cannot be certified is recorded (``certificate.final_state.failed``), not fatal.
-
-    **Returns:** the summary dict (also written to ``out/summary.json``).
+    line) go into the summary's ``provenance``. ``t1`` and the size of the saved trajectory are
+    checked before any work. Writes nothing.
     """
     gains = gains or problem.gains
     t1 = None if t1 is None else check_horizon(t1)
-    output_folder(out, "out", create=False)  # a file is never replaced by the run's folder
     check_saved_size(t1 or float(problem.t1), float(problem.options.save_every), saved_floats(problem))
     phases = Phases()
     with phases("oracle and assumption checks"):
         analysis = analyse(problem, gains)
-    echo(f"== {problem.name}: assumption checks ==")
-    for line in analysis.lines:
-        echo("  " + line)
+    for line in [f"== {problem.name}: assumption checks =="] + ["  " + x for x in analysis.lines]:
+        (echo or (lambda _: None))(line)
     start = time.perf_counter()
     with phases.compiling("simulation", "compilation"):
-        traj = problem.simulate(t1=t1, gains=gains, x_star=analysis.x_star, progress=progress)
+        loop, y0 = problem.build()
+        traj = simulate_loop(loop, y0, gains, problem.t1 if t1 is None else t1,
+                             options=problem.options, x_star=analysis.x_star, progress=progress)
     wall = time.perf_counter() - start
     with phases("summary"):
         summary = summarise(problem, traj, analysis, gains=gains, wall=wall)
@@ -303,15 +293,62 @@ def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
         summary["simulation"]["t1"] = float(t1)
     summary["provenance"] = provenance(problem, overrides=overrides, argv=argv)
     summary["provenance"]["t1_override"] = None if t1 is None else float(t1)  # --t1, else the problem's
+    return RunResult(problem, analysis, traj, summary, phases)
+
+
+def write(result: RunResult, out) -> list[str]:
+    """Write ``trajectory.nc`` (with the summary's provenance), the figures and ``summary.json``
+    (with the file names) of ``result`` into the folder ``out``, and return the file names.
+
+    The files go into a temporary folder beside ``out`` that replaces ``out`` whole at the end
+    (:func:`jaxne.io._files.staged_folder`): an interrupted write leaves ``out`` as it was."""
+    from .figures._plots import plot_all
+
+    problem, traj, analysis, summary = result.problem, result.trajectory, result.analysis, result.summary
+    phases = result.phases
+    output_folder(out, "out", create=False)  # a file is never replaced by the run's folder
     with staged_folder(out) as staged:  # out is replaced whole, or left as it was
-        write(staged, problem, traj, analysis, summary, phases=phases)
-    echo(f"== {problem.name}: {summary['verdict']} ({traj.message}); simulated "
-         f"{summary['simulated_time_s']:.4g} s in {wall:.1f} s wall ==")
-    if analysis.x_star is not None:
-        echo(f"  final relative error to the NE {summary['final_relative_error']:.3e}; time to "
-             f"1e-2: {summary['time_to_1e-2']}; time to 1e-3: {summary['time_to_1e-3']}")
-    for w in summary["warnings"][len(analysis.warnings):]:  # what the run itself found
-        echo("  warning: " + w)
-    echo(f"  wrote {pathlib.Path(out) / 'summary.json'}, {TRAJECTORY_FILE} and "
-         f"{len(summary['figures'])} figures")
-    return summary
+        with phases("trajectory file"):
+            traj.save(staged / TRAJECTORY_FILE, problem.game, x_star=analysis.x_star,
+                      attrs={"scenario": problem.name, "provenance": summary.get("provenance")})
+        summary["trajectory_file"] = TRAJECTORY_FILE
+        with phases("figures"):
+            summary["figures"] = plot_all(traj, problem.game, staged, x_star=analysis.x_star,
+                                          scene=problem.scene, name=problem.name,
+                                          cost_scale=float(problem.loop.cost_scale))
+        if "provenance" in summary:
+            summary["provenance"].update(phases.to_dict())
+        atomic_write_json(staged / "summary.json", summary)
+    return ["summary.json", TRAJECTORY_FILE, *summary["figures"]]
+
+
+def report(result: RunResult, out) -> list[str]:
+    """The console lines that end a run: its verdict, error and times, what the run itself
+    warned of, and the files written into ``out``."""
+    summary, traj = result.summary, result.trajectory
+    lines = [f"== {result.problem.name}: {summary['verdict']} ({traj.message}); simulated "
+             f"{summary['simulated_time_s']:.4g} s in {summary['wall_time_s']:.1f} s wall =="]
+    if result.analysis.x_star is not None:
+        lines.append(f"  final relative error to the NE {summary['final_relative_error']:.3e}; time "
+                     f"to 1e-2: {summary['time_to_1e-2']}; time to 1e-3: {summary['time_to_1e-3']}")
+    lines += ["  warning: " + w for w in summary["warnings"][len(result.analysis.warnings):]]
+    lines.append(f"  wrote {pathlib.Path(out) / 'summary.json'}, {TRAJECTORY_FILE} and "
+                 f"{len(summary['figures'])} figures")
+    return lines
+
+
+def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
+                 progress: bool = True, echo=print, overrides=None, argv=None) -> dict:
+    """Run one problem end to end: :func:`compute`, :func:`write` into ``out``, and ``echo`` the
+    report (what ``jaxne run`` does). A final state that cannot be certified is recorded
+    (``certificate.final_state.failed``), not fatal.
+
+    **Returns:** the summary dict (also written to ``out/summary.json``).
+    """
+    output_folder(out, "out", create=False)  # checked before any work
+    result = compute(problem, t1=t1, gains=gains, progress=progress, echo=echo,
+                     overrides=overrides, argv=argv)
+    write(result, out)
+    for line in report(result, out):
+        echo(line)
+    return result.summary

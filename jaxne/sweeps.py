@@ -16,12 +16,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
-from ._options import check_horizon, save_grid
 from ._progress import progress_bar
-from .batch._chunks import FIELDS, as_key
-from .batch._draws import MCConfig, check_sampled_plants, sample_batch
-from .batch._rollout import batch_rollout, sample_mesh, setup
+from .batch._chunks import FIELDS
+from .batch._draws import MCConfig
+from .batch._rollout import batch_rollout, sample_mesh
 from .batch._stats import aggregate
+from .batch._study import prepare
 from .errors import fail
 from .metrics import time_to
 
@@ -87,8 +87,6 @@ def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | Non
     differences between values are the setting's). A setting that changes the compiled program
     (which effects are on, the delay, a mode, a seed) cannot be batched and is refused.
     """
-    from .equilibrium._oracle import solve_ne
-
     values = list(values)
     if not values:
         fail("values", "the sweep has no values", f"give {setting} at least one value")
@@ -98,41 +96,38 @@ def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | Non
         fail(setting, "changes the compiled program (which effects are on, a mode, the delay or a "
              "seed), so its values cannot share one batch", "sweep a numeric setting, or run "
              "each value on its own with --set")
-    base = variants[0]
-    n_samples, chunk = int(n_samples), max(1, min(int(chunk), int(n_samples)))
-    key, _, _ = as_key(key)
-    t1 = check_horizon(base.t1 if t1 is None else t1, "t1", "pass --t1 T > 0")
-    cfg = config or base.sampling or MCConfig()
-    ts = jnp.asarray(save_grid(t1, float(base.options.save_every)))
-    loop, y0, xs = setup(base, t1, cfg, solve_ne(base.game).x)
+    study = prepare(variants[0], n_samples, key, chunk=chunk, t1=t1, config=config,
+                    values=len(values))
     stacked = swept_stack(pairs)
-    V = len(values)
     per_value: list[list[dict]] = [[] for _ in values]
-    n_chunks = -(-n_samples // chunk)
-    bar = progress_bar(n_chunks, f"sweep {setting}", "chunk", progress)
-    for k in range(n_chunks):
-        lo, hi = k * chunk, min((k + 1) * chunk, n_samples)
-        idx = list(range(lo, hi))
-        dists, mus = sample_batch(base, key, idx, t1, cfg)
-        check_sampled_plants(loop, y0.x, mus, idx)
-        W = len(idx)
-        tile = lambda a: jnp.concatenate([a] * V)  # value-major: value v, sample s at v W + s
-        dists_t, mus_t = jax.tree.map(tile, dists), jax.tree.map(tile, mus)
-        settings = jax.tree.map(lambda a, w=W: jnp.repeat(a, w, axis=0), stacked)  # None stays
-        streams = tile(jnp.asarray(idx, jnp.uint32))
-        devices = jax.local_devices()
-        if len(devices) > 1 and (V * W) % len(devices) == 0:  # shard as montecarlo does
-            spec = NamedSharding(sample_mesh(devices), PartitionSpec("samples"))
-            dists_t, mus_t, streams, settings = jax.device_put((dists_t, mus_t, streams, settings),
-                                                               spec)
-        res = batch_rollout(loop, y0, xs, base.gains, dists_t, mus_t, ts, t1, base.options,
-                            streams=streams, settings=settings)
-        for v in range(V):
-            per_value[v].append({f: np.asarray(res[f])[v * W:(v + 1) * W] for f in FIELDS})
+    bar = progress_bar(study.n_chunks, f"sweep {setting}", "chunk", progress)
+    for k in range(study.n_chunks):
+        for v, arrays in enumerate(_sweep_chunk(study, k, stacked, len(values))):
+            per_value[v].append(arrays)
         bar.update(1)
     bar.close()
-    results = [aggregate(dict(enumerate(chunks)), n_chunks, ts) for chunks in per_value]
+    results = [aggregate(dict(enumerate(chunks)), study.n_chunks, study.ts) for chunks in per_value]
     return SweepResult(setting=setting, values=values, results=results)
+
+
+def _sweep_chunk(study, k: int, stacked, V: int) -> list[dict]:
+    """Chunk ``k`` of ``study`` at each of the ``V`` values of ``stacked`` in one vmapped
+    rollout, value-major (value ``v``, sample ``s`` at ``v W + s``): one dict per value."""
+    lo, hi = study.span(k)
+    idx = list(range(lo, hi))
+    dists, mus, streams = study.inputs(idx)
+    W = len(idx)
+    tile = lambda a: jnp.concatenate([a] * V)
+    dists_t, mus_t, streams = jax.tree.map(tile, dists), jax.tree.map(tile, mus), tile(streams)
+    settings = jax.tree.map(lambda a: jnp.repeat(a, W, axis=0), stacked)  # None stays
+    devices = jax.local_devices()
+    if len(devices) > 1 and (V * W) % len(devices) == 0:  # shard as montecarlo does
+        spec = NamedSharding(sample_mesh(devices), PartitionSpec("samples"))
+        dists_t, mus_t, streams, settings = jax.device_put((dists_t, mus_t, streams, settings), spec)
+    base = study.problem
+    res = batch_rollout(study.loop, study.y0, study.x_star, base.gains, dists_t, mus_t, study.ts,
+                        study.t1, base.options, streams=streams, settings=settings)
+    return [{f: np.asarray(res[f])[v * W:(v + 1) * W] for f in FIELDS} for v in range(V)]
 
 
 def _finite_or_none(v):

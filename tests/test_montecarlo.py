@@ -338,7 +338,7 @@ def test_second_run_into_a_locked_folder_is_refused(tmp_path):
 def test_all_samples_non_finite_and_interrupted_cli(tmp_path, capsys, monkeypatch):
     """Every sample non-finite: the CLI reports n/a instead of crashing; Ctrl-C after the first
     chunk: one line pointing at --resume, the finished chunk kept."""
-    from jaxne import montecarlo as mc
+    from jaxne.batch import _study as mc
     from jaxne.cli import main
 
     argv = ["montecarlo", str(TINY), "--samples", "2", "--chunk", "2", "--t1", "0.3", "--quiet"]
@@ -403,7 +403,7 @@ def test_chunk_wider_than_the_samples_is_cut(tmp_path, monkeypatch):
     the chunk it used."""
     import jax
 
-    from jaxne import montecarlo as mc
+    from jaxne.batch import _study as mc
 
     widths, real = [], mc.batch_rollout
 

@@ -12,9 +12,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import pathlib
-import tempfile
 import zipfile
 
 import jax
@@ -23,7 +21,7 @@ import numpy as np
 
 from ..dynamics import stack_plants
 from ..errors import fail
-from ..io._files import readable
+from ..io._files import atomic_path
 
 __all__ = ["FIELDS", "as_key", "config_hash", "load_chunk", "problem_fingerprint", "save_chunk"]
 
@@ -104,15 +102,8 @@ def config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains, sweep=None
 
 def save_chunk(path: pathlib.Path, arrays: dict, meta: dict) -> None:
     """Write ``arrays`` and ``meta`` (as JSON) to the ``.npz`` file ``path`` atomically."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         np.savez(tmp, **arrays, meta=json.dumps(meta, sort_keys=True))
-        readable(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def load_chunk(path: pathlib.Path, expect: dict) -> dict:

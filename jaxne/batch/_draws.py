@@ -3,7 +3,6 @@ parameters, from ``jax.random.fold_in(key, sample_index)`` within :class:`MCConf
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 
@@ -20,9 +19,9 @@ __all__ = ["MCConfig", "MCDisturbance", "PiecewiseNoise", "check_sampled_plants"
            "sample_batch", "sample_inputs"]
 
 
-@dataclasses.dataclass(frozen=True)
-class MCConfig:
-    """Bounds of the random inputs (physical units of the plant's frame).
+class MCConfig(eqx.Module):
+    """Bounds of the random inputs (physical units of the plant's frame), checked when made (a
+    bad value names its field, ``config.NAME``).
 
     ``amplitude``: total sinusoid amplitude per channel; ``max_frequency`` (rad/s);
     ``components``: sinusoids per channel; ``square_amplitude``, ``square_max_frequency``;
@@ -39,7 +38,7 @@ class MCConfig:
     noise_interval: float = 1.0
     mu_spread: float = 0.2
 
-    def __post_init__(self):
+    def __check_init__(self):
         for name in ("amplitude", "max_frequency", "square_amplitude", "square_max_frequency",
                      "noise_amplitude", "noise_interval", "mu_spread"):
             v = getattr(self, name)

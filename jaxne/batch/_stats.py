@@ -22,7 +22,9 @@ class MCResult:
     ``effort`` ``(S, T)`` integrated control effort ``int sum_a ||u_a||^2 dt``; ``peak_u``
     ``(S,)`` the largest ``||u_a||`` over agents and save times; ``d_hat`` ``(S, n)`` final
     disturbance-bound estimates; ``mu_error`` ``(S, n)`` final ``||mu_hat - mu||``;
-    ``finite`` ``(S,)``; ``stats``: quantiles and shares (see :func:`statistics`).
+    ``finite`` ``(S,)``; ``stats``: quantiles and shares (see :func:`statistics`); ``record``:
+    what a written result records beside its arrays (the scenario, key, samples, chunk,
+    horizon, configuration hash, sampling bounds and gains), ``None`` for a sweep's values.
     """
 
     ts: np.ndarray
@@ -33,6 +35,7 @@ class MCResult:
     mu_error: np.ndarray
     finite: np.ndarray
     stats: dict
+    record: dict | None = None
 
 
 

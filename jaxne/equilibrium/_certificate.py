@@ -184,38 +184,67 @@ def join_multipliers(game: CoalitionGame, local, coupling) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros(0)
 
 
-def _best_response(game, i, xv, J_full, Fv, A, c, tol, max_iter=30):
-    """Exploitability of coalition ``i`` at ``xv``: ``J_i(x) - min_{z_i} J_i(z_i, x_-i)``."""
+@dataclasses.dataclass(frozen=True)
+class _Point:
+    """The certified point, flat, with ``F`` and ``dF/dx`` there and the stacked constraints
+    ``A x <= c`` (``slack = c - A x``; ``row_scale = |c_k| + |A_k| |x|`` per row)."""
+
+    xv: np.ndarray
+    Fv: np.ndarray
+    Jac: np.ndarray
+    A: np.ndarray
+    c: np.ndarray
+    slack: np.ndarray
+    row_scale: np.ndarray
+
+
+def _own_constraints(game, i, A, c):
+    """Coalition ``i``'s columns and its rows of ``A z <= c`` restricted to them (zero rows dropped)."""
     cols = game.coalition_columns(i)
     rows = game.coalition_rows(i)
     Ai, ci = A[rows][:, cols], c[rows]
     Ai_nz = np.abs(Ai).sum(axis=1) > 0
-    Ai, ci = Ai[Ai_nz], ci[Ai_nz]
-    H = J_full[np.ix_(cols, cols)]
-    g = Fv[cols]
-    x0 = xv[cols]
-    if game.is_quadratic():
-        try:
-            _, val = box_qp_min(g, H, Ai, ci, x0, f"best response of coalition {i}")
-        except SolverError as exc:
-            if "'unbounded" not in str(exc):
-                raise
-            raise JaxneError("its best response is unbounded: its cost decreases without limit on "
-                             "its feasible set (the exploitability is infinite at this "
-                             "point)") from exc
-        return -val
-    # sequential QP with an Armijo line search on J_i itself (smooth convex costs)
-    def Ji(z):
-        full = xv.copy()
-        full[cols] = z
-        return float(game.coalition_costs(jnp.asarray(full.reshape(game.n, game.r)))[i])
+    return cols, Ai[Ai_nz], ci[Ai_nz]
 
-    J0 = Ji(x0)
-    z = x0.copy()
+
+def _best_response(game, i, pt: _Point, tol, max_iter=30):
+    """Exploitability of coalition ``i`` at ``pt.xv``: ``J_i(x) - min_{z_i} J_i(z_i, x_-i)``."""
+    cols, Ai, ci = _own_constraints(game, i, pt.A, pt.c)
+    if game.is_quadratic():
+        H = pt.Jac[np.ix_(cols, cols)]
+        return _qp_best_response(i, pt.Fv[cols], H, Ai, ci, pt.xv[cols])
+    return _sqp_best_response(game, i, pt.xv, cols, Ai, ci, tol, max_iter)
+
+
+def _qp_best_response(i, g, H, Ai, ci, x0):
+    """A quadratic game's best-response gain: one QP in the coalition's own actions."""
+    try:
+        _, val = box_qp_min(g, H, Ai, ci, x0, f"best response of coalition {i}")
+    except SolverError as exc:
+        if "'unbounded" not in str(exc):
+            raise
+        raise JaxneError("its best response is unbounded: its cost decreases without limit on "
+                         "its feasible set (the exploitability is infinite at this "
+                         "point)") from exc
+    return -val
+
+
+def _sqp_best_response(game, i, xv, cols, Ai, ci, tol, max_iter):
+    """A smooth convex cost's best-response gain, by a sequential QP over ``A_i z <= c_i``."""
+
+    def full(z):
+        v = xv.copy()
+        v[cols] = z
+        return jnp.asarray(v.reshape(game.n, game.r))
+
+    def Ji(z):
+        return float(game.coalition_costs(full(z))[i])
+
+    # sequential QP with an Armijo line search on J_i itself (smooth convex costs)
+    J0 = Ji(xv[cols])
+    z = xv[cols].copy()
     for _ in range(max_iter):
-        full = xv.copy()
-        full[cols] = z
-        fz = jnp.asarray(full.reshape(game.n, game.r))
+        fz = full(z)
         gz = np.asarray(game.pseudo_gradient(fz)).reshape(-1)[cols]
         Hz = np.asarray(game.pseudo_gradient_jacobian(fz))[np.ix_(cols, cols)]
         if np.linalg.eigvalsh(0.5 * (Hz + Hz.T)).min() < -1e-10 * max(np.abs(Hz).max(), _TINY):
@@ -229,6 +258,143 @@ def _best_response(game, i, xv, J_full, Fv, A, c, tol, max_iter=30):
             t *= 0.5
         z = z + t * (zn - z)
     return J0 - Ji(z)
+
+
+def _check_sampling(samples, sample_radius) -> None:
+    """Validate :func:`certify`'s ``samples`` and ``sample_radius``."""
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 0:
+        fail("samples", f"must be a non-negative integer, got {samples!r}", "pass e.g. samples=16")
+    if sample_radius is not None and (isinstance(sample_radius, bool) or not isinstance(
+            sample_radius, (int, float, np.number)) or not np.isfinite(sample_radius) or sample_radius <= 0):
+        fail("sample_radius", f"must be a finite positive number or None, got {sample_radius!r}",
+             "pass e.g. sample_radius=100.0, or None for 10 (1 + ||x||_inf)")
+
+
+def _point(game, x, sc, quad) -> _Point:
+    """``F`` and ``dF/dx`` at ``x``, with the constraints' slack and row scales there."""
+    xv = np.asarray(x).reshape(-1)
+    if quad:  # F is affine: its exact model, no Jacobian at x (n r passes through J)
+        Jac, q = game.quadratic_model()
+        Fv = Jac @ xv + q
+    else:
+        Fv = np.asarray(game.pseudo_gradient(x)).reshape(-1)
+        Jac = np.asarray(game.pseudo_gradient_jacobian(x))
+        game.require_finite(x, "the certified point x", Fv, Jac)
+    A, c = sc.A, sc.c
+    row_scale = np.abs(c) + np.abs(A) @ np.abs(xv)  # |c_k| + |A_k| |x|, per row
+    return _Point(xv=xv, Fv=Fv, Jac=Jac, A=A, c=c, slack=c - A @ xv, row_scale=row_scale)
+
+
+def _lipschitz(game, pt: _Point, quad, seed) -> float:
+    """``||dF/dx||_2`` at ``x``; for a non-quadratic game raised to the largest at four random
+    points near ``x`` (an estimate)."""
+    lip = _norm2(pt.Jac)
+    if not quad:
+        xv = pt.xv
+        rng = np.random.default_rng(seed)
+        rad = 0.1 * (1.0 + np.linalg.norm(xv) / np.sqrt(len(xv)))
+        for _ in range(4):
+            xp = jnp.asarray((xv + rad * rng.normal(size=xv.shape)).reshape(game.n, game.r))
+            lip = max(lip, float(np.linalg.norm(np.asarray(game.pseudo_gradient_jacobian(xp)), 2)))
+    return lip
+
+
+def _own_hessian_extremes(game, sym):
+    """Per coalition: the smallest and largest eigenvalues of its own block of ``sym``."""
+    conv, top = [], []  # per coalition: the smallest and largest own-Hessian eigenvalues
+    for i in range(game.num_coalitions):
+        cols = game.coalition_columns(i)
+        w = np.linalg.eigvalsh(sym[np.ix_(cols, cols)])
+        conv.append(float(w[0]))
+        top.append(float(w[-1]))
+    return conv, top
+
+
+def _multipliers(game, pt: _Point, lip, local, coupling):
+    """``(y, natural residual)``: the stacked multipliers, given or estimated, and
+    ``||x - P_K(x - F(x)/l)||``."""
+    # multipliers: given, or those of the projection P_K(x - F(x)/l), exact at an NE
+    step = 1.0 / lip if lip > 0 else 1.0  # lip = 0: F is constant
+    near = pt.slack <= 1e-9 * (pt.row_scale + _TINY)  # rows active at x
+    z, y_proj = Projector(pt.A, pt.c)(pt.xv - step * pt.Fv, active=near)
+    nat = float(np.linalg.norm(pt.xv - z))
+    if local is None and coupling is None:
+        return y_proj / step, nat
+    y = join_multipliers(game, local if local is not None else np.zeros((game.n, game.q)),
+                         coupling if coupling is not None
+                         else np.zeros((game.num_coalitions, game.p)))
+    return y, nat
+
+
+def _kkt_residuals(pt: _Point, y, lip) -> dict:
+    """The certificate's absolute and relative KKT residual fields (module docstring's scales)."""
+    xv, Fv, A, c = pt.xv, pt.Fv, pt.A, pt.c
+    Aty = A.T @ y if len(y) else np.zeros_like(Fv)
+    st = float(np.linalg.norm(Fv + Aty))
+    pi = float(np.linalg.norm(np.clip(-pt.slack, 0, None)))
+    comp = float(np.abs(y * pt.slack).sum())
+    st_scale = max(np.linalg.norm(Fv), np.linalg.norm(Aty), lip * np.linalg.norm(xv), _TINY)
+    pi_scale = max(np.linalg.norm(c), _norm2(A) * np.linalg.norm(xv) if len(c) else 0,
+                   _TINY)
+    comp_scale = max(float(y @ pt.row_scale) if len(y) else 0, _TINY)
+    return dict(stationarity=st, primal_infeasibility=pi, complementarity=comp,
+                relative_stationarity=st / st_scale, relative_primal_infeasibility=pi / pi_scale,
+                relative_complementarity=comp / comp_scale)
+
+
+def _exploitability_scales(game, x, pt: _Point, top):
+    """``(J(x), scales)``: the coalition costs and each coalition's exploitability scale."""
+    Jc = np.asarray(game.coalition_costs(x))
+    scales = []
+    for i in range(game.num_coalitions):
+        cols = game.coalition_columns(i)
+        xi = pt.xv[cols]
+        scales.append(max(abs(Jc[i]), np.linalg.norm(pt.Fv[cols]) * np.linalg.norm(xi),
+                          max(top[i], 0.0) * xi @ xi))
+    return Jc, scales
+
+
+def _exploitabilities(game, pt: _Point, conv, conv_tol, evidence, scales, Jc):
+    """``(per, reasons, scales)``: each coalition's exploitability (or ``None``) and why it is
+    ``None`` or a bound; a scale is raised to a sampled cheaper point's cost."""
+    tol = 1e-13 * max(np.abs(pt.Fv).max() * (1 + np.abs(pt.xv).max()), _TINY)
+    per, reasons, scales = [], [], list(scales)
+    for i in range(game.num_coalitions):
+        val, why = _convex_gap(game, i, pt, tol, conv[i], conv_tol)
+        ev = None if evidence is None else evidence[i]
+        if ev is not None and ev.scope == "local":  # only a proven gap (a cheaper point) is kept
+            val, why, scales[i] = _local_bound(i, ev, val, scales[i], Jc[i])
+        per.append(val)
+        reasons.append(why)
+    return per, reasons, scales
+
+
+def _convex_gap(game, i, pt: _Point, tol, conv_i, conv_tol):
+    """``(gap, None)`` from coalition ``i``'s best response, or ``(None, reason)``."""
+    if conv_i < -conv_tol:
+        return None, (f"coalition {i}: its cost is not convex in its own actions (min eigenvalue "
+                      f"of its own Hessian {conv_i:+.4g}), so the best response is not a convex "
+                      "programme")
+    try:
+        val = float(_best_response(game, i, pt, tol))
+        rows = game.coalition_rows(i)
+        feas_tol = 1e-10 * (pt.row_scale[rows] + _TINY)
+        if np.all(pt.slack[rows] >= -feas_tol):  # x_i is feasible, so the gap is >= 0
+            val = max(val, 0.0)
+    except JaxneError as exc:
+        return None, f"coalition {i}: {exc}"
+    return val, None
+
+
+def _local_bound(i, ev, val, scale, Jc_i):
+    """``(value, reason, scale)`` for a coalition whose sampled scope is local: a proven lower
+    bound when the search found a cheaper point, else nothing."""
+    lower = max(ev.gap, val or 0.0)
+    if lower > ev.tolerance:
+        return (lower, f"coalition {i}: a lower bound (scope local): {ev.reason}",
+                max(scale, abs(Jc_i - lower)))  # the cheaper point's cost
+    return (None, f"coalition {i}: not computed beyond a local search (scope local): {ev.reason}",
+            scale)
 
 
 def certify(
@@ -260,116 +426,32 @@ def certify(
     **Returns:** a :class:`Certificate`.
     """
     x = game.check_point(x)
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 0:
-        fail("samples", f"must be a non-negative integer, got {samples!r}", "pass e.g. samples=16")
-    if sample_radius is not None and (isinstance(sample_radius, bool) or not isinstance(
-            sample_radius, (int, float, np.number)) or not np.isfinite(sample_radius) or sample_radius <= 0):
-        fail("sample_radius", f"must be a finite positive number or None, got {sample_radius!r}",
-             "pass e.g. sample_radius=100.0, or None for 10 (1 + ||x||_inf)")
-    xv = np.asarray(x).reshape(-1)
+    _check_sampling(samples, sample_radius)
     sc = game.stacked_constraints()
-    A, c = sc.A, sc.c
     quad = game.is_quadratic()
-    if quad:  # F is affine: its exact model, no Jacobian at x (n r passes through J)
-        Jac, q = game.quadratic_model()
-        Fv = Jac @ xv + q
-    else:
-        Fv = np.asarray(game.pseudo_gradient(x)).reshape(-1)
-        Jac = np.asarray(game.pseudo_gradient_jacobian(x))
-        game.require_finite(x, "the certified point x", Fv, Jac)
-    sym = 0.5 * (Jac + Jac.T)
-    margin = (quadratic.monotonicity_margin(game) if quad
-              else float(np.linalg.eigvalsh(sym).min()))
-    lip = _norm2(Jac)
-    if not quad:
-        rng = np.random.default_rng(seed)
-        rad = 0.1 * (1.0 + np.linalg.norm(xv) / np.sqrt(len(xv)))
-        for _ in range(4):
-            xp = jnp.asarray((xv + rad * rng.normal(size=xv.shape)).reshape(game.n, game.r))
-            lip = max(lip, float(np.linalg.norm(np.asarray(game.pseudo_gradient_jacobian(xp)), 2)))
-    conv, top = [], []  # per coalition: the smallest and largest own-Hessian eigenvalues
-    for i in range(game.num_coalitions):
-        cols = game.coalition_columns(i)
-        w = np.linalg.eigvalsh(sym[np.ix_(cols, cols)])
-        conv.append(float(w[0]))
-        top.append(float(w[-1]))
-
-    # multipliers: given, or those of the projection P_K(x - F(x)/l), exact at an NE
-    step = 1.0 / lip if lip > 0 else 1.0  # lip = 0: F is constant
-    slack = c - A @ xv
-    row_scale = np.abs(c) + np.abs(A) @ np.abs(xv)  # |c_k| + |A_k| |x|, per row
-    near = slack <= 1e-9 * (row_scale + _TINY)  # rows active at x
-    z, y_proj = Projector(A, c)(xv - step * Fv, active=near)
-    nat = float(np.linalg.norm(xv - z))
-    if local_multipliers is None and coupling_multipliers is None:
-        y = y_proj / step
-    else:
-        y = join_multipliers(game, local_multipliers if local_multipliers is not None
-                              else np.zeros((game.n, game.q)),
-                              coupling_multipliers if coupling_multipliers is not None
-                              else np.zeros((game.num_coalitions, game.p)))
-    Aty = A.T @ y if len(y) else np.zeros_like(Fv)
-    st = float(np.linalg.norm(Fv + Aty))
-    pi = float(np.linalg.norm(np.clip(-slack, 0, None)))
-    comp = float(np.abs(y * slack).sum())
-    st_scale = max(np.linalg.norm(Fv), np.linalg.norm(Aty), lip * np.linalg.norm(xv), _TINY)
-    pi_scale = max(np.linalg.norm(c), _norm2(A) * np.linalg.norm(xv) if len(c) else 0,
-                   _TINY)
-    comp_scale = max(float(y @ row_scale) if len(y) else 0, _TINY)
-
-    Jc = np.asarray(game.coalition_costs(x))
-    scales = []
-    for i in range(game.num_coalitions):
-        cols = game.coalition_columns(i)
-        xi = xv[cols]
-        scales.append(max(abs(Jc[i]), np.linalg.norm(Fv[cols]) * np.linalg.norm(xi),
-                          max(top[i], 0.0) * xi @ xi))
+    pt = _point(game, x, sc, quad)
+    sym = 0.5 * (pt.Jac + pt.Jac.T)
+    margin = quadratic.monotonicity_margin(game) if quad else float(np.linalg.eigvalsh(sym).min())
+    lip = _lipschitz(game, pt, quad, seed)
+    conv, top = _own_hessian_extremes(game, sym)
+    y, nat = _multipliers(game, pt, lip, local_multipliers, coupling_multipliers)
+    kkt = _kkt_residuals(pt, y, lip)
+    Jc, scales = _exploitability_scales(game, x, pt, top)
     conv_tol = 1e-10 * max(lip, _TINY)
     evidence = None
     if exploitability and not quad:
-        evidence = sample_coalitions(game, xv, A, c, [1e-9 * s for s in scales], 1e2 * conv_tol,
+        evidence = sample_coalitions(game, pt.xv, pt.A, pt.c, [1e-9 * s for s in scales], 1e2 * conv_tol,
                                      samples=samples, radius=sample_radius, seed=seed)
-    per, reasons = [], []
+    per = [None] * game.num_coalitions
+    reasons = ["not computed (exploitability=False)"] * game.num_coalitions
     if exploitability:
-        tol = 1e-13 * max(np.abs(Fv).max() * (1 + np.abs(xv).max()), _TINY)
-        for i in range(game.num_coalitions):
-            val, why = None, None
-            if conv[i] < -conv_tol:
-                why = (f"coalition {i}: its cost is not convex in its own actions (min eigenvalue "
-                       f"of its own Hessian {conv[i]:+.4g}), so the best response is not a convex "
-                       "programme")
-            else:
-                try:
-                    val = float(_best_response(game, i, xv, Jac, Fv, A, c, tol))
-                    rows = game.coalition_rows(i)
-                    feas_tol = 1e-10 * (row_scale[rows] + _TINY)
-                    if np.all(slack[rows] >= -feas_tol):  # x_i is feasible, so the gap is >= 0
-                        val = max(val, 0.0)
-                except JaxneError as exc:
-                    why = f"coalition {i}: {exc}"
-            ev = None if evidence is None else evidence[i]
-            if ev is not None and ev.scope == "local":  # only a proven gap (a cheaper point) is kept
-                lower = max(ev.gap, val or 0.0)
-                if lower > ev.tolerance:
-                    val, why = lower, (f"coalition {i}: a lower bound (scope local): {ev.reason}")
-                    scales[i] = max(scales[i], abs(Jc[i] - lower))  # the cheaper point's cost
-                else:
-                    val, why = None, (f"coalition {i}: not computed beyond a local search (scope "
-                                      f"local): {ev.reason}")
-            per.append(val)
-            reasons.append(why)
-    else:
-        reasons = ["not computed (exploitability=False)"] * game.num_coalitions
-        per = [None] * game.num_coalitions
+        per, reasons, scales = _exploitabilities(game, pt, conv, conv_tol, evidence, scales, Jc)
     total = None if any(v is None for v in per) else float(sum(per))
     rel = None if total is None else total / max(sum(scales), _TINY)
     scope = _scope(game, quad, conv, conv_tol, evidence, exploitability)
     loc, cpl = split_multipliers(game, y)
     return Certificate(
-        stationarity=st, primal_infeasibility=pi, complementarity=comp,
-        relative_stationarity=st / st_scale, relative_primal_infeasibility=pi / pi_scale,
-        relative_complementarity=comp / comp_scale,
-        exploitability=total, relative_exploitability=rel,
+        **kkt, exploitability=total, relative_exploitability=rel,
         exploitability_per_coalition=tuple(per), exploitability_reasons=tuple(reasons),
         monotonicity_margin=margin, lipschitz=lip, lipschitz_exact=quad,
         coalition_convexity=tuple(conv), is_quadratic=quad, natural_residual=nat,

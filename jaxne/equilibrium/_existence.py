@@ -67,28 +67,10 @@ def unbounded_game_error(game, A: np.ndarray, c: np.ndarray, x, quadratic: bool,
     for i in unbounded:
         cols, Ai, _ = _coalition_rows(game, A, c, i)
         g, H = F[cols], 0.5 * (M[np.ix_(cols, cols)] + M[np.ix_(cols, cols)].T)
-        if quadratic:
-            Hn = np.where(np.abs(H) > 1e-12 * max(np.abs(H).max(), 1e-300), H, 0.0)
-            d = _descent_direction(g, Ai, Hn)
-            if d is not None:
-                detail = (f"coalition {i}'s cost decreases without limit along d = "
-                          f"{np.round(d, 6).tolist()} (its feasible set is unbounded that way and "
-                          f"its cost is linear along it, slope {g @ d:.4g})")
-                break
-        else:
-            d = _descent_direction(g, Ai)
-            if d is None:
-                continue
-            Jt = []
-            for t in (1.0, 10.0, 100.0, 1e3, 1e4):
-                v = xv.copy()
-                v[cols] += t * d
-                Jt.append(float(np.asarray(game.coalition_costs(jnp.asarray(v.reshape(game.n, game.r))))[i]))
-            if all(b <= a for a, b in zip(Jt, Jt[1:])) and Jt[-1] < Jt[0]:
-                detail = (f"coalition {i}'s cost keeps decreasing along d = {np.round(d, 6).tolist()} "
-                          f"(an unbounded direction of its feasible set): "
-                          f"{', '.join(f'{v:.4g}' for v in Jt)} at t = 1, 10, 100, 1e3, 1e4")
-                break
+        detail = (_linear_decrease(i, g, H, Ai) if quadratic
+                  else _sampled_decrease(game, i, xv, cols, g, Ai))
+        if detail is not None:
+            break
     if detail is None and not gross:
         return None
     if detail is None:
@@ -98,3 +80,32 @@ def unbounded_game_error(game, A: np.ndarray, c: np.ndarray, x, quadratic: bool,
         f"game: no NE: the game is unbounded: {detail}; the oracle found {found}. Fix: bound "
         "the actions (local_A/local_b or coupling_A/coupling_b), or make each cost grow in every "
         "direction its constraints leave open (e.g. a quadratic term)")
+
+
+def _linear_decrease(i, g, H, Ai) -> str | None:
+    """A quadratic cost's direction of unbounded decrease, in words (``H d = 0``, ``g . d < 0``), or None."""
+    Hn = np.where(np.abs(H) > 1e-12 * max(np.abs(H).max(), 1e-300), H, 0.0)
+    d = _descent_direction(g, Ai, Hn)
+    if d is None:
+        return None
+    return (f"coalition {i}'s cost decreases without limit along d = "
+            f"{np.round(d, 6).tolist()} (its feasible set is unbounded that way and "
+            f"its cost is linear along it, slope {g @ d:.4g})")
+
+
+def _sampled_decrease(game, i, xv, cols, g, Ai) -> str | None:
+    """A recession direction along which coalition ``i``'s cost keeps falling at ``t = 1, 10,
+    ..., 1e4``, in words, or None."""
+    d = _descent_direction(g, Ai)
+    if d is None:
+        return None
+    Jt = []
+    for t in (1.0, 10.0, 100.0, 1e3, 1e4):
+        v = xv.copy()
+        v[cols] += t * d
+        Jt.append(float(np.asarray(game.coalition_costs(jnp.asarray(v.reshape(game.n, game.r))))[i]))
+    if all(b <= a for a, b in zip(Jt, Jt[1:])) and Jt[-1] < Jt[0]:
+        return (f"coalition {i}'s cost keeps decreasing along d = {np.round(d, 6).tolist()} "
+                f"(an unbounded direction of its feasible set): "
+                f"{', '.join(f'{v:.4g}' for v in Jt)} at t = 1, 10, 100, 1e3, 1e4")
+    return None

@@ -118,29 +118,54 @@ def solve_ne(
     sc = game.stacked_constraints()
     A, c = sc.A, sc.c
     if game.is_quadratic():
-        M, q = game.quadratic_model()
-        _require_monotone(M, "", quadratic.monotonicity_margin(game))
-        try:
-            z, y, status = affine_vi_kkt(M, q, A, c)
-        except SolverError as exc:
-            _raise_if_unbounded(game, A, c, None, True, "no KKT point (clarabel: the KKT "
-                                "programme is infeasible)", exc)
-            raise
-        method, its, statuses = "qp", 1, [status]
+        z, y, method, its, statuses = _solve_quadratic(game, A, c)
     else:
-        statuses = []
-        try:
-            z, y, its = _josephy_newton(game, A, c, x0, tol, max_iter, statuses)
-        except SolverError as exc:
-            _raise_if_unbounded(game, A, c, getattr(exc, "last_iterate", None), False,
-                                str(exc).split(". Fix:")[0].removeprefix("solve_ne: "), exc,
-                                gross=False)
-            raise
-        method = "josephy-newton"
+        z, y, method, its, statuses = _solve_nonquadratic(game, A, c, x0, tol, max_iter)
     x = z.reshape(game.n, game.r)
     loc, cpl = split_multipliers(game, y)
     cert = certify(game, x, local_multipliers=loc, coupling_multipliers=cpl)
     _refuse_local_ne(game, x, cert)
+    numbers = _refuse_failed_certificate(game, A, c, z, cert, statuses, kkt_tol, exploit_tol)
+    inaccurate = [s for s in statuses if s != "optimal"]
+    if inaccurate:
+        warnings.warn(AccuracyWarning(
+            f"solve_ne: clarabel reported '{inaccurate[0]}' for {len(inaccurate)} of "
+            f"{len(statuses)} KKT programmes; the certificate accepts the point ({numbers})"),
+            stacklevel=2)
+    return NEResult(x=x, local_multipliers=loc, coupling_multipliers=cpl, certificate=cert,
+                    method=method, iterations=its,
+                    solver_status="optimal_inaccurate" if inaccurate else "optimal")
+
+
+def _solve_quadratic(game, A, c):
+    """A quadratic game's NE as one convex KKT QP: ``(z, y, method, QPs, statuses)``."""
+    M, q = game.quadratic_model()
+    _require_monotone(M, "", quadratic.monotonicity_margin(game))
+    try:
+        z, y, status = affine_vi_kkt(M, q, A, c)
+    except SolverError as exc:
+        _raise_if_unbounded(game, A, c, None, True, "no KKT point (clarabel: the KKT "
+                            "programme is infeasible)", exc)
+        raise
+    return z, y, "qp", 1, [status]
+
+
+def _solve_nonquadratic(game, A, c, x0, tol, max_iter):
+    """A smooth game's KKT point by Josephy-Newton: ``(z, y, method, QPs, statuses)``."""
+    statuses = []
+    try:
+        z, y, its = _josephy_newton(game, A, c, x0, tol, max_iter, statuses)
+    except SolverError as exc:
+        _raise_if_unbounded(game, A, c, getattr(exc, "last_iterate", None), False,
+                            str(exc).split(". Fix:")[0].removeprefix("solve_ne: "), exc,
+                            gross=False)
+        raise
+    return z, y, "josephy-newton", its, statuses
+
+
+def _refuse_failed_certificate(game, A, c, z, cert, statuses, kkt_tol, exploit_tol) -> str:
+    """Raise when the certificate exceeds the tolerances (an unboundedness error when one
+    explains it, else :class:`SolverError`); returns the certificate's numbers in words."""
     rel = cert.relative_exploitability
     numbers = (f"relative KKT residual {cert.kkt_residual:.2e}, relative exploitability "
                f"{'n/a' if rel is None else format(rel, '.2e')}")
@@ -153,15 +178,7 @@ def solve_ne(
                           f"tolerances {kkt_tol:g}, {exploit_tol:g}; clarabel status "
                           f"{sorted(set(statuses))}). Fix: rescale the costs and constraints "
                           "towards 1, or check strong monotonicity (jaxne.certify)")
-    inaccurate = [s for s in statuses if s != "optimal"]
-    if inaccurate:
-        warnings.warn(AccuracyWarning(
-            f"solve_ne: clarabel reported '{inaccurate[0]}' for {len(inaccurate)} of "
-            f"{len(statuses)} KKT programmes; the certificate accepts the point ({numbers})"),
-            stacklevel=2)
-    return NEResult(x=x, local_multipliers=loc, coupling_multipliers=cpl, certificate=cert,
-                    method=method, iterations=its,
-                    solver_status="optimal_inaccurate" if inaccurate else "optimal")
+    return numbers
 
 
 def _raise_if_unbounded(game, A, c, x, quadratic, found, cause, gross=True) -> None:
@@ -195,27 +212,45 @@ def _refuse_local_ne(game, x, cert) -> None:
         "bound the actions (local_A/local_b) to a region where it is")
 
 
-def _josephy_newton(game, A, c, x0, tol, max_iter, statuses):
-    proj = Projector(A, c)
-    x = np.zeros(game.n * game.r) if x0 is None else np.asarray(game.check_point(x0, "x0")).reshape(-1)
-    x = proj(x)[0]
-
+def _natural_residual(game, proj, step):
+    """``(F, residual)``: the flat pseudo-gradient and ``v -> ||v - P_K(v - step F(v))||``."""
     def F(v):
         return np.asarray(game.pseudo_gradient(jnp.asarray(v.reshape(game.n, game.r)))).reshape(-1)
 
-    def residual(v, step):
+    def residual(v):
         Fv = F(v)
         if not np.all(np.isfinite(Fv)):  # the line search backs off from where J is undefined
             return np.inf
         return float(np.linalg.norm(v - proj(v - step * Fv)[0]))
 
+    return F, residual
+
+
+def _backtrack(residual, x, z, res, target):
+    """Backtracking on the natural residual along ``z - x``: ``(point, residual)``, or
+    ``(None, None)`` when no step down to 1/1024 decreases it enough."""
+    t = 1.0
+    while t >= 1.0 / 1024:
+        cand = x + t * (z - x)
+        rc = residual(cand)
+        if rc <= (1 - 1e-4 * t) * res or rc <= target:
+            return cand, rc
+        t *= 0.5
+    return None, None
+
+
+def _josephy_newton(game, A, c, x0, tol, max_iter, statuses):
+    """Josephy-Newton on the game's linearisations (module docstring): ``(z, y, QPs solved)``,
+    each QP's clarabel status appended to ``statuses``."""
+    proj = Projector(A, c)
+    x = np.zeros(game.n * game.r) if x0 is None else np.asarray(game.check_point(x0, "x0")).reshape(-1)
+    x = proj(x)[0]
     start = "x0" if x0 is not None else "the Josephy-Newton start (0 projected onto the feasible set)"
     M, q = game.affine_model(jnp.asarray(x.reshape(game.n, game.r)), start)
     lip = max(float(np.linalg.norm(M, 2)), 1e-300)
-    step = 1.0 / lip
+    F, residual = _natural_residual(game, proj, 1.0 / lip)
     scale = 1.0 + np.linalg.norm(x)
-    res = residual(x, step)
-    y = np.zeros(A.shape[0])
+    res = residual(x)
     for it in range(1, max_iter + 1):
         M, q = game.affine_model(jnp.asarray(x.reshape(game.n, game.r)),
                                  start if it == 1 else f"Josephy-Newton iterate {it}")
@@ -224,17 +259,11 @@ def _josephy_newton(game, A, c, x0, tol, max_iter, statuses):
         statuses.append(status)
         if np.linalg.norm(z - x) <= tol * scale:  # x solves its own linearisation: a KKT point
             return z, y, it
-        t = 1.0
-        while t >= 1.0 / 1024:
-            cand = x + t * (z - x)
-            rc = residual(cand, step)
-            if rc <= (1 - 1e-4 * t) * res or rc <= tol * scale:
-                break
-            t *= 0.5
-        else:  # safeguard: projected pseudo-gradient step, contractive when strongly monotone
+        cand, rc = _backtrack(residual, x, z, res, tol * scale)
+        if cand is None:  # safeguard: projected pseudo-gradient step, contractive when strongly monotone
             tau = max(margin, 1e-12 * lip) / lip**2
             cand = proj(x - tau * F(x))[0]
-            rc = residual(cand, step)
+            rc = residual(cand)
         x, res = cand, rc
         scale = 1.0 + np.linalg.norm(x)
         if res <= tol * scale:

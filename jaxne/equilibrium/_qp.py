@@ -22,7 +22,7 @@ from ..errors import SolverError
 CLARABEL_SETTINGS = dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11, max_iter=400)
 
 
-_FEASIBLE = "check that the constraints are feasible (jaxne.equilibrium.slater_margins(game))"
+_FEASIBLE = "check that the constraints are feasible (game.check_slater())"
 _STATUS_FIX = {
     "infeasible": _FEASIBLE,
     "infeasible_inaccurate": _FEASIBLE,
@@ -83,7 +83,7 @@ def linprog(cost: np.ndarray, A: np.ndarray, b: np.ndarray, what: str):
         kind = str(sol.status)
         fix = ("the programme is unbounded: check the constraint data for huge numbers"
                if "DualInfeasible" in kind else
-               "check that the constraints are feasible (jaxne.equilibrium.slater_margins(game))"
+               "check that the constraints are feasible (game.check_slater())"
                if "Infeasible" in kind else "rescale the constraint data towards 1")
         raise SolverError(f"{what}: clarabel reported '{sol.status}'. Fix: {fix}")
     return np.asarray(sol.x), status

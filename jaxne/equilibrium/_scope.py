@@ -189,63 +189,92 @@ def sample_coalitions(game, xv: np.ndarray, A: np.ndarray, c: np.ndarray, gap_to
     out = []
     for i in range(game.num_coalitions):
         co = _Coalition(game, i, xv)
-        rows = game.coalition_rows(i)
-        Ai, ci = A[rows][:, co.cols], c[rows]
-        keep = np.abs(Ai).sum(axis=1) > 0
-        Ai, ci = Ai[keep], ci[keep]
-        xi = xv[co.cols]
-        k = len(co.cols)
-        bounded = feasible_set_bounded(Ai, ci)
-        if bounded:
-            Ar, cr, region = Ai, ci, "its feasible set (bounded)"
-        else:
-            Ar = np.vstack([Ai, np.eye(k), -np.eye(k)])
-            cr = np.concatenate([ci, xi + R, R - xi])
-            region = f"its feasible set within {R:.4g} of x per coordinate (the set is unbounded)"
-        centre, rad = _chebyshev_centre(Ar, cr)
-        if centre is None or rad <= 1e-12 * (1.0 + np.abs(cr).max()):
-            out.append(CoalitionEvidence(bounded, region, 0, None, None, 0.0, gap_tol[i], "local",
-                                         f"{region} has no interior point to sample"))
-            continue
-        Z = np.vstack([xi[None], centre[None], hit_and_run(Ar, cr, centre, samples, rng)])
-        J = co.costs(Z)
-        for z, v in zip(Z, J):
-            if not np.isfinite(v):
-                _not_finite(game, i, z, "cost")
-        mins = []
-        for z in Z:
-            H = co.hessian(z)
-            if not np.all(np.isfinite(H)):
-                _not_finite(game, i, z, "Hessian")
-            mins.append(float(np.linalg.eigvalsh(0.5 * (H + H.T)).min()))
-        worst = int(np.argmin(mins))
-        J_x = float(J[0])
-        thr = max(gap_tol[i], 1e-10 * float(np.abs(J).max()))
-        convex = mins[worst] >= -conv_tol
-        best_z, best_J = Z[0], J_x
-        if not (bounded and convex) and (not convex or J[1:].min() < J_x - thr):
-            for s in np.argsort(J)[:3]:  # multi-start: descents from the cheapest samples
-                z, Jz = _descend(co, Z[s], Ar, cr, float(J[s]), 1e-12 * (1.0 + abs(float(J[s]))))
-                if Jz < best_J:
-                    best_z, best_J = z, Jz
-        gap = J_x - best_J
-        better = (best_z, best_J) if gap > thr else None
-        shown = np.array2string(Z[worst], precision=4, separator=", ")
-        if bounded and convex:
-            scope, reason = "global", (f"sampled: its own-action Hessian is positive semidefinite "
-                                       f"at {len(Z)} points of {region}")
-        elif better is not None:
-            scope, reason = "local", (f"a better response was found in {region} (cost "
-                                      f"{best_J:.6g} against {J_x:.6g} at x)" + (
-                                          "" if convex else f"; its cost is not convex in its own "
-                                          f"actions there (own-Hessian eigenvalue {mins[worst]:+.4g} "
-                                          f"at {shown})"))
-        elif not convex:
-            scope, reason = "local", (f"its cost is not convex in its own actions on its feasible "
-                                      f"set (own-Hessian eigenvalue {mins[worst]:+.4g} at {shown})")
-        else:
-            scope, reason = "local", (f"no better response was found in {region}, but a sampled "
-                                      "search cannot cover an unbounded set")
-        out.append(CoalitionEvidence(bounded, region, len(Z), float(mins[worst]), better,
-                                     float(gap) if better else 0.0, thr, scope, reason))
+        region = _sampled_region(co, A, c, R)
+        out.append(_coalition_evidence(co, region, gap_tol[i], conv_tol, samples, rng))
     return out
+
+
+def _sampled_region(co: _Coalition, A, c, R):
+    """``(bounded, A_r, c_r, region)``: ``K_i`` as ``A_r z <= c_r``, boxed to within ``R`` of
+    ``x_i`` per coordinate when it is unbounded, and the region in words."""
+    rows = co.game.coalition_rows(co.i)
+    Ai, ci = A[rows][:, co.cols], c[rows]
+    keep = np.abs(Ai).sum(axis=1) > 0
+    Ai, ci = Ai[keep], ci[keep]
+    xi = co.xv[co.cols]
+    k = len(co.cols)
+    if feasible_set_bounded(Ai, ci):
+        return True, Ai, ci, "its feasible set (bounded)"
+    Ar = np.vstack([Ai, np.eye(k), -np.eye(k)])
+    cr = np.concatenate([ci, xi + R, R - xi])
+    return False, Ar, cr, f"its feasible set within {R:.4g} of x per coordinate (the set is unbounded)"
+
+
+def _coalition_evidence(co: _Coalition, sampled_region, gap_tol, conv_tol, samples, rng):
+    """One coalition's :class:`CoalitionEvidence` over its ``sampled_region``
+    (:func:`_sampled_region`)."""
+    bounded, Ar, cr, region = sampled_region
+    centre, rad = _chebyshev_centre(Ar, cr)
+    if centre is None or rad <= 1e-12 * (1.0 + np.abs(cr).max()):
+        return CoalitionEvidence(bounded, region, 0, None, None, 0.0, gap_tol, "local",
+                                 f"{region} has no interior point to sample")
+    Z = np.vstack([co.xv[co.cols][None], centre[None], hit_and_run(Ar, cr, centre, samples, rng)])
+    J, mins = _sampled_costs_and_convexity(co, Z)
+    worst = int(np.argmin(mins))
+    J_x = float(J[0])
+    thr = max(gap_tol, 1e-10 * float(np.abs(J).max()))
+    convex = mins[worst] >= -conv_tol
+    best_z, best_J = Z[0], J_x
+    if not (bounded and convex) and (not convex or J[1:].min() < J_x - thr):
+        best_z, best_J = _multi_start(co, Z, J, Ar, cr, best_J)
+    gap = J_x - best_J
+    better = (best_z, best_J) if gap > thr else None
+    scope, reason = _verdict(bounded, convex, better, region, len(Z), J_x, mins[worst], Z[worst])
+    return CoalitionEvidence(bounded, region, len(Z), float(mins[worst]), better,
+                             float(gap) if better else 0.0, thr, scope, reason)
+
+
+def _sampled_costs_and_convexity(co: _Coalition, Z):
+    """``J_i`` and the smallest own-action Hessian eigenvalue at each sample (rows of ``Z``);
+    a :class:`ValidationError` where either is not finite."""
+    J = co.costs(Z)
+    for z, v in zip(Z, J):
+        if not np.isfinite(v):
+            _not_finite(co.game, co.i, z, "cost")
+    mins = []
+    for z in Z:
+        H = co.hessian(z)
+        if not np.all(np.isfinite(H)):
+            _not_finite(co.game, co.i, z, "Hessian")
+        mins.append(float(np.linalg.eigvalsh(0.5 * (H + H.T)).min()))
+    return J, mins
+
+
+def _multi_start(co: _Coalition, Z, J, Ar, cr, best_J):
+    """The cheapest of ``x_i`` (cost ``best_J``) and the local descents from the three
+    cheapest samples: ``(z, J_i(z))``."""
+    best_z = Z[0]
+    for s in np.argsort(J)[:3]:  # multi-start: descents from the cheapest samples
+        z, Jz = _descend(co, Z[s], Ar, cr, float(J[s]), 1e-12 * (1.0 + abs(float(J[s]))))
+        if Jz < best_J:
+            best_z, best_J = z, Jz
+    return best_z, best_J
+
+
+def _verdict(bounded, convex, better, region, count, J_x, min_eig, z_worst):
+    """A coalition's ``(scope, reason)`` from its sampled evidence (module docstring)."""
+    shown = np.array2string(z_worst, precision=4, separator=", ")
+    if bounded and convex:
+        return "global", (f"sampled: its own-action Hessian is positive semidefinite "
+                          f"at {count} points of {region}")
+    if better is not None:
+        return "local", (f"a better response was found in {region} (cost "
+                         f"{better[1]:.6g} against {J_x:.6g} at x)" + (
+                             "" if convex else f"; its cost is not convex in its own "
+                             f"actions there (own-Hessian eigenvalue {min_eig:+.4g} "
+                             f"at {shown})"))
+    if not convex:
+        return "local", (f"its cost is not convex in its own actions on its feasible "
+                         f"set (own-Hessian eigenvalue {min_eig:+.4g} at {shown})")
+    return "local", (f"no better response was found in {region}, but a sampled "
+                     "search cannot cover an unbounded set")

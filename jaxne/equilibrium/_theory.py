@@ -112,29 +112,9 @@ def gain_bounds(game: CoalitionGame, coalition_graphs: Sequence[Graph], global_g
     ell_F = float(np.linalg.norm(Jac, 2))
     ell_G = _lipschitz_gamma(game, x)
     ell = max(ell_F, ell_G)
-    if B is None:
-        norm_B = 0.0 if game.local_A is None else float(
-            max(np.linalg.norm(np.asarray(b), 2) for b in game.local_A))
-    elif np.ndim(B) == 0:
-        norm_B = float(B)
-        if not np.isfinite(norm_B) or norm_B < 0:
-            fail("B", f"a norm must be finite and >= 0, got {B!r}", "pass ||B|| or the matrix")
-    elif np.ndim(B) == 3:
-        norm_B = float(max(np.linalg.norm(b, 2) for b in np.asarray(B, dtype=float)))
-    elif np.ndim(B) == 2:
-        norm_B = float(np.linalg.norm(np.asarray(B, dtype=float), 2))
-    else:
-        fail("B", f"expected a number, a matrix or (n, q, r) blocks, got ndim {np.ndim(B)}",
-             "pass game.local_A or its norm")
+    norm_B = _norm_B(game, B)
     lam_L, hurwitz = estimator_lambda(global_graph.laplacian())
-    cps, lamQ = [], 1.0
-    for g in coalition_graphs:
-        Ms = tracker_matrix(g.laplacian())
-        if Ms.shape[0] == 1:  # a one-agent coalition: M_i = -I
-            cps.append(0.5)
-            continue
-        P = scipy.linalg.solve_continuous_lyapunov(Ms.T, -np.eye(Ms.shape[0]))
-        cps.append(float(np.linalg.eigvalsh(0.5 * (P + P.T)).max()))
+    cps, lamQ = _lyapunov_c_p(coalition_graphs), 1.0
     c_p = max(cps)
     n = game.n
     out, reasons = _bounds(hbar, ell, norm_B, n, lam_L, hurwitz, c_p, lamQ)
@@ -147,6 +127,37 @@ def gain_bounds(game: CoalitionGame, coalition_graphs: Sequence[Graph], global_g
         "exact": game.is_quadratic(),
     }
     return out
+
+
+def _norm_B(game: CoalitionGame, B) -> float:
+    """``||B||`` from :func:`gain_bounds`'s ``B`` argument (``None``: ``game.local_A``)."""
+    if B is None:
+        return 0.0 if game.local_A is None else float(
+            max(np.linalg.norm(np.asarray(b), 2) for b in game.local_A))
+    if np.ndim(B) == 0:
+        norm_B = float(B)
+        if not np.isfinite(norm_B) or norm_B < 0:
+            fail("B", f"a norm must be finite and >= 0, got {B!r}", "pass ||B|| or the matrix")
+        return norm_B
+    if np.ndim(B) == 3:
+        return float(max(np.linalg.norm(b, 2) for b in np.asarray(B, dtype=float)))
+    if np.ndim(B) == 2:
+        return float(np.linalg.norm(np.asarray(B, dtype=float), 2))
+    fail("B", f"expected a number, a matrix or (n, q, r) blocks, got ndim {np.ndim(B)}",
+         "pass game.local_A or its norm")
+
+
+def _lyapunov_c_p(coalition_graphs: Sequence[Graph]) -> list[float]:
+    """Per coalition: ``lambda_max(P_i)`` of the Lyapunov pair ``(P_i, Q_i = I)`` of ``M_i``."""
+    cps = []
+    for g in coalition_graphs:
+        Ms = tracker_matrix(g.laplacian())
+        if Ms.shape[0] == 1:  # a one-agent coalition: M_i = -I
+            cps.append(0.5)
+            continue
+        P = scipy.linalg.solve_continuous_lyapunov(Ms.T, -np.eye(Ms.shape[0]))
+        cps.append(float(np.linalg.eigvalsh(0.5 * (P + P.T)).max()))
+    return cps
 
 
 def _bounds(hbar, ell, norm_B, n, lam_L, hurwitz, c_p, lamQ):

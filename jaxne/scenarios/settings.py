@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import types
 
-from .._options import SimulationOptions, check_options
+from .._options import SimulationOptions, check_options, default_solver_name
 from ..dynamics import GAIN_NAMES, Actuators, Communication, Control, Gains, LoopOptions, Realism, Sensing
 from ..errors import JaxneError, fail
 from .tables import Table
@@ -47,11 +47,9 @@ def read_simulation(top: Table, *, options: SimulationOptions | None, loop: Loop
     sim = top.table("simulation", required=t1 is None)
     lo = {k: sim.get(k, kind, getattr(loop, k)) for k, kind in _LOOP.items()}
     sign_changed = lo["sign"] != loop.sign
-    if options is None or sign_changed:
-        base = SimulationOptions(solver="heun" if lo["sign"] == "exact" else "tsit5")
-        if options is not None:
-            base = dataclasses.replace(options, solver=base.solver)
-        options = base
+    if options is None or sign_changed:  # the solver that suits the sign, the rest kept
+        options = dataclasses.replace(options or SimulationOptions(),
+                                      solver=default_solver_name(lo["sign"]))
     values = {k: sim.get(k, kind, getattr(options, k)) for k, kind in _NUMERIC.items()}
     after = sim.get("dt_after", ("array", (None, 2)), None)
     values["dt_after"] = options.dt_after if after is None else tuple(map(tuple, after.tolist()))

@@ -89,7 +89,28 @@ def _check_supply_lines(red, blue, box, line_r, line_b):
 
 def build_usv(top) -> dict:
     """Build the USV confrontation's game, plants, graphs, initial state, disturbance and the
-    :class:`jaxne.Scene` its figures draw (box, command centres, supply lines)."""
+    :class:`jaxne.Scene` its figures draw (box, command centres, supply lines), reading the
+    tables in the order the file lists them: battlefield, costs, red, blue, plant, graphs,
+    disturbance."""
+    game, (red, x_red), (blue, x_blue), box, lines = _read_game(top)
+    plant = _read_plant(top.table("plant"))
+    cg, gg = _read_graphs(top.table("graphs"), red.size, blue.size)
+    dist = _read_disturbance(top.table("disturbance"), red.size + blue.size)
+    roles = tuple(role for sw, x_sw in ((red, x_red), (blue, x_blue))
+                  for role in ("intruder",) * sw.n_intruders + ("defender",) * (len(x_sw) - sw.n_intruders))
+    line_r, line_b = lines
+    scene = Scene(box=box, centres=(tuple(map(float, red.command_centre)),
+                                    tuple(map(float, blue.command_centre))),
+                  lines=((line_r, line_r + float(np.mean(red.g_tilde))),
+                         (line_b, line_b - float(np.mean(blue.g_tilde)))),
+                  coalition_names=("red", "blue"), heading=2, roles=roles)
+    return dict(game=game, plants=plant, coalition_graphs=cg, global_graph=gg,
+                x0=np.concatenate([x_red, x_blue]), disturbance=dist, scene=scene)
+
+
+def _read_game(top):
+    """``[battlefield]``, ``[costs]``, ``[red]``, ``[blue]``: the game, each swarm with its
+    initial positions, the box and the two supply lines."""
     bf = top.table("battlefield")
     box = tuple(bf.get(k, float) for k in ("x_min", "x_max", "y_min", "y_max"))
     if not (box[0] < box[1] and box[2] < box[3]):
@@ -112,8 +133,11 @@ def build_usv(top) -> dict:
     blue_t.done()
     _check_supply_lines(red, blue, box, line_r, line_b)
     game = usv_confrontation_game(red, blue, box, defender_target=target)
+    return game, (red, x_red), (blue, x_blue), box, (line_r, line_b)
 
-    pl = top.table("plant")
+
+def _read_plant(pl) -> USV3DOF:
+    """``[plant]``: the USV with Table I's parameters (corrected or printed), overridden key by key."""
     model = pl.get("model", str)
     if model != "USV3DOF":
         fail("plant.model", f"unknown model {model!r}", "use 'USV3DOF'")
@@ -130,13 +154,16 @@ def build_usv(top) -> dict:
     check_usv_parameters(mu, **known, prefix="plant")
     plant = USV3DOF(mu, **known)
     pl.done()
+    return plant
 
-    gr = top.table("graphs")
+
+def _read_graphs(gr, m1: int, m2: int):
+    """``[graphs]``: the two coalition graphs (undirected, connected) and the global digraph
+    (strongly connected), under the arrow convention the file names (erratum 4)."""
     conv = gr.get("arrow_convention", str, "receiver-listens")
     if conv not in ("receiver-listens", "sender-listens"):
         fail("graphs.arrow_convention", f"unknown choice {conv!r}",
              "use 'receiver-listens' (p -> q: q listens to p) or 'sender-listens'")
-    m1, m2 = red.size, blue.size
     local = lambda m: {k: k - 1 for k in range(1, m + 1)}
     cg = [Graph.from_edges(m1, _edges(gr, "red", local(m1), False), directed=False, name="graphs.red"),
           Graph.from_edges(m2, _edges(gr, "blue", local(m2), False), directed=False, name="graphs.blue")]
@@ -149,9 +176,12 @@ def build_usv(top) -> dict:
     cg[0].require_connected("graphs.red")
     cg[1].require_connected("graphs.blue")
     gg.require_strongly_connected("graphs.global")
+    return cg, gg
 
-    n = m1 + m2
-    dt = top.table("disturbance")
+
+def _read_disturbance(dt, n: int):
+    """``[disturbance]``: the paper's, none, or sinusoids / square waves of given amplitude and
+    frequency per coordinate."""
     kind = dt.get("kind", str)
     if kind == "paper":
         dist = paper_disturbance(n)
@@ -166,12 +196,4 @@ def build_usv(top) -> dict:
     else:
         fail("disturbance.kind", f"unknown kind {kind!r}", "use 'paper', 'none', 'sinusoid' or 'square'")
     dt.done()
-    roles = tuple(role for sw, x_sw in ((red, x_red), (blue, x_blue))
-                  for role in ("intruder",) * sw.n_intruders + ("defender",) * (len(x_sw) - sw.n_intruders))
-    scene = Scene(box=box, centres=(tuple(map(float, red.command_centre)),
-                                    tuple(map(float, blue.command_centre))),
-                  lines=((line_r, line_r + float(np.mean(red.g_tilde))),
-                         (line_b, line_b - float(np.mean(blue.g_tilde)))),
-                  coalition_names=("red", "blue"), heading=2, roles=roles)
-    return dict(game=game, plants=plant, coalition_graphs=cg, global_graph=gg,
-                x0=np.concatenate([x_red, x_blue]), disturbance=dist, scene=scene)
+    return dist

@@ -1,0 +1,131 @@
+"""What a batched study fixes before its first chunk, and one chunk of it: the shared part of
+Monte Carlo and sweeps (and every check they make), so that their chunk loops cannot drift.
+
+:func:`prepare` checks the sample count, the chunk width, the key, the horizon, the solver
+against the sign, and that the saved results fit in memory; it solves the reference NE once and
+builds the loop with a template disturbance of the sampled kind. :meth:`Study.inputs` draws a
+chunk's samples (each from ``fold_in(key, index)``, so a sample does not depend on chunking,
+sharding or the number of processes) and refuses non-physical sampled plants.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import NamedSharding, PartitionSpec
+
+from .._memory import check_fits
+from .._options import check_horizon, save_grid
+from ..errors import fail
+from ._chunks import FIELDS, as_key
+from ._draws import MCConfig, check_sampled_plants, sample_batch
+from ._rollout import batch_rollout, sample_mesh, setup
+
+__all__ = ["Study", "prepare"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Study:
+    """A checked, set-up batched study of ``problem``: ``n_samples`` in chunks of ``chunk``
+    (``width`` with the padding that makes a chunk divisible by the ``devices``), drawn from
+    ``key`` within ``cfg`` over ``[0, t1]`` saved at ``ts``, with ``gains``; ``loop``, ``y0``
+    and ``x_star`` from :func:`jaxne.batch.setup`. ``seed`` and ``key_words`` are the key as
+    the chunk files record it."""
+
+    problem: object
+    key: object
+    seed: object
+    key_words: list
+    n_samples: int
+    chunk: int
+    width: int
+    t1: float
+    ts: object
+    cfg: MCConfig
+    gains: object
+    devices: list
+    loop: object
+    y0: object
+    x_star: object
+
+    @property
+    def n_chunks(self) -> int:
+        """Chunks of ``chunk`` samples covering ``n_samples``."""
+        return -(-self.n_samples // self.chunk)
+
+    def span(self, k: int) -> tuple[int, int]:
+        """The sample indices ``[lo, hi)`` of chunk ``k``."""
+        return k * self.chunk, min((k + 1) * self.chunk, self.n_samples)
+
+    def inputs(self, indices) -> tuple:
+        """``(dists, mus, streams)`` of the samples ``indices``, the sampled plants checked."""
+        dists, mus = sample_batch(self.problem, self.key, indices, self.t1, self.cfg)
+        check_sampled_plants(self.loop, self.y0.x, mus, indices)
+        return dists, mus, jnp.asarray(indices, jnp.uint32)
+
+    def run(self, k: int) -> dict:
+        """Chunk ``k`` as one vmapped rollout, padded to ``width`` by repeating its last sample
+        and sharded over the devices: each of :data:`FIELDS` with the chunk's samples first."""
+        lo, hi = self.span(k)
+        idx = list(range(lo, hi)) + [hi - 1] * (self.width - (hi - lo))
+        sharding = NamedSharding(sample_mesh(self.devices), PartitionSpec("samples"))
+        dists, mus, streams = jax.device_put(self.inputs(idx), sharding)
+        res = batch_rollout(self.loop, self.y0, self.x_star, self.gains, dists, mus, self.ts,
+                            self.t1, self.problem.options, streams=streams)
+        return {f: np.asarray(res[f])[: hi - lo] for f in FIELDS}
+
+
+def _count(value, field: str, fix: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        fail(field, f"must be a positive integer, got {value!r}", fix)
+    return int(value)
+
+
+def prepare(problem, n_samples: int, key, *, chunk: int = 64, t1: float | None = None,
+            config: MCConfig | None = None, gains=None, devices=None, values: int = 1,
+            check=None) -> Study:
+    """Check and set up a batched study of ``problem`` (what :func:`jaxne.montecarlo.montecarlo`
+    and :func:`jaxne.sweeps.sweep` share); ``values``: how many values of a swept setting run
+    on every sample (the memory check counts them all); ``check``: a verb's own check (its
+    output folder), called after the arguments are checked and before the reference NE is
+    solved.
+
+    A chunk wider than the study is cut to ``n_samples``: it would only compute padding.
+    """
+    from ..equilibrium._oracle import solve_ne
+
+    n_samples = _count(n_samples, "n_samples", "pass --samples N >= 1")
+    chunk = min(_count(chunk, "chunk", "pass --chunk C >= 1"), n_samples)
+    key, seed, key_words = as_key(key)
+    t1 = check_horizon(problem.t1 if t1 is None else t1, "t1", "pass --t1 T > 0")
+    if problem.options.solver == "tsit5" and problem.loop.sign == "exact":
+        fail("simulation.solver", "adaptive steps collapse on the exact sgn (see jaxne.rollout)",
+             "use solver = 'heun' with sign = 'exact', or sign = 'tanh'")
+    cfg = config or problem.sampling or MCConfig()
+    devices = list(devices or jax.local_devices())
+    width = -(-chunk // len(devices)) * len(devices)  # padded chunk width, divisible by the devices
+    every = float(problem.options.save_every)
+    check_memory(problem, values * n_samples, values * width, t1, every, cfg)
+    if check is not None:
+        check()
+    loop, y0, x_star = setup(problem, t1, cfg, solve_ne(problem.game).x)
+    return Study(problem, key, seed, key_words, n_samples, chunk, width, t1,
+                 jnp.asarray(save_grid(t1, every)), cfg, gains or problem.gains, devices, loop, y0,
+                 x_star)
+
+
+def check_memory(problem, n_samples, width, t1, every, cfg) -> None:
+    """Refuse a study whose results cannot fit in memory: every sample's saved series (kept per
+    chunk, joined, and written: three copies) and one chunk's inputs and outputs."""
+    n, r = problem.game.n, problem.game.r
+    T = t1 / every + 2
+    per_sample = 2 * T + 2 * n + 2  # error, effort, peak_u, d_hat, mu_error, finite
+    noise = (t1 / cfg.noise_interval + 2) * n * r  # the piecewise-constant noise of one sample
+    chunk = width * (noise + 3 * T + n * n * r + 6 * n * r)
+    check_fits(8.0 * (3 * n_samples * per_sample + chunk), "n_samples / t1",
+               f"{n_samples} samples over {t1:g} s saved every {every:g} s",
+               "run fewer samples per --out folder (--samples), a shorter --t1, or save less often "
+               "(a larger save_every)")
