@@ -23,19 +23,24 @@ from .batch._rollout import batch_rollout, sample_mesh
 from .batch._stats import aggregate
 from .batch._study import prepare
 from .errors import fail
+from .io._files import atomic_write_json, output_folder
 from .metrics import time_to
 
-__all__ = ["SweepResult", "sweep", "sweep_table", "swept_stack"]
+__all__ = ["SweepResult", "sweep", "sweep_table", "swept_stack", "write"]
 
 
 @dataclasses.dataclass(frozen=True)
 class SweepResult:
     """A Monte Carlo study at each value of one setting: ``results[i]`` (an :class:`MCResult`)
-    at ``values[i]``, every value on the same samples (common random numbers)."""
+    at ``values[i]``, every value on the same samples (common random numbers) of ``scenario``:
+    ``samples`` of them, from ``seed`` (``None`` when a key was given)."""
 
     setting: str
     values: list
     results: list
+    scenario: str = ""
+    samples: int | None = None
+    seed: int | None = None
 
     def rows(self) -> list[dict]:
         """Per value: the final relative error's median and 10-90 % band (a non-finite sample
@@ -76,7 +81,8 @@ def swept_stack(pairs):
 
 
 def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | None = None,
-          config: MCConfig | None = None, chunk: int = 64, progress: bool = True) -> SweepResult:
+          config: MCConfig | None = None, chunk: int = 64, progress: bool = True,
+          out=None) -> SweepResult:
     """Monte Carlo of ``problem`` at every value of one numeric setting, batched: each chunk of
     samples runs at every value in **one** vmapped rollout (values x samples wide).
 
@@ -86,6 +92,7 @@ def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | Non
     samples (disturbances, plants, dropout patterns and noise draws: common random numbers, so
     differences between values are the setting's). A setting that changes the compiled program
     (which effects are on, the delay, a mode, a seed) cannot be batched and is refused.
+    ``out``: a folder to :func:`write` the result into (none: keep it in memory).
     """
     values = list(values)
     if not values:
@@ -107,7 +114,25 @@ def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | Non
         bar.update(1)
     bar.close()
     results = [aggregate(dict(enumerate(chunks)), study.n_chunks, study.ts) for chunks in per_value]
-    return SweepResult(setting=setting, values=values, results=results)
+    result = SweepResult(setting=setting, values=values, results=results, scenario=problem.name,
+                         samples=study.n_samples, seed=study.seed)
+    if out is not None:
+        write(result, out)
+    return result
+
+
+def write(result: SweepResult, out, *, provenance: dict | None = None) -> list[str]:
+    """Write a sweep's ``result`` into the folder ``out``: ``sweep.json`` (the scenario, the
+    setting, samples and seed, :meth:`SweepResult.rows` and ``provenance``) and ``sweep.png``
+    (:func:`jaxne.figures.sweep_figure`). Returns the file names."""
+    from .figures._plots import sweep_figure
+
+    out = output_folder(out, "out")
+    atomic_write_json(out / "sweep.json", {"scenario": result.scenario, "setting": result.setting,
+                                           "samples": result.samples, "seed": result.seed,
+                                           "rows": result.rows(), "provenance": provenance})
+    sweep_figure([result], out / "sweep.png", name=result.scenario)
+    return ["sweep.json", "sweep.png"]
 
 
 def _sweep_chunk(study, k: int, stacked, V: int) -> list[dict]:

@@ -14,6 +14,7 @@ import numpy as np
 from ..disturbances import Sinusoids, SquareWaves
 from ..dynamics import stack_plants
 from ..errors import fail
+from ..plants.base import inertia_defects, stacked_inertias
 
 __all__ = ["MCConfig", "MCDisturbance", "PiecewiseNoise", "check_sampled_plants", "nominal_mu",
            "sample_batch", "sample_inputs"]
@@ -160,18 +161,15 @@ def sample_batch(problem, key, indices, t1: float, cfg: MCConfig):
 @eqx.filter_jit
 def _sample_inertias(loop, x, mus):
     """``E(x0)`` of every agent's true plant in every sample ``(S, n, r, r)``."""
-    def one(mu):
-        return jax.vmap(lambda p, xa: p.inertia(xa, p.mu))(loop.with_plant_parameters(mu).plant, x)
-    return jax.vmap(one)(mus)
-
+    return jax.vmap(lambda mu: stacked_inertias(loop.with_plant_parameters(mu).plant, x))(mus)
 
 
 def check_sampled_plants(loop, x0, mus, indices) -> None:
     """Refuse sampled plant parameters whose inertia matrix is not positive definite at ``x0``
-    (the check ``jaxne run`` makes of the nominal plant)."""
-    E = np.asarray(_sample_inertias(loop, x0, mus))
-    w = np.linalg.eigvalsh(0.5 * (E + np.swapaxes(E, -1, -2))).min(axis=-1)  # (S, n)
-    bad = np.argwhere(w <= 0)
+    (the rule of :func:`jaxne.plants.base.inertia_defects`, which ``jaxne run`` applies to the
+    nominal plant)."""
+    defective, w = inertia_defects(_sample_inertias(loop, x0, mus))  # (S, n)
+    bad = np.argwhere(defective)
     if len(bad):
         s, agents = bad[0, 0], sorted({int(a) for i, a in bad if i == bad[0, 0]})
         fail("config.mu_spread", f"sample {indices[s]} draws plant parameters whose inertia matrix "

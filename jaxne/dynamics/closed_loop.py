@@ -2,7 +2,8 @@
 
 :class:`ClosedLoop` is one pure vector field ``f(t, state, gains)`` over a :class:`LoopState`,
 vmapped over agents, with all consensus terms as segment sums over edge lists. It is what
-:func:`jaxne.rollout` hands to diffrax.
+:func:`jaxne.rollout` hands to diffrax; beyond the ideal loop, the jump map of
+:mod:`jaxne.dynamics.sampling` (:meth:`ClosedLoop.sample`) runs before every step.
 """
 
 from __future__ import annotations
@@ -17,15 +18,17 @@ from jaxtyping import Array, Float
 
 from .._game import CoalitionGame
 from .._graphs import Graph, validate_graphs
+from .._memo import shared
 from ..errors import fail
-from ..plants.base import ELPlant
+from ..plants.base import ELPlant, inertia_defects, stacked_inertias
 from .action_estimation import estimate_actions
 from .auxiliary import ne_seeking_auxiliary
 from .controller import adaptive_el_controller
 from .gradient_tracking import track_coalition_gradient
 from .multipliers import coupling_multiplier_consensus, local_multiplier_flow
 from .options import LoopOptions
-from .realism import Held, Realism, draw_key, sample_index, saturate
+from .realism import Held, Realism, saturate
+from .sampling import sample_effects
 from .state import Gains, LoopState
 
 __all__ = ["ClosedLoop", "LoopOutputs", "stack_plants"]
@@ -47,7 +50,6 @@ def stack_plants(plants, n: int) -> ELPlant:
 
 
 _AFFINE_LIMIT = 20_000_000  # entries of the (n, m_max r, n r) Hessian kept for quadratic games
-_AFFINE_CACHE: dict[object, tuple] = {}  # per game.content_key() (the game kept alive with it)
 
 
 @eqx.filter_jit
@@ -61,18 +63,21 @@ def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray
     """``(H, h)`` with ``dJ_a/dx_{member j}(chi) = H[a, j] vec(chi) + h[a, j]``, or ``(None, None)``.
 
     Exact for quadratic costs; skipped when the game is not quadratic or the array would be big.
+    Computed once per game (:func:`jaxne._memo.shared`; ``idx`` and ``mask`` follow from the
+    game's coalitions).
     """
     n, r = game.n, game.r
     m = idx.shape[1]
     if n * m * r * n * r > _AFFINE_LIMIT:
         return None, None
-    key = game.content_key()  # None for a game holding tracers: nothing cached
-    hit = None if key is None else _AFFINE_CACHE.get(key)
-    if hit is not None:
-        return hit[1]
+    return shared(game, "affine tracker model", lambda: _affine_model(game, idx, mask))
+
+
+def _affine_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray):
+    """:func:`_affine_tracker_model`, uncached."""
+    n, r = game.n, game.r
+    m = idx.shape[1]
     if not game.is_quadratic():
-        if key is not None:
-            _AFFINE_CACHE[key] = (game, (None, None))
         return None, None
     zero = jnp.zeros(n * r)
     h_full, H_full = _cost_derivatives(game, zero)  # one compiled call: eager autodiff is slow
@@ -82,15 +87,7 @@ def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray
     hs = np.take_along_axis(h_full, idx[:, :, None], axis=1)  # (n, m, r)
     rows = np.where(mask[:, :, None, None], rows, 0.0).reshape(n, m * r, n * r)
     hs = np.where(mask[:, :, None], hs, 0.0).reshape(n, m * r)
-    out = (jnp.asarray(rows), jnp.asarray(hs))
-    if key is not None:
-        _AFFINE_CACHE[key] = (game, out)
-    return out
-
-
-@eqx.filter_jit
-def _inertias(plant, x):
-    return jax.vmap(lambda p, xa: p.inertia(xa, p.mu))(plant, x)
+    return jnp.asarray(rows), jnp.asarray(hs)
 
 
 def _checked(disturbance, n: int, r: int):
@@ -309,10 +306,9 @@ class ClosedLoop(eqx.Module):
 
     def check_inertia(self, x) -> None:
         """Raise a :class:`jaxne.errors.ValidationError` naming the agents whose ``E(x)`` is not
-        positive definite."""
-        E = np.asarray(_inertias(self.plant, jnp.asarray(x, dtype=float)))
-        w = np.linalg.eigvalsh(0.5 * (E + np.swapaxes(E, 1, 2)))
-        bad = np.flatnonzero(w.min(axis=1) <= 0)
+        positive definite (the rule of :func:`jaxne.plants.base.inertia_defects`)."""
+        defective, w = inertia_defects(stacked_inertias(self.plant, jnp.asarray(x, dtype=float)))
+        bad = np.flatnonzero(defective)
         if len(bad):
             fail("plants", f"the inertia matrix E is not positive definite at x0 for agents "
                  f"{bad.tolist()} (smallest eigenvalue {w.min():.4g})",
@@ -338,18 +334,42 @@ class ClosedLoop(eqx.Module):
         return c * jnp.where(self.member_mask[:, :, None], picked, 0.0)
 
     def field_and_outputs(self, t, y: LoopState, gains: Gains) -> tuple[LoopState, LoopOutputs]:
-        """``(dy/dt, outputs)`` at ``(t, y)`` in one evaluation: every block of the paper."""
-        if not self.realism.ideal:
-            return self._realistic_field(t, y, gains)
+        """``(dy/dt, outputs)`` at ``(t, y)`` in one evaluation: every block of the paper.
+
+        The consensus terms use the neighbours' live values, or under lossy sampled
+        communication (:class:`jaxne.Communication`) the ones their receivers hold
+        (``y.held.received``)."""
+        R = self.realism
+        received = None if R.ideal or R.communication is None else y.held.received
+        return self._field(t, y, gains, received)
+
+    def _field(self, t, y: LoopState, gains: Gains, received: dict | None):
+        """``(dy/dt, outputs)`` with the neighbours' values in the consensus terms (LagMulti),
+        (TrackGrad), (EstAct) taken from ``received`` (per arrow, as
+        :class:`jaxne.dynamics.realism.Held` holds them), live where it is ``None``; then
+        (EL_controller) and (EL_Sys), ideal or beyond (:meth:`_ideal_plants`,
+        :meth:`_realistic_plants`)."""
+        pair = lambda a, b: None if received is None else (received[a], received[b])
         S = y.estimates()
         grad_in = self.tracker_inputs(S, factor=gains.loop_factor("cost_scale"))
         deta, dtheta = self._auxiliary(y, gains)
         domega = local_multiplier_flow(y.eta, y.theta, y.omega, self.B, self.b)
         dlam, drho = coupling_multiplier_consensus(y.eta, y.lam, y.rho, self.G, self.g,
-                                                   self.coalition_graph, gains.sigma)
+                                                   self.coalition_graph, gains.sigma,
+                                                   pair("pl", "rho"))
         dxi, dzeta = track_coalition_gradient(y.xi, y.zeta, grad_in, self.coalition_graph,
-                                              gains.beta)
-        ds = estimate_actions(S, self.global_graph, gains.kappa)
+                                              gains.beta, pair("xi", "zeta"))
+        ds = estimate_actions(S, self.global_graph, gains.kappa,
+                              None if received is None else received["s"])
+        plants = self._ideal_plants if self.realism.ideal else self._realistic_plants
+        xdd, dmu, dd, held_rate, out = plants(t, y, dtheta, gains)
+        dy = LoopState(x=y.xdot, xdot=xdd, mu_hat=dmu, d_hat=dd, eta=deta, theta=dtheta,
+                       omega=domega, lam=dlam, rho=drho, xi=dxi, zeta=dzeta, s=ds, held=held_rate)
+        return dy, out
+
+    def _ideal_plants(self, t, y: LoopState, dtheta, gains: Gains):
+        """The ideal loop's (EL_controller) on the true state and (EL_Sys) driven by its EL
+        input ``u``: ``(x'', mu_hat', d_hat', None, outputs)`` (no held values)."""
         sign, adaptation = self._sign_and_adaptation(gains)
 
         def agent(plant, x, xd, eta, theta, dth, mu_hat, d_hat, d):
@@ -360,9 +380,7 @@ class ClosedLoop(eqx.Module):
         d = self.disturbance(t)
         xdd, u, dmu, dd, e = jax.vmap(agent)(self.plant, y.x, y.xdot, y.eta, y.theta, dtheta,
                                              y.mu_hat, y.d_hat, d)
-        dy = LoopState(x=y.xdot, xdot=xdd, mu_hat=dmu, d_hat=dd, eta=deta, theta=dtheta,
-                       omega=domega, lam=dlam, rho=drho, xi=dxi, zeta=dzeta, s=ds)
-        return dy, LoopOutputs(u=u, e=e)
+        return xdd, dmu, dd, None, LoopOutputs(u=u, e=e)
 
     def _auxiliary(self, y: LoopState, gains: Gains):
         """(AuxSys) for every agent: ``(eta', vartheta')``."""
@@ -399,22 +417,11 @@ class ClosedLoop(eqx.Module):
             dmu, dd = jnp.where(free[:, None], dmu, 0.0), jnp.where(free, dd, 0.0)
         return tau, dmu, dd, e
 
-    def _realistic_field(self, t, y: LoopState, gains: Gains):
-        """The field beyond the ideal loop (:mod:`jaxne.dynamics.realism`): held messages in the
-        consensus terms, the held or live command through the actuator limits."""
+    def _realistic_plants(self, t, y: LoopState, dtheta, gains: Gains):
+        """(EL_controller) and (EL_Sys) beyond the ideal loop (:mod:`jaxne.dynamics.realism`):
+        the held or live command through the actuator limits, in the plants' input
+        coordinates: ``(x'', mu_hat', d_hat', held', outputs)``, ``held'`` zero."""
         R, h = self.realism, y.held
-        rec = None if R.communication is None else h.received
-        S = y.estimates()
-        grad_in = self.tracker_inputs(S, factor=gains.loop_factor("cost_scale"))
-        deta, dtheta = self._auxiliary(y, gains)
-        domega = local_multiplier_flow(y.eta, y.theta, y.omega, self.B, self.b)
-        dlam, drho = coupling_multiplier_consensus(
-            y.eta, y.lam, y.rho, self.G, self.g, self.coalition_graph, gains.sigma,
-            None if rec is None else (rec["pl"], rec["rho"]))
-        dxi, dzeta = track_coalition_gradient(y.xi, y.zeta, grad_in, self.coalition_graph,
-                                              gains.beta,
-                                              None if rec is None else (rec["xi"], rec["zeta"]))
-        ds = estimate_actions(S, self.global_graph, gains.kappa, None if rec is None else rec["s"])
         tau, dmu, dd, e = self._command(y, dtheta, gains)
         if R.control is not None:  # zero-order hold of the sampled controller
             tau, dmu, dd = h.tau, h.dmu, h.dd
@@ -428,81 +435,15 @@ class ClosedLoop(eqx.Module):
 
         xdd, u = jax.vmap(plant_step)(self.plant, y.x, y.xdot, tau, d)
         held_rate = None if h is None else jax.tree.map(jnp.zeros_like, h)
-        dy = LoopState(x=y.xdot, xdot=xdd, mu_hat=dmu, d_hat=dd, eta=deta, theta=dtheta,
-                       omega=domega, lam=dlam, rho=drho, xi=dxi, zeta=dzeta, s=ds, held=held_rate)
-        return dy, LoopOutputs(u=u, e=e, tau=tau)
+        return xdd, dmu, dd, held_rate, LoopOutputs(u=u, e=e, tau=tau)
 
     def sample(self, t, y: LoopState, gains: Gains, h) -> LoopState:
         """The discrete update at time ``t`` (``h``: the step): every sampled effect whose sample
         instant is due takes its sample (sensing, then communication, then control), the rest
         of the state unchanged. The identity for the ideal loop. What a rollout applies before
-        every step (:class:`jaxne.Substepped`)."""
-        R = self.realism
-        if not R.sampled:
-            return y
-        held = y.held
-
-        def due(name, period, update, hd):
-            k = sample_index(t, period, h)
-            return jax.lax.cond(k > hd.clock[name], lambda a: update(a, k), lambda a: a, hd)
-
-        if R.sensing is not None:
-            sn = R.sensing
-            per = sn.period if sn.period is not None else (
-                R.control.period if R.control is not None else h)
-
-            def sense(hd, k):
-                k1, k2 = jax.random.split(draw_key(sn.seed, R.stream, k))
-                shape = hd.noise_x.shape
-                return eqx.tree_at(lambda a: (a.noise_x, a.noise_xd, a.clock), hd,
-                                   (jax.random.normal(k1, shape) * sn.noise,
-                                    jax.random.normal(k2, shape) * sn.noise_rate,
-                                    hd.clock | {"sensing": k}))
-
-            held = due("sensing", per, sense, held)
-        if R.communication is not None:
-            cm = R.communication
-
-            def communicate(hd, k):
-                msg = self.messages(y)  # inside the branch: computed only when a sample is due
-                buf = hd.buffer
-                if buf is not None:  # push this period's messages; deliver the d-old ones
-                    D = cm.delay + 1
-                    slot = jnp.mod(k, D).astype(jnp.int32)
-                    buf = {n_: b.at[slot].set(msg[n_]) for n_, b in buf.items()}
-                    old = jnp.mod(k - cm.delay, D).astype(jnp.int32)
-                    sent = {n_: b[old] for n_, b in buf.items()}
-                else:
-                    sent = msg
-                key = draw_key(cm.seed, R.stream, k)
-                keys = {"s": jax.random.fold_in(key, 0), "coalition": jax.random.fold_in(key, 1)}
-                arrive = {}
-                for which, graph in (("s", self.global_graph), ("coalition", self.coalition_graph)):
-                    E = graph.senders.shape[0]
-                    arrive[which] = jax.random.uniform(keys[which], (E,)) >= cm.dropout
-                rec = {}
-                for n_, v in sent.items():
-                    graph = self._arrows(n_)
-                    ok = arrive["s" if n_ == "s" else "coalition"]
-                    new = v[graph.senders]
-                    rec[n_] = jnp.where(ok.reshape((-1,) + (1,) * (new.ndim - 1)), new,
-                                        hd.received[n_])
-                return eqx.tree_at(lambda a: (a.received, a.buffer, a.clock), hd,
-                                   (rec, buf, hd.clock | {"communication": k}),
-                                   is_leaf=lambda v: v is None)
-
-            held = due("communication", cm.period, communicate, held)
-        if R.control is not None:
-            y_now = eqx.tree_at(lambda st: st.held, y, held)
-
-            def control(hd, k):
-                _, dtheta = self._auxiliary(y_now, gains)
-                tau, dmu, dd, _ = self._command(y_now, dtheta, gains)
-                return eqx.tree_at(lambda a: (a.tau, a.dmu, a.dd, a.clock), hd,
-                                   (tau, dmu, dd, hd.clock | {"control": k}))
-
-            held = due("control", R.control.period, control, held)
-        return eqx.tree_at(lambda st: st.held, y, held)
+        every step (:class:`jaxne.Substepped`); the jump map of
+        :mod:`jaxne.dynamics.sampling`."""
+        return sample_effects(self, t, y, gains, h)
 
     def __call__(self, t, y: LoopState, gains: Gains) -> LoopState:
         """The vector field ``dy/dt`` (diffrax signature ``f(t, y, args)``)."""

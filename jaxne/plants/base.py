@@ -18,10 +18,11 @@ import abc
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float
 
-__all__ = ["ELPlant", "small_solve"]
+__all__ = ["ELPlant", "inertia_defects", "small_solve", "stacked_inertias"]
 
 
 def small_solve(A: Float[Array, "r r"], b: Float[Array, " r"]) -> Float[Array, " r"]:
@@ -119,3 +120,26 @@ class ELPlant(eqx.Module):
         mu = self.mu
         rhs = u + self.input_map(x) @ d - self.coriolis(x, xd, mu) @ xd - self.d_term(x, xd, xd, mu)
         return small_solve(self.inertia(x, mu), rhs)
+
+
+# ---------------------------------------------------------------------- the inertia rule
+def inertia_defects(E: Float[Array, "*batch r r"]) -> tuple[np.ndarray, np.ndarray]:
+    """``(defective, margin)`` for inertia matrices ``E`` (any leading axes; host numpy): the
+    smallest eigenvalue of each one's symmetric part ``(E + E^T) / 2``, and where it is ``<= 0``.
+
+    The one rule for :meth:`ELPlant.inertia`'s promise, ``E(x)`` symmetric positive definite
+    (a defective ``E`` has no inverse, or a negative kinetic energy), used by every check of a
+    plant: :meth:`jaxne.dynamics.ClosedLoop.check_inertia` (the plants at ``x0``), Monte Carlo's
+    sampled plants, and :func:`jaxne.plants.usv.check_usv_parameters` (the USV's ``M``: ``E =
+    Psi M Psi^T`` has the same eigenvalues). A ``NaN`` margin is not flagged.
+    """
+    E = np.asarray(E)
+    margin = np.linalg.eigvalsh(0.5 * (E + np.swapaxes(E, -1, -2))).min(axis=-1)
+    return margin <= 0, margin
+
+
+@eqx.filter_jit
+def stacked_inertias(plant: ELPlant, x: Float[Array, "n r"]) -> Float[Array, "n r r"]:
+    """``E(x_a)`` of every agent's plant at its true parameters, for a plant stacked over agents
+    on axis 0 (:func:`jaxne.dynamics.stack_plants`); one compiled call."""
+    return jax.vmap(lambda p, xa: p.inertia(xa, p.mu))(plant, x)

@@ -37,7 +37,7 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from ..trig import sincos
-from .base import ELPlant
+from .base import ELPlant, inertia_defects
 
 __all__ = ["ADDED_MASS_DIAGONAL", "USV3DOF", "TABLE_I", "TABLE_I_PRINTED", "USV_PARAM_NAMES",
            "check_usv_parameters", "rotation"]
@@ -93,8 +93,8 @@ def check_usv_parameters(mu: dict, mass, x_g, I_z, *, prefix: str = "") -> None:
                                mass * x_g - mu["Y_thetadot"], mass * x_g - mu["N_deltadot"],
                                I_z - mu["N_thetadot"])
     M = np.array([[m11, 0, 0], [0, m22, m23], [0, m32, m33]], dtype=float)
-    low = float(np.linalg.eigvalsh(0.5 * (M + M.T)).min())
-    if low <= 0:
+    defective, low = inertia_defects(M)
+    if defective:
         fail(name("mu"), f"the mass matrix M (rigid body plus added mass) is not positive definite "
              f"(smallest eigenvalue {low:.4g}; m23 = {m23:.4g}, m32 = {m32:.4g})",
              "make the cross terms Y_thetadot, N_deltadot smaller (Table I: 0)")
