@@ -24,14 +24,17 @@ def run(seed: int, t1: float = 60.0) -> pathlib.Path:
     from sparse_arms import build_problem
 
     from jaxne.io import provenance
-    from jaxne.tune import tune_and_report
+    from jaxne.tune import TuneOptions, compute, table, write
 
     sc = build_problem(seed)
     out = HERE / f"sparse-arms-{seed}"
     argv = ["docs/make_tuning.py", "run", str(seed), "--t1", str(t1)]
-    tune_and_report(sc, out, steps=25, batch=4, t1=t1, lr=0.1, heldout=4, seed=0,
-                    gains="alpha,beta,gamma,kappa,sigma", peak_limit=None, with_sensitivity=False,
-                    pareto_k=None, progress=True, provenance=provenance(sc, argv=argv))
+    options = TuneOptions(steps=25, batch=4, t1=t1, learning_rate=0.1, heldout=4,
+                          params="alpha,beta,gamma,kappa,sigma", peak_limit=None)
+    study = compute(sc, options, key=0, progress=True)
+    files = write(study, out, provenance=provenance(sc, argv=argv))
+    print(table(study))
+    print(f"wrote {out / files[0]}, " + ", ".join(files[1:]))
     return out
 
 
@@ -110,12 +113,12 @@ def sensitivity_block() -> str:
     path = HERE / "sparse-arms-3" / "sensitivity.json"
     if not path.exists():
         return "(no docs/tuning/sparse-arms-3/sensitivity.json yet)"
-    from jaxne.tune import sensitivity_table
+    from jaxne.tune import TuneStudy, table
 
     s = json.loads(path.read_text())
     return (f"`jaxne tune examples/sparse-arms.toml --t1 {s['settings']['t1']:g} --sensitivity` "
             f"({s['settings']['samples']} held-out samples; d / d log p at the paper's gains):\n\n"
-            + sensitivity_table(s))
+            + table(TuneStudy(sensitivity=s)))
 
 
 def alpha_table(t1: float = 30.0) -> str:

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import jaxne
 from jaxne.figures import tuning_figures
 from jaxne.io import atomic_write_json
-from jaxne.tune import tune
+from jaxne.tune import TuneOptions, tune
 
 
 def fast_and_gentle(out, ts):
@@ -25,8 +25,8 @@ def fast_and_gentle(out, ts):
 def main(steps: int, batch: int, t1: float, out: pathlib.Path, custom_loss: bool = False,
          scenario: str = "usv-monotone"):
     sc = jaxne.scenarios.load(scenario)  # a shipped name or any scenario file
-    res = tune(sc, loss=fast_and_gentle if custom_loss else None, steps=steps, batch=batch, t1=t1,
-               learning_rate=0.1, heldout=2)
+    options = TuneOptions(steps=steps, batch=batch, t1=t1, learning_rate=0.1, heldout=2)
+    res = tune(sc, options, loss=fast_and_gentle if custom_loss else None)
     print("| gains | held-out loss | time to 1e-3 (s) | peak control |\n|---|---|---|---|")
     for name, ev in res.evaluation.items():
         print(f"| {name} | {ev['heldout_loss']} | {ev['time_to_1e-3']} | {ev['peak_control']} |")

@@ -49,12 +49,14 @@ MIN_SAVES_PER_CALL = 16
 
 
 @eqx.filter_jit
-def _solve_chunk(loop, gains, y0, t0, t1, ts, ref, solver, controller, dt0, max_steps: int):
-    """One compiled solve; its shapes depend on the problem and SAVES_PER_CALL only.
+def _solve_chunk(loop, gains, y0, t0, t1, ts, ref, steps):
+    """One compiled solve; its shapes depend on the problem and SAVES_PER_CALL only. ``steps``:
+    ``(solver, controller, dt0, max_steps)``, as :func:`jaxne._integrate.stepping` gives them.
 
     Returns the saved states, the state at ``t1`` (kept on the device for the next chunk),
     per saved time whether every leaf is finite and ``||x - ref||``, and success.
     """
+    solver, controller, dt0, max_steps = steps
     sol = rollout(loop, y0, gains, t1=t1, t0=t0, dt=dt0, solver=solver,
                   stepsize_controller=controller, max_steps=max_steps,
                   saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]))
@@ -138,7 +140,7 @@ def _chunks(loop, gains, y, opts, grid, spans, ref, bound):
         ts = grid[lo + 1: hi + 1]
         padded = np.concatenate([ts, np.full(SAVES_PER_CALL - len(ts), t1c)])
         out = _solve_chunk(loop, gains, y, np.asarray(t0c), np.asarray(t1c), padded, ref,
-                           solver, controller, np.asarray(float(dt0)), int(max_steps))
+                           (solver, controller, np.asarray(float(dt0)), int(max_steps)))
         m = len(ts)
         ys, finite, dist, ok = jax.device_get((out[0], out[2], out[3], out[4]))
         ys = jax.tree.map(lambda a, m=m: a[:m], ys)

@@ -114,12 +114,10 @@ def _sweep(args) -> int:
     import tomllib
 
     from .errors import fail
-    from .figures._plots import sweep_figure
-    from .io._files import atomic_write_json, output_folder
     from .io._provenance import Phases, provenance
     from .scenarios import load
     from .scenarios.tables import parse_overrides
-    from .sweeps import sweep
+    from .sweeps import sweep, write
 
     key, sep, text = args.sweep.partition("=")
     try:
@@ -139,11 +137,8 @@ def _sweep(args) -> int:
         res = sweep(sc, key.strip(), values, args.samples, args.seed, chunk=args.chunk, t1=args.t1,
                     progress=not args.quiet)
     prov = provenance(sc, phases=phases, overrides=parse_overrides(args.overrides), argv=_command(args))
-    out = output_folder(args.out, "out")
-    atomic_write_json(out / "sweep.json", {"scenario": sc.name, "setting": res.setting,
-                                           "samples": args.samples, "seed": args.seed,
-                                           "rows": res.rows(), "provenance": prov})
-    sweep_figure([res], out / "sweep.png", name=sc.name)
+    out = pathlib.Path(args.out)
+    write(res, out, provenance=prov)
     fmt = lambda v: "n/a" if v is None else f"{v:.3g}"  # noqa: E731
     for r in res.rows():
         print(f"{res.setting} = {r['value']}: final relative error median "
@@ -181,15 +176,23 @@ def _tune(args) -> int:
     from .io._provenance import Phases, provenance
     from .scenarios import load
     from .scenarios.tables import parse_overrides
-    from .tune.report import tune_and_report
+    from .tune import TuneOptions, compute, table, write
+    from .tune._report import wrote_line
 
+    params = args.params
+    if args.gains is not None:  # the first release's name of --params
+        print("--gains is deprecated for jaxne tune: use --params", file=sys.stderr)
+        params = args.gains
+    options = TuneOptions(steps=args.steps, batch=args.batch, t1=args.t1, learning_rate=args.lr,
+                          heldout=args.heldout, params=params, peak_limit=args.peak_limit)
     sc = load(args.scenario, args.overrides)
     phases = Phases()
     prov = provenance(sc, overrides=parse_overrides(args.overrides), argv=_command(args))
-    tune_and_report(sc, args.out, steps=args.steps, batch=args.batch, t1=args.t1, lr=args.lr,
-                    heldout=args.heldout, seed=args.seed, gains=args.gains,
-                    peak_limit=args.peak_limit, with_sensitivity=args.sensitivity,
-                    pareto_k=args.pareto, progress=not args.quiet, provenance=prov, phases=phases)
+    study = compute(sc, options, key=args.seed, with_sensitivity=args.sensitivity,
+                    pareto_k=args.pareto, progress=not args.quiet, phases=phases)
+    files = write(study, args.out, provenance=prov, phases=phases)
+    print(table(study))
+    print(wrote_line(args.out, files))
     return 0
 
 
@@ -237,7 +240,7 @@ _EXAMPLES = {
     "montecarlo": "example:\n  jaxne montecarlo usv-monotone --samples 64 --t1 20 --out results/mc",
     "tune": "examples:\n  jaxne tune examples/custom_game.toml --steps 10 --t1 10 --out results/tune\n"
             "  jaxne tune usv-monotone --sensitivity --steps 0 --t1 10\n"
-            "  jaxne tune examples/sparse-arms.toml --t1 60 --gains alpha,sigma --peak-limit 50",
+            "  jaxne tune examples/sparse-arms.toml --t1 60 --params alpha,sigma --peak-limit 50",
     "plot": "example:\n  jaxne plot results/usv-monotone --out redrawn",
     "animate": "example:\n  jaxne animate results/usv-monotone --frames 60",
 }
@@ -307,8 +310,9 @@ def parser() -> argparse.ArgumentParser:
     tu.add_argument("--heldout", type=int, default=4, help="held-out samples each gain set is evaluated on")
     tu.add_argument("--seed", type=int, default=0, help="random seed of the training samples")
     tu.add_argument("--out", default="results/tune", help="output folder")
-    tu.add_argument("--gains", default="alpha,beta,gamma,kappa,sigma",
+    tu.add_argument("--params", default="alpha,beta,gamma,kappa,sigma",
                     help="which gains to tune, comma-separated (the others keep the scenario's)")
+    tu.add_argument("--gains", default=None, help=argparse.SUPPRESS)  # deprecated: --params
     tu.add_argument("--peak-limit", type=float, default=None, metavar="U",
                     help="largest peak control allowed on every held-out sample (None: the "
                     "scenario gains' own held-out peak plus 0.1 %%)")

@@ -26,7 +26,7 @@ from .errors import fail
 from .io._files import atomic_write_json, output_folder
 from .metrics import time_to
 
-__all__ = ["SweepResult", "sweep", "sweep_table", "swept_stack", "write"]
+__all__ = ["SweepResult", "sweep", "sweep_table", "write"]
 
 
 @dataclasses.dataclass(frozen=True)

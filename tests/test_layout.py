@@ -168,7 +168,7 @@ def _distinct(api) -> dict[int, str]:
 
 def test_public_list_is_short_and_documented():
     names = _distinct(API)
-    assert len(names) <= 97, sorted(names.values())  # 305 before the layout of issue 28
+    assert len(names) <= 98, sorted(names.values())  # 305 before the layout of issue 28
     undocumented = []
     for mod, members in API.items():
         assert importlib.import_module(mod).__doc__, f"{mod} has no docstring"
@@ -187,7 +187,7 @@ def test_private_modules_are_named_so():
     and the scenario readers keep names that say what they do, as the model ``controller.py``
     does; they are not listed, so not public.)"""
     public = set(API) | {f"jaxne.{v}" for v in VERBS} | {"jaxne.cli", "jaxne.__main__"}
-    named_rooms = ("jaxne.dynamics.", "jaxne.plants.", "jaxne.scenarios.", "jaxne.tune.")
+    named_rooms = ("jaxne.dynamics.", "jaxne.plants.", "jaxne.scenarios.")
     loose = [m for m in MODULES if m not in public and not m.startswith(named_rooms)
              and not m.split(".")[-1].startswith("_")]
     assert loose == []
@@ -233,6 +233,8 @@ INSTRUMENTS = {
     "benchmarks/oracle.py": "times the oracle's private phases (solve, certificate, memo)",
     "benchmarks/trig.py": "swaps jaxne.trig for jnp.sin/cos inside the plant module to A/B it",
     "docs/make_gallery.py": "sets the figures' private DPI until figures take a dpi (issue 32)",
+    "benchmarks/profile_field.py": "profiles each equation block of dynamics/ on its own",
+    "benchmarks/realism_sweep.py": "measures what batching only the swept half (swept_stack) saves",
 }
 
 

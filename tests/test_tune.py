@@ -14,7 +14,7 @@ import jaxne
 from jaxne.batch._draws import MCConfig, sample_batch
 from jaxne.scenarios import load
 from jaxne.tune import tune
-from jaxne.tune.loss import loss_and_gradient, training_loss
+from jaxne.tune._loss import loss_and_gradient, training_loss
 
 TINY = pathlib.Path(__file__).with_name("data") / "tiny.toml"
 CALM = MCConfig(amplitude=0.0, square_amplitude=0.0, noise_amplitude=0.0, mu_spread=0.0)  # samples alike
@@ -101,7 +101,7 @@ def test_diverged_candidate_is_skipped_reverted_and_the_step_halved():
 
 def test_default_loss_is_the_documented_formula():
     """(1/t1) int (t/t1) err^2 dt + w_e T_ref E(t1)/E_ref + w_p relu(peak/U - 1)^2, by hand."""
-    from jaxne.tune.loss import DefaultLoss, default_loss, loss_parts
+    from jaxne.tune._loss import DefaultLoss, default_loss, loss_parts
 
     ts = np.linspace(0.0, 2.0, 201)
     out = {"error": jnp.asarray(np.exp(-ts)), "effort": jnp.asarray(3.0 * ts), "peak_u": jnp.asarray(45.0)}
@@ -142,7 +142,7 @@ def test_sensitivities_match_central_differences_of_the_smooth_loss():
     """d q / d log p by forward mode equals central differences of the same smooth-sign loss,
     to 1e-3 relative, for every gain, sigma and loop parameter and every part of the loss."""
     from jaxne.tune import sensitivity
-    from jaxne.tune.sensitivity import COLUMNS, PARAMETER_NAMES
+    from jaxne.tune._sensitivity import COLUMNS, PARAMETER_NAMES
 
     sc = load(TINY)
     _, refs = jaxne.tune.evaluate_gains(sc, sc.gains, t1=0.5, samples=2, key=0)
@@ -180,7 +180,7 @@ class _UphillOnce:
     step uphill, which the guard must reject."""
 
     def __init__(self, lr):
-        self.inner, self.calls = jaxne.tune.train.default_optimizer(lr), 0
+        self.inner, self.calls = jaxne.tune._train.default_optimizer(lr), 0
 
     def init(self, params):
         return self.inner.init(params)
@@ -250,7 +250,7 @@ def test_cli_tune_writes_gains_sensitivity_and_pareto(tmp_path, capsys):
                                                 ("training", "validation", "heldout"))
     assert {"t1", "seed", "heldout_samples"} <= set(doc["settings"])
     sens = doc["sensitivity"]
-    assert sens["parameters"] == list(jaxne.tune.sensitivity.PARAMETER_NAMES) and "central_exact" in sens
+    assert sens["parameters"] == list(jaxne.tune._sensitivity.PARAMETER_NAMES) and "central_exact" in sens
     front = json.loads((out / "pareto.json").read_text())
     assert [round(p["factor"], 6) for p in front["points"]] == [0.5, 3.0]
     for p in front["points"]:

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from jaxne.tune.train import PEAK_MARGIN, project_step, secant_update
+from jaxne.tune._projection import PEAK_MARGIN, project_step, secant_update
 
 
 def _kkt(d0, d, c, G, margin):

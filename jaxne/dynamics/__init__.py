@@ -1,4 +1,10 @@
-"""The closed loop, one module per equation block of the paper (Section IV-A)."""
+"""The closed loop, one module per equation block of the paper (Section IV-A).
+
+Public: the assembled loop (:class:`ClosedLoop`), its state, gains, outputs and options. The
+equation blocks live in modules named after what they do, each with the paper's label in its
+docstring (``controller``: EL_controller; ``auxiliary``: AuxSys; ``multipliers``: LagMulti;
+``gradient_tracking``: TrackGrad; ``action_estimation``: EstAct), importable from there.
+"""
 
 from .action_estimation import estimate_actions as estimate_actions
 from .auxiliary import ne_seeking_auxiliary as ne_seeking_auxiliary
@@ -22,7 +28,5 @@ from .state import FactoredGains as FactoredGains
 from .state import Gains as Gains
 from .state import LoopState as LoopState
 
-__all__ = ["Actuators", "ClosedLoop", "Communication", "Control", "Gains", "LoopOptions",
-           "LoopOutputs", "LoopState", "Realism", "Sensing", "adaptive_el_controller",
-           "coupling_multiplier_consensus", "estimate_actions", "local_multiplier_flow",
-           "ne_seeking_auxiliary", "track_coalition_gradient"]
+__all__ = ["Actuators", "ClosedLoop", "Communication", "Control", "Gains", "LoopOptions", "LoopOutputs",
+           "LoopState", "Realism", "Sensing"]

@@ -15,48 +15,31 @@ wherever the peak is within its limit):
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..batch._draws import MCConfig, sample_batch
 from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES
-from .loss import (
+from ._loss import (
     HELDOUT_OFFSET,
     PART_NAMES,
     BatchLoss,
+    DefaultLoss,
     check_names,
     evaluate_gains,
     fixed_step,
     loss_and_gradient,
-    loss_parts,
     training_loss,
     with_parameters,
 )
 
-__all__ = ["PARAMETER_NAMES", "COLUMNS", "sensitivity", "PartsAndPeak"]
+__all__ = ["PARAMETER_NAMES", "COLUMNS", "sensitivity"]
 
 #: Every parameter :func:`sensitivity` can differentiate by.
 PARAMETER_NAMES = GAIN_NAMES + LOOP_FACTOR_NAMES
 #: The quantities differentiated, per parameter: the loss, its parts, ``log peak``.
 COLUMNS = ("loss",) + PART_NAMES + ("log_peak",)
-
-
-class PartsAndPeak(eqx.Module):
-    """Per sample ``[loss, tracking, effort, peak part, log peak control]``."""
-
-    t1: float
-    effort_ref: jax.Array
-    peak_ref: jax.Array
-    effort_weight: jax.Array
-    peak_weight: jax.Array
-    tracking_ref: jax.Array
-
-    def __call__(self, out, ts):
-        refs = {"effort": self.effort_ref, "peak": self.peak_ref, "tracking": self.tracking_ref}
-        p = loss_parts(out, ts, self.t1, refs, self.effort_weight, self.peak_weight)
-        return jnp.concatenate([jnp.sum(p)[None], p, jnp.log(out["peak_u"])[None]])
 
 
 def _row(ev, refs) -> np.ndarray:
@@ -92,9 +75,7 @@ def sensitivity(problem, *, t1: float = 10.0, samples: int = 4, key=0, params=PA
         _, refs = evaluate_gains(problem, problem.gains, t1=t1, samples=samples, key=k, config=cfg,
                                  peak_limit=peak_limit, first=first)
     smooth = problem.replace(sign="tanh", epsilon=epsilon) if problem.loop.sign == "exact" else problem
-    lf = PartsAndPeak(float(t1), *(jnp.asarray(float(v)) for v in
-                                   (refs["effort"], refs["peak"], effort_weight, peak_weight,
-                                    refs["tracking"])))
+    lf = DefaultLoss.from_refs(t1, refs, effort_weight, peak_weight, output="parts_and_peak")
     bl: BatchLoss = training_loss(smooth, t1=t1, config=cfg, refs=refs, loss=lf, names=names)
     theta = jnp.array([np.log(float(getattr(problem.gains, p))) if p in GAIN_NAMES else 0.0
                        for p in names])

@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._memo import shared
 from .._options import save_grid
 from ..batch._draws import MCConfig, sample_batch
 from ..batch._rollout import batch_rollout, setup
@@ -42,7 +43,7 @@ from ..errors import fail
 from ..metrics import time_to
 
 __all__ = ["PART_NAMES", "HELDOUT_OFFSET", "VALIDATION_OFFSET", "loss_parts", "default_loss",
-           "DefaultLoss", "BatchLoss", "loss_and_gradient", "training_loss", "evaluate_gains",
+           "DefaultLoss", "LOSS_OUTPUTS", "BatchLoss", "loss_and_gradient", "training_loss", "evaluate_gains",
            "with_parameters", "fixed_step", "reference_ne"]
 
 #: The three parts of the default loss, in the order :func:`loss_parts` returns them.
@@ -53,17 +54,10 @@ HELDOUT_OFFSET = 1_000_000
 VALIDATION_OFFSET = 2_000_000
 
 
-_NE_CACHE: dict = {}  # id(game) -> (game, x*): tuning scores many gain sets on one game
-
-
 def reference_ne(game):
-    """The oracle's NE of ``game`` (:func:`jaxne.solve_ne`), computed once per game object."""
-    hit = _NE_CACHE.get(id(game))
-    if hit is None or hit[0] is not game:
-        if len(_NE_CACHE) > 32:
-            _NE_CACHE.clear()
-        hit = _NE_CACHE[id(game)] = (game, solve_ne(game).x)
-    return hit[1]
+    """The oracle's NE of ``game`` (:func:`jaxne.solve_ne`), computed once per game (tuning
+    scores many gain sets on one game) through the package's one cache, :func:`jaxne._memo.shared`."""
+    return shared(game, "reference NE", lambda: solve_ne(game).x)
 
 
 def loss_parts(out, ts, t1, refs, effort_weight, peak_weight):
@@ -80,9 +74,16 @@ def default_loss(out, ts, t1, refs, effort_weight, peak_weight):
     return jnp.sum(loss_parts(out, ts, t1, refs, effort_weight, peak_weight))
 
 
+#: What :class:`DefaultLoss` returns per sample: ``"loss"`` the sum of the parts (a scalar),
+#: ``"parts"`` :func:`loss_parts`, ``"parts_and_peak"`` ``[loss, tracking, effort, peak part,
+#: log peak control]`` (what :func:`jaxne.tune.sensitivity` differentiates).
+LOSS_OUTPUTS = ("loss", "parts", "parts_and_peak")
+
+
 class DefaultLoss(eqx.Module):
-    """:func:`default_loss` (or, with ``parts=True``, :func:`loss_parts`) with references and
-    weights as arrays: a new ``refs`` or weight reuses the compiled program."""
+    """:func:`default_loss` with references and weights as arrays: a new ``refs`` or weight
+    reuses the compiled program. ``output`` (one of :data:`LOSS_OUTPUTS`) chooses what it
+    returns: the loss (default), its parts, or the loss, its parts and ``log peak``."""
 
     t1: float
     effort_ref: jax.Array
@@ -90,12 +91,28 @@ class DefaultLoss(eqx.Module):
     effort_weight: jax.Array
     peak_weight: jax.Array
     tracking_ref: jax.Array = 1.0
-    parts: bool = eqx.field(static=True, default=False)
+    output: str = eqx.field(static=True, default="loss")
+
+    def __check_init__(self):
+        if self.output not in LOSS_OUTPUTS:
+            fail("DefaultLoss.output", f"unknown output {self.output!r}", f"use one of {list(LOSS_OUTPUTS)}")
 
     def __call__(self, out, ts):
         refs = {"effort": self.effort_ref, "peak": self.peak_ref, "tracking": self.tracking_ref}
-        f = loss_parts if self.parts else default_loss
-        return f(out, ts, self.t1, refs, self.effort_weight, self.peak_weight)
+        p = loss_parts(out, ts, self.t1, refs, self.effort_weight, self.peak_weight)
+        if self.output == "parts":
+            return p
+        if self.output == "parts_and_peak":
+            return jnp.concatenate([jnp.sum(p)[None], p, jnp.log(out["peak_u"])[None]])
+        return jnp.sum(p)
+
+    @classmethod
+    def from_refs(cls, t1, refs: dict, effort_weight, peak_weight, output: str = "loss") -> DefaultLoss:
+        """The loss over ``t1`` with ``refs`` (``{"effort", "peak", "tracking"}``; ``tracking``
+        default 1) and the two weights, each as a float64 array."""
+        arrays = (jnp.asarray(float(v)) for v in (refs["effort"], refs["peak"], effort_weight,
+                                                    peak_weight, refs.get("tracking", 1.0)))
+        return cls(float(t1), *arrays, output=output)
 
 
 def with_parameters(base: Gains, names: tuple, log_values) -> Gains:
@@ -179,22 +196,19 @@ def fixed_step(problem, **loop_changes):
 
 def training_loss(problem, *, t1: float, config: MCConfig, refs: dict, loss=None,
                   effort_weight: float = 1e-2, peak_weight: float = 100.0,
-                  names: tuple = GAIN_NAMES, parts: bool = False,
-                  peak_unit: float | None = None) -> BatchLoss:
+                  names: tuple = GAIN_NAMES, peak_unit: float | None = None) -> BatchLoss:
     """The :class:`BatchLoss` of ``problem`` on its own sign, fixed Heun steps at its ``dt``,
     over the parameters ``names`` (default the five gains; loop factors allowed).
 
     ``loss(out, ts)`` is the per-sample loss (default :class:`DefaultLoss` with ``refs`` and the
-    weights; ``parts=True`` returns the three parts). Differentiate with
-    :func:`loss_and_gradient`.
+    weights; ``DefaultLoss.from_refs(..., output="parts")`` returns the three parts).
+    Differentiate with :func:`loss_and_gradient`.
     """
     problem = fixed_step(problem)
     x_star = reference_ne(problem.game)
     loop, y0, xs = setup(problem, t1, config, x_star)
     ts = jnp.asarray(save_grid(t1, float(problem.options.save_every)))
-    lf = loss or DefaultLoss(float(t1), *(jnp.asarray(float(v)) for v in
-                                          (refs["effort"], refs["peak"], effort_weight, peak_weight,
-                                           refs.get("tracking", 1.0))), parts=parts)
+    lf = loss or DefaultLoss.from_refs(t1, refs, effort_weight, peak_weight)
     return BatchLoss(loop, y0, xs, ts, float(t1), problem.options, lf, problem.gains,
                      check_names(names), None if peak_unit is None else jnp.asarray(float(peak_unit)))
 

@@ -9,11 +9,14 @@ its limit on the held-out samples, so its peak part is zero, and the problem's o
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..errors import fail
-from .loss import evaluate_gains
-from .train import tune
+from ._loss import evaluate_gains
+from ._options import FIELDS, TuneOptions, options_from
+from ._train import tune
 
 __all__ = ["pareto", "front_loss"]
 
@@ -24,32 +27,33 @@ def front_loss(ev: dict) -> float | None:
     return None if not parts else float(parts["tracking"] + parts["effort"])
 
 
-def pareto(problem, k: int = 5, *, factors=None, theory_gains=None, progress: bool = True,
-           **tune_kwargs) -> dict:
+def pareto(problem, k: int = 5, *, options: TuneOptions | None = None, factors=None,
+           theory_gains=None, progress: bool = True, **tune_kwargs) -> dict:
     """``k`` tuning runs under limits ``factors x U0`` (default ``geomspace(0.5, 3, k)``).
 
-    ``tune_kwargs`` go to every :func:`jaxne.tune.tune` run (``steps``, ``batch``, ``t1``,
-    ``key``, ``heldout``, ...). **Returns:** ``{"points": [...], "paper": {...}, "theory":
-    {...}, "peak_limit_reference": U0}``: per point the limit, the tuned gains (or ``None``),
-    held-out loss (tracking + effort), peak control and time to 1e-3.
+    ``options`` (a :class:`jaxne.tune.TuneOptions`; its ``peak_limit`` is replaced by each
+    point's) and ``tune_kwargs`` go to every :func:`jaxne.tune.tune` run (TuneOptions fields
+    such as ``steps``, ``batch``, ``t1``, ``heldout``, and tune's ``key``, ``config``, ...).
+    **Returns:** ``{"points": [...], "paper": {...}, "theory": {...}, "peak_limit_reference":
+    U0}``: per point the limit, the tuned gains (or ``None``), held-out loss (tracking +
+    effort), peak control and time to 1e-3.
     """
     if not isinstance(k, int) or isinstance(k, bool) or k < 1 or k > 50:
         fail("pareto", f"invalid number of limits {k!r}", "pass an integer between 1 and 50")
     factors = np.geomspace(0.5, 3.0, k) if factors is None else np.asarray(factors, float)
-    score = {key: tune_kwargs[key] for key in ("t1", "config", "effort_weight") if key in tune_kwargs}
-    score.setdefault("t1", 30.0)
-    heldout, seed = tune_kwargs.get("heldout", 4), int(tune_kwargs.get("key", 0))
+    fields = {key: tune_kwargs.pop(key) for key in list(tune_kwargs) if key in FIELDS + ("gains",)}
+    opts = options_from(options, fields)
+    score = dict(t1=float(opts.t1), effort_weight=opts.effort_weight)
+    if "config" in tune_kwargs:
+        score["config"] = tune_kwargs["config"]
+    heldout, seed = opts.heldout, int(tune_kwargs.get("key", 0))
     paper, refs = evaluate_gains(problem, problem.gains, samples=heldout, key=seed, **score)
     u0 = refs["peak"]
     points = []
     for f in factors:
-        res = tune(problem, peak_limit=float(f * u0), progress=progress, **tune_kwargs)
-        ev = res.evaluation["tuned"]
-        points.append({"factor": float(f), "peak_limit": float(f * u0),
-                       "gains": None if res.gains is None else res.gains.to_dict(),
-                       "heldout_loss": front_loss(ev), "peak_control": ev.get("peak_control"),
-                       "time_to_1e-3": ev.get("time_to_1e-3"),
-                       "rollouts_used": res.rollouts_used, "note": ev.get("note")})
+        res = tune(problem, dataclasses.replace(opts, peak_limit=float(f * u0)), progress=progress,
+                   **tune_kwargs)
+        points.append(_point(f, u0, res))
     out = {"points": points, "peak_limit_reference": u0,
            "paper": {"heldout_loss": front_loss(paper), "peak_control": paper["peak_control"],
                      "time_to_1e-3": paper["time_to_1e-3"], "gains": problem.gains.to_dict()},
@@ -62,3 +66,13 @@ def pareto(problem, k: int = 5, *, factors=None, theory_gains=None, progress: bo
                          f"Theorem 1's gains turn non-finite on {th['non_finite_samples']} of "
                          f"{heldout} held-out samples at this step size: not on the plot"}
     return out
+
+
+def _point(f: float, u0: float, res) -> dict:
+    """One point of the front: the run under the limit ``f U0``."""
+    ev = res.evaluation["tuned"]
+    return {"factor": float(f), "peak_limit": float(f * u0),
+            "gains": None if res.gains is None else res.gains.to_dict(),
+            "heldout_loss": front_loss(ev), "peak_control": ev.get("peak_control"),
+            "time_to_1e-3": ev.get("time_to_1e-3"),
+            "rollouts_used": res.rollouts_used, "note": ev.get("note")}
