@@ -163,6 +163,20 @@ def test_sampled_control_approaches_the_continuous_loop_as_its_period_shrinks():
 SAMPLED = {"control.period": 1e-3, "communication.period": 1e-3, "sensing.noise": [0.0, 0.0, 0.0]}
 
 
+def test_sampled_control_measures_with_the_noise_drawn_at_the_same_instant():
+    """At a sample instant sensing draws first, then (EL_controller) runs on the state plus that
+    draw, not the one held since the last instant: the held command is the controller's command
+    on the state the jump map leaves."""
+    pr = load(TINY, SAMPLED | {"sensing.noise": [0.05, 0.05, 0.01]})
+    loop, y0 = pr.build()
+    sample = _sampler(loop)
+    y1 = sample(0.0, y0, pr.gains, 1e-3)
+    y2 = sample(1e-3, y1, pr.gains, 1e-3)
+    assert np.abs(np.asarray(y2.held.noise_x) - np.asarray(y1.held.noise_x)).max() > 1e-3  # fresh
+    command = eqx.filter_jit(lambda lp, y, g: lp._command(y, lp._auxiliary(y, g)[1], g)[0])
+    np.testing.assert_allclose(y2.held.tau, command(loop, y2, pr.gains), rtol=1e-10, atol=1e-10)
+
+
 @pytest.mark.slow  # compiles a 4-USV loop with realism on (CI's 5-minute budget)
 def test_sampling_every_step_without_loss_or_noise_stays_close_to_the_ideal_loop():
     ideal = np.asarray(_final(load(TINY), t1=1.0).x[-1])
