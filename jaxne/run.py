@@ -279,8 +279,9 @@ def compute(problem, *, t1: float | None = None, gains=None, progress: bool = Tr
     phases = Phases()
     with phases("oracle and assumption checks"):
         analysis = analyse(problem, gains)
-    for line in [f"== {problem.name}: assumption checks =="] + ["  " + x for x in analysis.lines]:
-        (echo or (lambda _: None))(line)
+    if echo is not None:
+        for line in [f"== {problem.name}: assumption checks =="] + ["  " + x for x in analysis.lines]:
+            echo(line)
     start = time.perf_counter()
     with phases.compiling("simulation", "compilation"):
         loop, y0 = problem.build()
