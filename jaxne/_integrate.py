@@ -10,7 +10,8 @@ benchmarks are layers on it.
 
 **Default solver, and why.** With the exact ``sgn`` of (EL_controller) the vector field is
 discontinuous on ``e = 0``, where the loop slides; adaptive steppers then collapse their step
-(``docs/architecture.md``: Tsit5 + PID needed 15,055 steps where tanh needed 90; diffrax treats
+(on a 60-state EL + sgn test when the design was set, Tsit5 + PID needed 15,055 steps where
+tanh needed 90; ``python -m benchmarks.sign_solvers`` measures it on usv-monotone; diffrax treats
 a discontinuous field as invalid input unless the jump times are known). So, by the one rule of
 :func:`jaxne._options.default_solver_name`:
 

@@ -261,6 +261,29 @@ def test_version_from_the_package_metadata():
     assert "__version__ =" not in "".join(p.read_text() for p in PACKAGE if p.name != "_version.py")
 
 
+def test_no_function_in_the_package_is_longer_than_80_lines():
+    """Short enough to read in one sitting: the longest function in jaxne/ (docstring included)."""
+    long = [f"{p.relative_to(ROOT)}:{n.lineno} {n.name} ({n.end_lineno - n.lineno + 1} lines)"
+            for p in PACKAGE for n in ast.walk(ast.parse(p.read_text()))
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.end_lineno - n.lineno + 1 > 80]
+    assert long == []
+
+
+def test_the_walk_of_one_gain_in_the_architecture_notes():
+    """docs/architecture.md's walk of one gain from the CLI to the field names, as its text
+    says, twelve distinct modules, each of which exists."""
+    import re
+
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    walk = text.split("## One gain, from the command line to the vector field")[1].split("\n## ")[0]
+    steps = re.findall(r"^\d+\. `([\w/.]+)`", walk, re.M)
+    modules = ["jaxne." + s.replace("/", ".").split("(")[0].removesuffix(".__init__")
+               .removesuffix(".Gains") for s in steps]
+    assert "passes these twelve modules, each once" in walk and "names twelve distinct" in walk
+    assert len(steps) == 12 and len(set(modules)) == 12
+    assert all(m in MODULES for m in modules), [m for m in modules if m not in MODULES]
+
+
 # ------------------------------------------------------------------------ other layout rules
 def test_one_diffeqsolve_call_site():
     calls = [f"{p.relative_to(ROOT)}:{n.lineno}" for p in SOURCES if p.is_relative_to(ROOT / "jaxne")

@@ -9,8 +9,8 @@
    fresh minibatch of random disturbances and plants each step, with the smooth sign
    ``tanh(e/epsilon)`` and forward-mode derivatives (``jax.jacfwd`` through
    ``diffrax.ForwardMode``: with five parameters the cheapest mode, about 5x a forward pass
-   against 6-7x for checkpointed reverse mode, ``docs/architecture.md``), by optax: normalised
-   gradient descent with momentum (:func:`default_optimizer`; why not adam is said there). A
+   against 6-7x for checkpointed reverse mode, measured when the design was set), by optax:
+   normalised gradient descent with momentum (:func:`default_optimizer`; why not adam is said there). A
    penalty needs no projection (the feasible set in gain space is not known in closed form)
    and its gradient is the derivative of the peak itself, so the optimiser learns which gains move the peak.
 2. *Acceptance on validation samples*, exact sgn: every proposed step is scored on a fixed
