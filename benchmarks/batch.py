@@ -12,10 +12,10 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import NamedSharding, PartitionSpec
+from jax.sharding import AxisType, Mesh, NamedSharding, PartitionSpec
 
 from jaxne import solve_ne
-from jaxne.batch import MCConfig, batch_rollout, sample_batch, sample_mesh, save_grid
+from jaxne.batch import MCConfig, batch_rollout, sample_batch
 from jaxne.batch import setup as mc_setup
 from jaxne.scenarios import load
 
@@ -25,7 +25,7 @@ def setup(scenario: str, t1: float):
     sc = load(scenario)
     cfg = MCConfig()
     loop, y0, xs = mc_setup(sc, t1, cfg, solve_ne(sc.game).x)
-    ts = jnp.asarray(save_grid(t1, float(sc.options.save_every)))
+    ts = jnp.linspace(0.0, t1, round(t1 / float(sc.options.save_every)) + 1)  # the save grid
     run = lambda d, m: jax.block_until_ready(batch_rollout(loop, y0, xs, sc.gains, d, m, ts, t1,
                                                            sc.options))
     return sc, cfg, loop, y0, run
@@ -35,7 +35,8 @@ def sharded(inputs, width: int):
     """Shard a batch's inputs over the local devices, as montecarlo does, when they divide it."""
     devices = jax.local_devices()
     if len(devices) > 1 and width % len(devices) == 0:
-        return jax.device_put(inputs, NamedSharding(sample_mesh(devices), PartitionSpec("samples")))
+        mesh = Mesh(np.array(devices), ("samples",), axis_types=(AxisType.Auto,))  # diffrax: Auto
+        return jax.device_put(inputs, NamedSharding(mesh, PartitionSpec("samples")))
     return inputs
 
 

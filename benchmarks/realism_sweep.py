@@ -39,8 +39,10 @@ from jax.sharding import NamedSharding, PartitionSpec
 
 import jaxne  # noqa: F401  (float64)
 from jaxne import solve_ne
-from jaxne.batch import MCConfig, batch_rollout, sample_batch, sample_mesh, save_grid
+from jaxne._options import save_grid
+from jaxne.batch import MCConfig, batch_rollout, sample_batch
 from jaxne.batch import setup as mc_setup
+from jaxne.batch._rollout import sample_mesh
 from jaxne.io import atomic_write_json
 from jaxne.scenarios import load
 from jaxne.sweeps import swept_stack

@@ -117,8 +117,6 @@ def plot(result: dict, path) -> None:
     """Log-log plot of time per evaluation and per simulated second, with n and n^2 guides."""
     import matplotlib.pyplot as plt
 
-    from jaxne.figures import finish
-
     ns = np.array(result["sizes"], float)
     fig, ax = plt.subplots(figsize=(6, 4))
     for key, label in (("per_eval_s", "per vector-field evaluation"),
@@ -127,5 +125,10 @@ def plot(result: dict, path) -> None:
     base = result["rows"][0]["per_eval_s"]
     for p, style in ((1, ":"), (2, "--")):
         ax.loglog(ns, base * (ns / ns[0]) ** p, "k" + style, lw=0.8, label=f"n^{p}")
-    finish(fig, ax, path, xlabel="agents n", ylabel="wall time (s)",
-            title=f"closed-loop cost: slope {result['exponent']:.2f} per evaluation")
+    ax.set(xlabel="agents n", ylabel="wall time (s)",
+           title=f"closed-loop cost: slope {result['exponent']:.2f} per evaluation")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -22,7 +22,7 @@ from .dynamics import Gains, LoopOptions
 
 __all__ = ["SimulationOptions", "as_gains", "as_options", "check_horizon", "check_options",
            "check_saved_size", "check_schedule", "default_options", "default_solver_name",
-           "phase_step", "save_grid", "stopped_message"]
+           "phase_step", "save_grid", "stopped_message", "with_fields"]
 from .errors import fail
 
 
@@ -208,6 +208,26 @@ def _replaced(value, base, cls, name, example):
     if unknown:
         fail(f"{name}[{unknown[0]!r}]", "unknown name", f"use some of {keys}")
     return dataclasses.replace(base, **value)
+
+
+
+def with_fields(options, fields: dict, cls, prefix: str, example: str):
+    """``options`` (default ``cls()``) with the keyword ``fields`` replaced: how a verb reads
+    ``verb(problem, steps=2, t1=1.0)`` beside ``verb(problem, options)``. Anything but a ``cls``
+    or ``None`` as ``options``, and an unknown field name, are refused naming ``prefix.name``;
+    the field values are checked by ``cls`` itself (its ``__check_init__``)."""
+    if options is not None and not isinstance(options, cls):
+        fail(f"{prefix}.options", f"expected a {cls.__module__.split('._')[0]}.{cls.__name__} or "
+             f"None, got {type(options).__name__}",
+             f"pass {cls.__name__}(...), or the settings as keywords ({example})")
+    names = tuple(f.name for f in dataclasses.fields(cls))
+    unknown = sorted(set(fields) - set(names))
+    if unknown:
+        fail(f"{prefix}.{unknown[0]}", f"unknown setting (given: {sorted(fields)})",
+             f"use the fields of {cls.__module__.split('._')[0]}.{cls.__name__}: {', '.join(names)}")
+    if options is None:
+        return cls(**fields)
+    return dataclasses.replace(options, **fields) if fields else options
 
 
 

@@ -29,9 +29,11 @@ import time
 
 import jax
 
+from ._options import with_fields
 from ._progress import progress_bar
 from .batch._chunks import FIELDS, config_hash, load_chunk, save_chunk
 from .batch._draws import MCConfig
+from .batch._options import StudyOptions
 from .batch._stats import MCResult, aggregate, montecarlo_dataset
 from .batch._study import Study, prepare
 from .errors import fail
@@ -39,56 +41,52 @@ from .io._files import atomic_path, atomic_write_json, output_folder
 from .io._lock import folder_lock
 from .io._provenance import Phases, provenance
 
-__all__ = ["MCConfig", "MCResult", "montecarlo", "write"]
+__all__ = ["MCConfig", "MCResult", "StudyOptions", "montecarlo", "write"]
 
 
-def montecarlo(problem, n_samples: int, key, *, chunk: int = 64, t1: float | None = None,
-               out=None, resume: bool = False, config: MCConfig | None = None, gains=None,
-               devices=None, progress: bool = True, process_index: int | None = None,
-               process_count: int | None = None, on_chunk=None,
-               overrides: dict | None = None) -> MCResult | None:
+def montecarlo(problem, n_samples: int, key, options: StudyOptions | None = None, *, out=None,
+               resume: bool = False, on_chunk=None, **fields) -> MCResult | None:
     """Run ``n_samples`` closed-loop rollouts of ``problem`` over random disturbances and plants.
 
     **Arguments:** ``problem`` (a :class:`jaxne.Problem`, e.g. from :func:`jaxne.scenarios.load`;
-    it runs on its own solver and options); ``n_samples``; ``key``
-    (a ``jax.random`` key, used whole, or an integer seed of up to 64 bits); ``chunk`` samples
-    per vmapped rollout (at most ``n_samples``: a wider chunk is cut to it);
-    ``t1`` horizon (default the problem's); ``out`` folder for per-chunk files and the
+    it runs on its own solver and options); ``n_samples``; ``key`` (a ``jax.random`` key, used
+    whole, or an integer seed of up to 64 bits); ``options`` (a
+    :class:`jaxne.batch.StudyOptions`: the chunk width, horizon, draws, gains, devices, progress
+    bar, process index and count, ``--set`` overrides), or its fields as keywords
+    (``montecarlo(problem, 64, 0, chunk=32, t1=10.0)``; keywords replace the fields of
+    ``options``; an unknown name is refused); ``out`` folder for per-chunk files and the
     aggregate (:func:`write` without the figures; none: keep in memory); ``resume`` (reuse
-    finished chunk files); ``config`` (:class:`MCConfig`); ``gains``; ``devices`` (default every
-    local device: the sample axis is sharded over them); ``progress`` (a bar over chunks with
-    samples per second); ``process_index``/``process_count`` (default from
-    ``jax.process_index()`` / ``jax.process_count()``: with several processes each runs its
-    own chunks); ``on_chunk`` (called as ``on_chunk(index, arrays)`` after each chunk this
-    process computes, once its file is written: progress reports, or a test that stops a run
-    half-way); ``overrides`` (the ``--set`` values ``problem`` was loaded with: recorded in the
-    files' provenance, as are the start and end time and the wall time of each phase).
+    finished chunk files); ``on_chunk`` (called as ``on_chunk(index, arrays)`` after each chunk
+    this process computes, once its file is written: progress reports, or a test that stops a
+    run half-way). The files' provenance records the overrides, the start and end time and the
+    wall time of each phase.
 
     **Returns:** an :class:`MCResult` once every chunk exists (``None`` on a process whose
     peers have not finished yet: aggregate later with ``resume=True``).
     """
+    opts = with_fields(options, fields, StudyOptions, "montecarlo",
+                       "montecarlo(problem, 64, 0, chunk=32, t1=10.0)")
     phases = Phases()
     check = None if out is None else (lambda: output_folder(out, "out", create=False))
     with phases("oracle and set-up"):
-        study = prepare(problem, n_samples, key, chunk=chunk, t1=t1, config=config, gains=gains,
-                        devices=devices, check=check)
+        study = prepare(problem, n_samples, key, opts, check=check)
     meta = _meta(study)
-    pi = jax.process_index() if process_index is None else process_index
-    pc = jax.process_count() if process_count is None else process_count
+    pi = jax.process_index() if opts.process_index is None else opts.process_index
+    pc = jax.process_count() if opts.process_count is None else opts.process_count
     if out is None:
-        results = _run_chunks(study, range(study.n_chunks), None, meta, pi, progress, on_chunk)
+        results = _run_chunks(study, range(study.n_chunks), None, meta, pi, opts.progress, on_chunk)
         return _with_record(aggregate(results, study.n_chunks, study.ts), study, meta)
     out = output_folder(out, "out")
     with folder_lock(out, config=meta["config"], process_index=pi, process_count=pc) as peers:
         cdir = _chunk_folder(out, resume, peers)
         with phases.compiling("samples", "compilation"):
-            results = _run_chunks(study, range(pi, study.n_chunks, pc), cdir, meta, pi, progress,
-                                  on_chunk)
+            results = _run_chunks(study, range(pi, study.n_chunks, pc), cdir, meta, pi,
+                                  opts.progress, on_chunk)
         if not _load_the_others(results, study, cdir, meta):
             return None  # another process has not written its chunks yet
         with phases("aggregate"):
             result = _with_record(aggregate(results, study.n_chunks, study.ts), study, meta)
-        write(result, out, provenance=provenance(problem, phases=phases, overrides=overrides),
+        write(result, out, provenance=provenance(problem, phases=phases, overrides=opts.overrides),
               figures=False)
     return result
 

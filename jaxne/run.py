@@ -28,7 +28,7 @@ from .io._files import atomic_write_json, output_folder, staged_folder
 from .io._provenance import Phases, provenance
 from .plants import ELPlant
 
-__all__ = ["RunResult", "classify", "compute", "run_scenario", "write"]
+__all__ = ["RunResult", "compute", "write"]
 
 
 TRAJECTORY_FILE = "trajectory.nc"

@@ -16,9 +16,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
+from ._options import with_fields
 from ._progress import progress_bar
 from .batch._chunks import FIELDS
-from .batch._draws import MCConfig
+from .batch._options import StudyOptions
 from .batch._rollout import batch_rollout, sample_mesh
 from .batch._stats import aggregate
 from .batch._study import prepare
@@ -80,9 +81,8 @@ def swept_stack(pairs):
     return stack([p[0] for p in pairs]), stack([p[1] for p in pairs])
 
 
-def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | None = None,
-          config: MCConfig | None = None, chunk: int = 64, progress: bool = True,
-          out=None) -> SweepResult:
+def sweep(problem, setting: str, values, n_samples: int, key,
+          options: StudyOptions | None = None, *, out=None, **fields) -> SweepResult:
     """Monte Carlo of ``problem`` at every value of one numeric setting, batched: each chunk of
     samples runs at every value in **one** vmapped rollout (values x samples wide).
 
@@ -92,8 +92,12 @@ def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | Non
     samples (disturbances, plants, dropout patterns and noise draws: common random numbers, so
     differences between values are the setting's). A setting that changes the compiled program
     (which effects are on, the delay, a mode, a seed) cannot be batched and is refused.
-    ``out``: a folder to :func:`write` the result into (none: keep it in memory).
+    ``options``: a :class:`jaxne.batch.StudyOptions` (its ``chunk``, ``t1``, ``config`` and
+    ``progress`` apply), or its fields as keywords (``sweep(problem, "gains.alpha", [1, 3], 8,
+    0, t1=5.0)``). ``out``: a folder to :func:`write` the result into (none: keep it in memory).
     """
+    opts = with_fields(options, fields, StudyOptions, "sweep",
+                       'sweep(problem, "gains.alpha", [1, 3], 8, 0, t1=5.0)')
     values = list(values)
     if not values:
         fail("values", "the sweep has no values", f"give {setting} at least one value")
@@ -103,11 +107,13 @@ def sweep(problem, setting: str, values, n_samples: int, key, *, t1: float | Non
         fail(setting, "changes the compiled program (which effects are on, a mode, the delay or a "
              "seed), so its values cannot share one batch", "sweep a numeric setting, or run "
              "each value on its own with --set")
-    study = prepare(variants[0], n_samples, key, chunk=chunk, t1=t1, config=config,
-                    values=len(values))
+    if opts.gains is not None:
+        fail("sweep.gains", "a sweep runs on the problem's own gains (and the swept one)",
+             "pass problem.replace(gains=...) instead")
+    study = prepare(variants[0], n_samples, key, opts, values=len(values))
     stacked = swept_stack(pairs)
     per_value: list[list[dict]] = [[] for _ in values]
-    bar = progress_bar(study.n_chunks, f"sweep {setting}", "chunk", progress)
+    bar = progress_bar(study.n_chunks, f"sweep {setting}", "chunk", opts.progress)
     for k in range(study.n_chunks):
         for v, arrays in enumerate(_sweep_chunk(study, k, stacked, len(values))):
             per_value[v].append(arrays)

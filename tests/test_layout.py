@@ -20,7 +20,7 @@ SOURCES = sorted(p for d in ("jaxne", "benchmarks", "examples", "tests", "docs")
 FLOORS = [
     ("base", ["errors", "_memo", "_memory", "_progress", "_version", "_distributed", "runtime",
               "trig", "metrics", "io"]),
-    ("game", ["_game", "_graphs", "_quadratic", "disturbances"]),
+    ("game", ["_game", "_graphs", "_quadratic", "_polynomial", "disturbances"]),
     ("plants", ["plants"]),
     ("dynamics", ["dynamics"]),
     ("equilibrium", ["equilibrium", "random_games"]),
@@ -168,7 +168,7 @@ def _distinct(api) -> dict[int, str]:
 
 def test_public_list_is_short_and_documented():
     names = _distinct(API)
-    assert len(names) <= 98, sorted(names.values())  # 305 before the layout of issue 28
+    assert len(names) <= 94, sorted(names.values())  # 305 before the layout of issue 28
     undocumented = []
     for mod, members in API.items():
         assert importlib.import_module(mod).__doc__, f"{mod} has no docstring"

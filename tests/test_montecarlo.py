@@ -423,3 +423,22 @@ def test_sample_index_out_of_range_is_refused_not_wrapped():
     for bad in (-1, 2**32 + 5):
         with pytest.raises(jaxne.errors.ValidationError, match="index"):
             sample_inputs(jax.random.PRNGKey(0), bad, sc.game.n, sc.game.r, mu, 0.3, MCConfig())
+
+
+def test_study_options_name_the_field_the_value_and_the_fix():
+    """montecarlo and sweep read StudyOptions or its fields as keywords; a bad field is refused
+    before any work, naming it, its value and the fix; an unknown keyword names itself."""
+    from jaxne.batch import StudyOptions
+    from jaxne.errors import ValidationError
+    from jaxne.sweeps import sweep
+
+    sc = load("usv-monotone")
+    with pytest.raises(ValidationError, match=r"chunk: must be a positive integer, got 0.*--chunk"):
+        montecarlo(sc, 4, 0, chunk=0)
+    with pytest.raises(ValidationError, match=r"montecarlo\.chunks: unknown setting.*StudyOptions"):
+        montecarlo(sc, 4, 0, chunks=2)
+    with pytest.raises(ValidationError, match=r"t1: .*got -1"):
+        sweep(sc, "gains.alpha", [1.0], 4, 0, StudyOptions(chunk=2), t1=-1.0)
+    with pytest.raises(ValidationError, match=r"montecarlo\.options: expected a jaxne\.batch\.StudyOptions"):
+        montecarlo(sc, 4, 0, {"chunk": 2})
+    assert StudyOptions(t1=2).t1 == 2.0 and isinstance(StudyOptions(t1=2).t1, float)

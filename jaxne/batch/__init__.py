@@ -12,12 +12,11 @@ study be::
                                     np.linspace(0.0, t1, 21), t1, problem.options)
 """
 
-from .._options import save_grid as save_grid
 from ._draws import MCConfig as MCConfig
 from ._draws import sample_batch as sample_batch
+from ._options import StudyOptions as StudyOptions
 from ._rollout import batch_rollout as batch_rollout
-from ._rollout import sample_mesh as sample_mesh
 from ._rollout import setup as setup
 from ._stats import MCResult as MCResult
 
-__all__ = ["MCConfig", "MCResult", "batch_rollout", "sample_batch", "sample_mesh", "save_grid", "setup"]
+__all__ = ["MCConfig", "MCResult", "StudyOptions", "batch_rollout", "sample_batch", "setup"]

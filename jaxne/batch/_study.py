@@ -22,6 +22,7 @@ from .._options import check_horizon, save_grid
 from ..errors import fail
 from ._chunks import FIELDS, as_key
 from ._draws import MCConfig, check_sampled_plants, sample_batch
+from ._options import StudyOptions, count
 from ._rollout import batch_rollout, sample_mesh, setup
 
 __all__ = ["Study", "prepare"]
@@ -78,34 +79,27 @@ class Study:
         return {f: np.asarray(res[f])[: hi - lo] for f in FIELDS}
 
 
-def _count(value, field: str, fix: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        fail(field, f"must be a positive integer, got {value!r}", fix)
-    return int(value)
-
-
-def prepare(problem, n_samples: int, key, *, chunk: int = 64, t1: float | None = None,
-            config: MCConfig | None = None, gains=None, devices=None, values: int = 1,
+def prepare(problem, n_samples: int, key, options: StudyOptions, *, values: int = 1,
             check=None) -> Study:
     """Check and set up a batched study of ``problem`` (what :func:`jaxne.montecarlo.montecarlo`
-    and :func:`jaxne.sweeps.sweep` share); ``values``: how many values of a swept setting run
-    on every sample (the memory check counts them all); ``check``: a verb's own check (its
-    output folder), called after the arguments are checked and before the reference NE is
-    solved.
+    and :func:`jaxne.sweeps.sweep` share) run with ``options`` (:class:`StudyOptions`);
+    ``values``: how many values of a swept setting run on every sample (the memory check counts
+    them all); ``check``: a verb's own check (its output folder), called after the arguments
+    are checked and before the reference NE is solved.
 
     A chunk wider than the study is cut to ``n_samples``: it would only compute padding.
     """
     from ..equilibrium._oracle import solve_ne
 
-    n_samples = _count(n_samples, "n_samples", "pass --samples N >= 1")
-    chunk = min(_count(chunk, "chunk", "pass --chunk C >= 1"), n_samples)
+    n_samples = count(n_samples, "n_samples", "pass --samples N >= 1")
+    chunk = min(count(options.chunk, "chunk", "pass --chunk C >= 1"), n_samples)
     key, seed, key_words = as_key(key)
-    t1 = check_horizon(problem.t1 if t1 is None else t1, "t1", "pass --t1 T > 0")
+    t1 = check_horizon(problem.t1 if options.t1 is None else options.t1, "t1", "pass --t1 T > 0")
     if problem.options.solver == "tsit5" and problem.loop.sign == "exact":
         fail("simulation.solver", "adaptive steps collapse on the exact sgn (see jaxne.rollout)",
              "use solver = 'heun' with sign = 'exact', or sign = 'tanh'")
-    cfg = config or problem.sampling or MCConfig()
-    devices = list(devices or jax.local_devices())
+    cfg = options.config or problem.sampling or MCConfig()
+    devices = list(options.devices or jax.local_devices())
     width = -(-chunk // len(devices)) * len(devices)  # padded chunk width, divisible by the devices
     every = float(problem.options.save_every)
     check_memory(problem, values * n_samples, values * width, t1, every, cfg)
@@ -113,7 +107,7 @@ def prepare(problem, n_samples: int, key, *, chunk: int = 64, t1: float | None =
         check()
     loop, y0, x_star = setup(problem, t1, cfg, solve_ne(problem.game).x)
     return Study(problem, key, seed, key_words, n_samples, chunk, width, t1,
-                 jnp.asarray(save_grid(t1, every)), cfg, gains or problem.gains, devices, loop, y0,
+                 jnp.asarray(save_grid(t1, every)), cfg, options.gains or problem.gains, devices, loop, y0,
                  x_star)
 
 

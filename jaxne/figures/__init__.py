@@ -1,13 +1,11 @@
 """Figures: read results, never compute them. A run's figures (:func:`plot_all`), Monte Carlo's
 (:func:`montecarlo_figures`), a sweep's (:func:`sweep_figure`), tuning's
 (:func:`tuning_figures`), and the same from a saved run folder (:func:`replot`,
-:func:`animate`, what ``jaxne plot`` and ``jaxne animate`` call); :func:`finish` ends any
-figure in the same style (labels, grid, legend, an atomic save).
+:func:`animate`, what ``jaxne plot`` and ``jaxne animate`` call).
 """
 
 from ._plots import battlefield as battlefield
 from ._plots import error_plot as error_plot
-from ._plots import finish as finish
 from ._plots import montecarlo_figures as montecarlo_figures
 from ._plots import plot_all as plot_all
 from ._plots import sweep_figure as sweep_figure
@@ -15,5 +13,5 @@ from ._replot import animate as animate
 from ._replot import replot as replot
 from ._tuning import tuning_figures as tuning_figures
 
-__all__ = ["animate", "battlefield", "error_plot", "finish", "montecarlo_figures", "plot_all", "replot",
-           "sweep_figure", "tuning_figures"]
+__all__ = ["animate", "battlefield", "error_plot", "montecarlo_figures", "plot_all", "replot", "sweep_figure",
+           "tuning_figures"]

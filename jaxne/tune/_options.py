@@ -17,7 +17,7 @@ import warnings
 import equinox as eqx
 import numpy as np
 
-from .._options import check_horizon
+from .._options import check_horizon, with_fields
 from ..dynamics import GAIN_NAMES
 from ..errors import ValidationError, fail
 
@@ -135,13 +135,9 @@ FIELDS = tuple(f.name for f in dataclasses.fields(TuneOptions))
 
 def options_from(options: TuneOptions | None, fields: dict, *, stacklevel: int = 3) -> TuneOptions:
     """``options`` (default :class:`TuneOptions`) with ``fields`` (TuneOptions field names)
-    replaced: how :func:`jaxne.tune.tune` reads ``tune(problem, steps=2, t1=1.0)``. An unknown
-    name is refused by name; ``gains=`` (the names to tune, the first release's spelling) warns
-    and means ``params=``."""
-    if options is not None and not isinstance(options, TuneOptions):
-        fail("tune.options", f"expected a jaxne.tune.TuneOptions or None, got {type(options).__name__}",
-             "pass TuneOptions(...), or the settings as keywords (tune(problem, steps=10, t1=20.0)); "
-             "a custom loss goes in loss=")
+    replaced (:func:`jaxne._options.with_fields`): how :func:`jaxne.tune.tune` reads
+    ``tune(problem, steps=2, t1=1.0)``. ``gains=`` (the names to tune, the first release's
+    spelling) warns and means ``params=``."""
     fields = dict(fields)
     if "gains" in fields:
         if "params" in fields:
@@ -151,10 +147,5 @@ def options_from(options: TuneOptions | None, fields: dict, *, stacklevel: int =
                       "tune; gains= means a jaxne.Gains elsewhere in jaxne)", DeprecationWarning,
                       stacklevel=stacklevel)
         fields["params"] = fields.pop("gains")
-    unknown = sorted(set(fields) - set(FIELDS))
-    if unknown:
-        fail(f"tune.{unknown[0]}", f"unknown setting (given: {sorted(fields)})",
-             f"use the fields of jaxne.tune.TuneOptions: {', '.join(FIELDS)}")
-    if options is None:
-        return TuneOptions(**fields)
-    return dataclasses.replace(options, **fields) if fields else options
+    return with_fields(options, fields, TuneOptions, "tune",
+                       "tune(problem, steps=10, t1=20.0); a custom loss goes in loss=")
