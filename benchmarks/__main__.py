@@ -8,7 +8,9 @@ scenario: adaptive with the smooth sign, fixed-step with the exact sgn, compile 
 at batch widths 1 to 1024), ``scaling`` (12 to 768 agents: time per evaluation and per
 simulated second, memory, FLOPs against a matmul peak; ``scaling.png``), ``profile`` (the
 12-USV field block by block), ``trig`` (float64 sin/cos, ``jnp`` against ``jaxne.trig``) and
-``oracle`` (``solve_ne`` with its certificate against NashOpt, :mod:`benchmarks.oracle`).
+``oracle`` (``solve_ne`` with its certificate against NashOpt, :mod:`benchmarks.oracle`). The
+``usv12`` and ``batch`` sections also time the numba loop of :mod:`benchmarks.numba_loop` (one
+thread) in the same run: ``per_step_ratio_vs_numba`` and ``per_sample_step_ratio_vs_numba``.
 ``python -m benchmarks.sign_solvers`` measures fixed against adaptive steps on the exact sgn.
 ``python -m benchmarks --gpu`` (``benchmarks/gpu.sh``) measures the batch and scaling sections on
 an accelerator instead and writes ``results.json`` ``gpu`` (:mod:`benchmarks.gpu`).
@@ -28,6 +30,7 @@ import jax
 import jaxne  # noqa: F401  (float64)
 
 from .batch import batch_sweep, batch_vs_sequential
+from .numba_loop import batch_versus_numba
 from .oracle import run as oracle_vs_nashopt
 from .profile_field import profile
 from .readme import update_readme
@@ -36,7 +39,7 @@ from .scaling import plot, scaling
 from .schedule import full_horizon, to_1e3
 from .trig import batch_effect
 from .trig import compare as compare_trig
-from .usv12 import adaptive, adaptive_full_horizon, fixed_step
+from .usv12 import adaptive, adaptive_full_horizon, fixed_step, versus_numba
 
 HERE = pathlib.Path(__file__).resolve().parent
 
@@ -99,15 +102,19 @@ def main(argv=None):
         sch = to_1e3(1, t_full=20.0, schedule=((10.0, 2.5e-3),)) if args.quick else to_1e3()
         fh = full_horizon(2.0, 10, 1) if args.quick else full_horizon()
         fa = adaptive_full_horizon(0.1) if args.quick else adaptive_full_horizon()
+        # issue 29: per Heun step against the numba loop a strong user writes (None without numba)
+        nb = versus_numba(0.2, repeats=2) if args.quick else versus_numba()
         results["usv12"] = {**ad, **fx, "wall_to_1e-3_s": sch["wall_to_1e-3_s"],
                             "wall_to_1e-3_ratio_vs_scan": sch["wall_to_1e-3_ratio_vs_scan"],
                             "speedup_per_heun_step": fh["speedup_per_heun_step"],
-                            "to_1e-3": sch, "full_horizon": {**fh, "adaptive": fa}}
+                            "per_step_ratio_vs_numba": nb["per_step_ratio_vs_numba"],
+                            "to_1e-3": sch, "full_horizon": {**fh, "adaptive": fa}, "numba": nb}
     if "rollout" in only:
         results["rollout"] = per_step(2.0 if args.quick else 20.0)
     if "batch" in only:
         b = batch_vs_sequential(samples, t1)
-        results["batch"] = {**b, f"per_sample_ratio_{samples}": b["per_sample_ratio"]}
+        results["batch"] = {**b, f"per_sample_ratio_{samples}": b["per_sample_ratio"],
+                            **batch_versus_numba(b, steps=200 if args.quick else 20_000)}
         widths = (1, 8) if args.quick else (1, 4, 16, 64, 256, 1024)
         sweep = batch_sweep(widths, t1, single_calls=2 if args.quick else 16)
         results["batch"]["sweep"] = sweep
@@ -191,6 +198,11 @@ def results_table(results: dict) -> str:
             f"cost per call {1e3 * a['jaxne_fixed_cost_per_call_s']:.0f} ms apart; "
             f"{a['jaxne_steps']} Tsit5 steps vs {a['scipy_rhs_evaluations']} RK45 evaluations; final "
             f"states differ by {a['final_state_max_rel_difference']:.1e} relative) |"]
+    nb = u.get("numba") or {}
+    if nb.get("per_step_ratio_vs_numba") is not None:  # rows from issue 29 on: absent before
+        lines.append(f"| 12 USVs, exact sgn, Heun at dt {nb['dt']:g} s over {nb['t1']:g} s: per step, "
+                     f"jaxne `simulate` vs a numba loop (one thread) | {nb['per_step_ratio_vs_numba']:.1f}x "
+                     f"numba's time ({nb['jaxne_us_per_step']:.1f} us vs {nb['numba_us_per_step']:.1f} us) |")
     lines += [f"| 12 USVs, exact sgn, Heun: `simulate` vs a hand-written lax.scan loop, per step "
               f"({ro['t1']:g} s) | {ro['per_step_ratio_vs_scan']:.2f}x ({ro['simulate_us_per_step']:.1f} us "
               f"vs {ro['scan_us_per_step']:.1f} us; fixed cost per call "
@@ -199,6 +211,10 @@ def results_table(results: dict) -> str:
               f"{b['per_sample_ratio']:.2f}x |",
               f"| per-sample time, batch / sequential | {b['per_sample_batch_s'] * 1e3:.1f} ms / "
               f"{b['per_sample_sequential_s'] * 1e3:.1f} ms |"]
+    if b.get("per_sample_step_ratio_vs_numba") is not None:
+        lines.append(f"| batch of {samples}, per sample and Heun step, vs the numba loop's step (one "
+                     f"thread) | {b['per_sample_step_ratio_vs_numba']:.2f}x numba's time "
+                     f"({1e6 * b['per_sample_step_s']:.2f} us vs {1e6 * b['numba_s_per_step']:.2f} us) |")
     for r in sweep["rows"]:
         share = r["flops_per_s"] / sc["matmul_peak_flops_per_s"]
         lines.append(f"| batch width {r['width']} (t1 = {t1} s): samples per second, per-sample ratio to "

@@ -4,7 +4,11 @@
   the same horizon; the final states must agree;
 - fixed step, exact sgn: Heun steps per second, jaxne against a plain numpy loop of Heun on
   the baseline's right-hand side (vectorised over agents, disturbance in numpy);
-- compile time, measured separately (first call minus a second, compiled, call).
+- compile time, measured separately (first call minus a second, compiled, call);
+- fixed step, exact sgn, per Heun step: ``simulate`` against the numba loop a strong user writes
+  for one fast rollout (:mod:`benchmarks.numba_loop`, one thread), the same horizon, ``dt`` and
+  number of steps, both compiled first, timed alternately, best of each
+  (:func:`versus_numba`; ``python -m benchmarks.usv12`` prints it).
 """
 
 from __future__ import annotations
@@ -126,7 +130,53 @@ def adaptive_full_horizon(t1: float = 600.0, rtol: float = 1e-6, atol: float = 1
                                                     / np.abs(x_scipy).max())}
 
 
+def versus_numba(t1: float = 20.0, dt: float = 1e-3, repeats: int = 5) -> dict:
+    """Seconds per Heun step (exact sgn), ``simulate`` against the numba loop, side by side.
+
+    Both integrate ``usv-monotone`` from its initial state over ``t1`` at ``dt`` (the same steps);
+    ``simulate`` saves once (at ``t1``, one chunk), as in :func:`fixed_step`, so what is timed is
+    its steps plus its fixed cost per call. ``per_step_ratio_vs_numba`` is jaxne's best time over
+    numba's (above 1: jaxne is slower). Without numba the numba fields are ``None``, with a note.
+    """
+    from .numba_loop import available, from_baseline
+
+    sc = load("usv-monotone")
+    steps = int(round(t1 / dt))
+    opts = jaxne.SimulationOptions(solver="heun", dt=dt, save_every=t1, chunks=1)
+    run_jax = lambda: sc.simulate(t1=t1, options=opts, progress=False)
+    tr = run_jax()  # compiles the timed solve
+    out = {"t1": t1, "dt": dt, "steps": steps, "repeats": repeats}
+    if not available():
+        t_jax = min(_timed(run_jax) for _ in range(repeats))
+        return {**out, "jaxne_us_per_step": 1e6 * t_jax / steps, "numba_us_per_step": None,
+                "per_step_ratio_vs_numba": None,
+                "note": "numba is not installed (pip install numba, or the bench extra)"}
+    loop, base, y0 = from_baseline(sc, "exact")
+    loop.heun(y0, 0.0, dt, 2)  # compiles
+    t_jax, t_nb = [], []
+    for _ in range(repeats):  # interleaved, best of each: the machine is shared and noisy
+        t_nb.append(_timed(lambda: loop.heun(y0, 0.0, dt, steps)))
+        t_jax.append(_timed(run_jax))
+    x_nb = base.unpack(loop.heun(y0, 0.0, dt, steps))["x"]
+    x_jax = np.asarray(tr.x[-1])
+    return {**out, "jaxne_us_per_step": 1e6 * min(t_jax) / steps,
+            "numba_us_per_step": 1e6 * min(t_nb) / steps,
+            "per_step_ratio_vs_numba": min(t_jax) / min(t_nb),
+            "per_step_ratio_median_of_pairs": float(np.median([a / b for a, b in zip(t_jax, t_nb)])),
+            "jaxne_runs_s": t_jax, "numba_runs_s": t_nb,
+            "numba_hessian_entries": loop.nnz,
+            # same problem: the exact sgn's loop spreads rounding differences (numba's own 1-ulp
+            # perturbations of y0 reach about 1e-5 of the state by 2 s), so this is no rounding check
+            "final_x_max_rel_difference_vs_jaxne": float(np.abs(x_nb - x_jax).max() / np.abs(x_jax).max())}
+
+
 def _timed(fn) -> float:
     t = time.perf_counter()
     fn()
     return time.perf_counter() - t
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(versus_numba(), indent=2))
