@@ -30,6 +30,7 @@ import jax
 import jaxne  # noqa: F401  (float64)
 
 from .batch import batch_sweep, batch_vs_sequential
+from .cluster import engine_overhead
 from .numba_loop import batch_versus_numba
 from .oracle import run as oracle_vs_nashopt
 from .profile_field import profile
@@ -44,7 +45,7 @@ from .usv12 import adaptive, adaptive_full_horizon, fixed_step, versus_numba
 HERE = pathlib.Path(__file__).resolve().parent
 
 
-SECTIONS = ("usv12", "rollout", "batch", "scaling", "profile", "trig", "oracle")
+SECTIONS = ("usv12", "rollout", "batch", "scaling", "profile", "trig", "oracle", "cluster")
 
 
 def main(argv=None):
@@ -134,6 +135,8 @@ def main(argv=None):
                                                                        reference=results["batch"])
     if "oracle" in only:
         results["oracle"] = oracle_vs_nashopt((12, 24), 1) if args.quick else oracle_vs_nashopt()
+    if "cluster" in only:  # issue 34: what a task engine costs against one process
+        results["cluster"] = engine_overhead(8, 0.2, 2) if args.quick else engine_overhead()
     from jaxne.io import atomic_write_json
 
     atomic_write_json(args.out, results)
@@ -255,6 +258,16 @@ def results_table(results: dict) -> str:
                    if "speedup_vs_nashopt" in r else "NashOpt not installed")
         lines.append(f"| oracle, {r['n']} agents: `solve_ne` with its certificate, against NashOpt | "
                      f"{r['jaxne_s']:.3f} s; {against} |")
+    cl = results.get("cluster") or {}
+    if "warm_ratio" in cl:  # rows from issue 34 on: absent before
+        lines.append(f"| {cl['samples']} samples of {cl['scenario']} over {cl['t1']:g} s: a Dask "
+                     f"LocalCluster of {cl['cluster_workers']} worker processes (one task per "
+                     f"{cl['chunk']}-sample chunk) "
+                     f"vs this process on {cl['in_process_devices']} devices | {cl['cold_ratio']:.2f}x the "
+                     f"time with the workers' set-up ({cl['cluster_cold_s']:.1f} s vs "
+                     f"{cl['in_process_s']:.1f} s),"
+                     f" {cl['warm_ratio']:.2f}x on warm workers ({cl['cluster_warm_s']:.1f} s vs "
+                     f"{cl['in_process_compiled_s']:.1f} s); results identical: {cl['identical']} |")
     return "\n".join(lines)
 
 

@@ -19,7 +19,7 @@ Why the settings differ: the NE-seeking dynamics (EstAct, TrackGrad, LagMulti, A
 measure the plant, so under ``vmap`` they stay one computation shared by every sample of a
 batch, as long as nothing they read is batched. A thrust limit or sensing noise changes only
 the plants and controllers; the sweep passes the unswept gains unbatched
-(:func:`jaxne.sweeps.swept_stack`), so that sharing holds across samples and values. Packet
+(:func:`jaxne.batch._sweep.swept_stack`), so that sharing holds across samples and values. Packet
 losses are drawn per sample, so with dropout each sample's NE-seeking dynamics differ and are
 computed once per sample on both sides.
 Writes ``results.json`` ``realism_sweep`` (``setting``/``rows``: the dropout sweep, as before;
@@ -43,9 +43,9 @@ from jaxne._options import save_grid
 from jaxne.batch import MCConfig, batch_rollout, sample_batch
 from jaxne.batch import setup as mc_setup
 from jaxne.batch._rollout import sample_mesh
+from jaxne.batch._sweep import swept_stack
 from jaxne.io import atomic_write_json
 from jaxne.scenarios import load
-from jaxne.sweeps import swept_stack
 
 from .readme import README, update_readme
 

@@ -20,8 +20,8 @@ import numpy as np
 
 from .dynamics import Gains, LoopOptions
 
-__all__ = ["SimulationOptions", "as_gains", "as_options", "check_horizon", "check_options",
-           "check_saved_size", "check_schedule", "default_options", "default_solver_name",
+__all__ = ["SimulationOptions", "as_gains", "as_options", "check_fixed_step", "check_horizon",
+           "check_options", "check_saved_size", "check_schedule", "default_options", "default_solver_name",
            "phase_step", "save_grid", "stopped_message", "with_fields"]
 from .errors import fail
 
@@ -155,6 +155,23 @@ def check_horizon(t1, field: str = "t1", fix: str = "pass t1 > 0 (seconds)") -> 
         fail(field, f"must be a finite positive number of seconds, got {t1!r}", fix)
     return value
 
+
+
+def check_fixed_step(o, t1: float, field: str = "simulation.dt") -> None:
+    """Refuse a fixed step (``heun``, ``euler``) longer than ``o.save_every`` or the horizon
+    ``t1``: the solver would clip it to the interval and take one step where the run asks for
+    steps of ``dt`` (a state that barely moves, reported as ``ok``). An adaptive ``dt`` is only
+    the first step and is not checked. Made where the horizon is known (``jaxne run`` and the
+    command line's verbs), after the memory check."""
+    if o.solver not in ("heun", "euler"):
+        return
+    for limit, what in ((float(o.save_every), f"save_every = {float(o.save_every):g} s"),
+                        (float(t1), f"the horizon t1 = {float(t1):g} s")):
+        if o.dt > limit * (1 + 1e-9):
+            fail(field, f"the fixed step dt = {o.dt:g} s is longer than {what}: the {o.solver} "
+                 "solve would clip it and take one step per interval, not steps of dt",
+                 "set dt at most save_every and t1 ([simulation] dt in a scenario, "
+                 "SimulationOptions(dt=...) in Python), or raise save_every")
 
 
 def check_saved_size(t1: float, every: float, floats_per_save: int) -> None:

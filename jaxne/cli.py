@@ -8,6 +8,7 @@ Errors of the project's own type print one line (``error: ...``) and exit with s
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import pathlib
 import sys
@@ -19,9 +20,9 @@ __all__ = ["main", "use_all_cpu_cores"]
 
 def _run(args) -> int:
     from .errors import fail
-    from .io._files import folder_name, output_folder
+    from .io._files import check_replaceable, folder_name, output_folder
     from .io._provenance import resolved_toml
-    from .run import run_scenario
+    from .run import check_before_work, run_scenario
     from .scenarios import load
     from .scenarios.tables import parse_overrides
 
@@ -45,6 +46,8 @@ def _run(args) -> int:
                  "[scenario] name, or run them one at a time with different --out folders")
         seen[sc.name] = arg
         output_folder(pathlib.Path(args.out) / sc.name, create=False)
+        check_replaceable(pathlib.Path(args.out) / sc.name, "--out")  # never another's folder
+        check_before_work(sc, args.t1)
     done = []
     try:
         for sc in problems:
@@ -71,6 +74,8 @@ def _montecarlo(args) -> int:
     import jax
 
     from ._distributed import connect
+    from ._options import check_fixed_step
+    from .batch._executors import open_executor
     from .figures._plots import montecarlo_figures
     from .io._files import output_folder
     from .montecarlo import montecarlo
@@ -85,15 +90,21 @@ def _montecarlo(args) -> int:
     if args.coordinator:
         connect(args.coordinator, args.num_processes, args.process_id, args.coordinator_timeout)
     sc = load(args.scenario, args.overrides)
+    check_fixed_step(sc.options, args.t1 or sc.t1)
+    share = {} if args.chunks_of is None else dict(zip(("process_index", "process_count"),
+                                                        _share(args.chunks_of)))
     try:
-        res = montecarlo(sc, args.samples, args.seed, chunk=args.chunk, t1=args.t1, out=args.out,
-                         resume=args.resume, progress=not args.quiet,
-                         overrides=parse_overrides(args.overrides))
+        with contextlib.ExitStack() as stack:
+            ex = None if args.executor is None else stack.enter_context(open_executor(args.executor))
+            res = montecarlo(sc, args.samples, args.seed, chunk=args.chunk, t1=args.t1,
+                             out=args.out, resume=args.resume, progress=not args.quiet,
+                             overrides=parse_overrides(args.overrides), executor=ex, **share)
     except KeyboardInterrupt:
         raise _Interrupted(f"the finished chunks are kept in {pathlib.Path(args.out) / 'chunks'}; "
                            "run the same command with --resume to go on from there") from None
     if res is None:
-        print(f"process {jax.process_index()}: my chunks are written; run again with --resume "
+        me = share.get("process_index", jax.process_index())
+        print(f"process {me}: my chunks are written; run again with --resume "
               "once every process has finished to aggregate")
         return 0
     figs = montecarlo_figures(res, args.out, name=sc.name)
@@ -113,11 +124,13 @@ def _montecarlo(args) -> int:
 def _sweep(args) -> int:
     import tomllib
 
+    from ._options import check_fixed_step
+    from .batch._executors import open_executor
     from .errors import fail
     from .io._provenance import Phases, provenance
     from .scenarios import load
     from .scenarios.tables import parse_overrides
-    from .sweeps import sweep, write
+    from .sweeps import check_folder, sweep, write
 
     key, sep, text = args.sweep.partition("=")
     try:
@@ -128,14 +141,17 @@ def _sweep(args) -> int:
                                         for v in values):
         fail("--sweep", f"bad sweep {args.sweep!r}", "write KEY=V1,V2,... with numbers, e.g. "
              "--sweep communication.dropout=0,0.3,0.6")
-    if args.resume or args.coordinator:
-        fail("--sweep", "a sweep runs in one process and keeps no chunk files",
-             "leave out --resume and --coordinator")
+    if args.resume or args.coordinator or args.chunks_of:
+        fail("--sweep", "a sweep keeps no chunk files and runs from this process (its chunks "
+             "may run as tasks of an --executor)", "leave out --resume, --coordinator and --chunks-of")
     sc = load(args.scenario, args.overrides)
+    check_folder(args.out, sc.name, key.strip(), flag="--out")  # another sweep's files: before work
+    check_fixed_step(sc.options, args.t1 or sc.t1)
     phases = Phases()
-    with phases.compiling("samples", "compilation"):
+    with phases.compiling("samples", "compilation"), contextlib.ExitStack() as stack:
+        ex = None if args.executor is None else stack.enter_context(open_executor(args.executor))
         res = sweep(sc, key.strip(), values, args.samples, args.seed, chunk=args.chunk, t1=args.t1,
-                    progress=not args.quiet)
+                    progress=not args.quiet, executor=ex)
     prov = provenance(sc, phases=phases, overrides=parse_overrides(args.overrides), argv=_command(args))
     out = pathlib.Path(args.out)
     write(res, out, provenance=prov)
@@ -146,6 +162,17 @@ def _sweep(args) -> int:
               f"{fmt(r['final_error_q90'])}), {r['non_finite']} non-finite")
     print(f"wrote {out}/sweep.json, sweep.png")
     return 0
+
+
+def _share(text: str) -> tuple[int, int]:
+    """``--chunks-of I/P`` as ``(I, P)``, checked."""
+    from .errors import fail
+
+    i, _, p = text.partition("/")
+    if not (i.isdigit() and p.isdigit() and 0 <= int(i) < int(p)):
+        fail("--chunks-of", f"expected I/P with 0 <= I < P, got {text!r}",
+             "pass --chunks-of 0/4 .. 3/4 (e.g. --chunks-of $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT)")
+    return int(i), int(p)
 
 
 def _check_montecarlo_flags(args) -> None:
@@ -161,6 +188,13 @@ def _check_montecarlo_flags(args) -> None:
     if not 0 <= args.process_id < args.num_processes:
         fail("--process-id", f"must be between 0 and {args.num_processes - 1} (--num-processes "
              f"{args.num_processes}), got {args.process_id}", "number the processes 0 .. P-1")
+    exclusive = [f for f, v in (("--executor", args.executor), ("--chunks-of", args.chunks_of),
+                                ("--coordinator", args.coordinator)) if v]
+    if len(exclusive) > 1:
+        fail(exclusive[1], f"cannot be combined with {exclusive[0]}",
+             "choose one way to spread the chunks")
+    if args.chunks_of is not None:
+        _share(args.chunks_of)
     if args.num_processes > 1 and not args.coordinator:
         fail("--num-processes", f"{args.num_processes} processes need --coordinator HOST:PORT "
              "(without it every process would compute every chunk)",
@@ -173,12 +207,16 @@ def _check_montecarlo_flags(args) -> None:
 
 
 def _tune(args) -> int:
+    from ._options import check_fixed_step
     from .io._provenance import Phases, provenance
     from .scenarios import load
     from .scenarios.tables import parse_overrides
     from .tune import TuneOptions, compute, table, write
+    from .tune._pareto import check_count
     from .tune._report import wrote_line
 
+    if args.pareto is not None:  # before the first rollout (0 would quietly draw no front)
+        check_count(args.pareto, "--pareto")
     params = args.params
     if args.gains is not None:  # the first release's name of --params
         print("--gains is deprecated for jaxne tune: use --params", file=sys.stderr)
@@ -186,6 +224,7 @@ def _tune(args) -> int:
     options = TuneOptions(steps=args.steps, batch=args.batch, t1=args.t1, learning_rate=args.lr,
                           heldout=args.heldout, params=params, peak_limit=args.peak_limit)
     sc = load(args.scenario, args.overrides)
+    check_fixed_step(sc.options, options.t1)
     phases = Phases()
     prov = provenance(sc, overrides=parse_overrides(args.overrides), argv=_command(args))
     study = compute(sc, options, key=args.seed, with_sensitivity=args.sensitivity,
@@ -221,6 +260,10 @@ def _read_gains(path):
     if missing:
         fail(f"--gains {missing[0]}", f"missing in {path} (its gains: {sorted(g)}; needed: alpha, "
              "beta, gamma, kappa)", "pass a tuned_gains.json written by jaxne tune")
+    for k, v in g.items():  # Gains would take an array, and summary.json fail on it later
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            fail(f"--gains {k}", f"expected one number in {path}, got {v!r}",
+                 f'write one number per gain, e.g. "{k}": 3.0')
     return Gains(**g)
 
 
@@ -293,6 +336,13 @@ def parser() -> argparse.ArgumentParser:
     mc.add_argument("--process-id", type=int, default=0, help="this process's id, 0 .. P-1")
     mc.add_argument("--coordinator-timeout", type=float, default=60.0,
                     help="seconds to wait for the coordinator (process 0) and the other processes")
+    mc.add_argument("--chunks-of", default=None, metavar="I/P",
+                    help="compute share I of P (chunks k with k mod P = I) with no coordinator, "
+                    "e.g. one Slurm array task each; a later --resume aggregates")
+    mc.add_argument("--executor", default=None, metavar="SPEC",
+                    help="run each chunk as a task: processes:K (a local pool), dask-local:K (a "
+                    "Dask cluster on this machine) or dask://HOST:PORT (a Dask scheduler); the "
+                    "workers write into --out, which they must all see")
     mc.add_argument("--cpu-devices", type=int, default=None,
                     help="CPU devices to shard over (None: one per core)")
     mc.add_argument("--sweep", default=None, metavar="KEY=V1,V2,...",

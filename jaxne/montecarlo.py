@@ -31,12 +31,13 @@ import jax
 
 from ._options import with_fields
 from ._progress import progress_bar
-from .batch._chunks import FIELDS, config_hash, load_chunk, save_chunk
+from .batch._chunks import FIELDS, load_chunk, save_chunk
 from .batch._draws import MCConfig
 from .batch._options import StudyOptions
 from .batch._stats import MCResult, aggregate, montecarlo_dataset
 from .batch._study import Study, prepare
-from .errors import fail
+from .batch._tasks import chunk_path, run_task, tasks_for
+from .errors import JaxneError, fail
 from .io._files import atomic_path, atomic_write_json, output_folder
 from .io._lock import folder_lock
 from .io._provenance import Phases, provenance
@@ -45,7 +46,7 @@ __all__ = ["MCConfig", "MCResult", "StudyOptions", "montecarlo", "write"]
 
 
 def montecarlo(problem, n_samples: int, key, options: StudyOptions | None = None, *, out=None,
-               resume: bool = False, on_chunk=None, **fields) -> MCResult | None:
+               resume: bool = False, on_chunk=None, executor=None, **fields) -> MCResult | None:
     """Run ``n_samples`` closed-loop rollouts of ``problem`` over random disturbances and plants.
 
     **Arguments:** ``problem`` (a :class:`jaxne.Problem`, e.g. from :func:`jaxne.scenarios.load`;
@@ -58,8 +59,12 @@ def montecarlo(problem, n_samples: int, key, options: StudyOptions | None = None
     aggregate (:func:`write` without the figures; none: keep in memory); ``resume`` (reuse
     finished chunk files); ``on_chunk`` (called as ``on_chunk(index, arrays)`` after each chunk
     this process computes, once its file is written: progress reports, or a test that stops a
-    run half-way). The files' provenance records the overrides, the start and end time and the
-    wall time of each phase.
+    run half-way); ``executor`` (anything whose ``submit(fn, arg)`` returns a future with
+    ``.result()``: Dask's ``Client``, submitit's executor, a ``concurrent.futures`` pool, Ray's):
+    each missing chunk is then one task (:mod:`jaxne.batch._tasks`) that rebuilds the problem
+    on its worker and writes its file into ``out`` (a folder every worker sees), and this
+    process aggregates the files; results are identical to an in-process run. The files'
+    provenance records the overrides, the start and end time and the wall time of each phase.
 
     **Returns:** an :class:`MCResult` once every chunk exists (``None`` on a process whose
     peers have not finished yet: aggregate later with ``resume=True``).
@@ -70,18 +75,24 @@ def montecarlo(problem, n_samples: int, key, options: StudyOptions | None = None
     check = None if out is None else (lambda: output_folder(out, "out", create=False))
     with phases("oracle and set-up"):
         study = prepare(problem, n_samples, key, opts, check=check)
-    meta = _meta(study)
+    meta = study.meta()
     pi = jax.process_index() if opts.process_index is None else opts.process_index
     pc = jax.process_count() if opts.process_count is None else opts.process_count
     if out is None:
+        if executor is not None:
+            fail("out", "an executor's tasks write their chunks into a folder, and none was given",
+                 "pass out=FOLDER (--out), on a filesystem every worker sees")
         results = _run_chunks(study, range(study.n_chunks), None, meta, pi, opts.progress, on_chunk)
         return _with_record(aggregate(results, study.n_chunks, study.ts), study, meta)
     out = output_folder(out, "out")
     with folder_lock(out, config=meta["config"], process_index=pi, process_count=pc) as peers:
-        cdir = _chunk_folder(out, resume, peers)
+        cdir = _chunk_folder(out, resume, peers or pc > 1)
         with phases.compiling("samples", "compilation"):
-            results = _run_chunks(study, range(pi, study.n_chunks, pc), cdir, meta, pi,
-                                  opts.progress, on_chunk)
+            if executor is None:
+                results = _run_chunks(study, range(pi, study.n_chunks, pc), cdir, meta, pi,
+                                      opts.progress, on_chunk)
+            else:
+                results = _run_tasks(executor, study, cdir, meta, opts, on_chunk)
         if not _load_the_others(results, study, cdir, meta):
             return None  # another process has not written its chunks yet
         with phases("aggregate"):
@@ -116,14 +127,6 @@ def write(result: MCResult, out, *, provenance: dict | None = None, figures: boo
     return files
 
 
-def _meta(study: Study) -> dict:
-    """What every chunk file of ``study`` records (its configuration hash included)."""
-    return {"seed": study.seed, "key": study.key_words, "n_samples": study.n_samples,
-            "chunk": study.chunk, "t1": study.t1,
-            "config": config_hash(study.problem, study.n_samples, study.key_words, study.t1,
-                                  study.chunk, study.cfg, study.gains)}
-
-
 def _with_record(result: MCResult, study: Study, meta: dict) -> MCResult:
     """``result`` with what :func:`write` records beside its arrays."""
     record = {"scenario": study.problem.name, "names": study.problem.game.names, **meta,
@@ -137,7 +140,9 @@ def _expect(meta: dict, k: int) -> dict:
 
 
 def _chunk_folder(out, resume: bool, peers):
-    """``out/chunks``, created; refuse a folder holding another run's chunks unless resuming."""
+    """``out/chunks``, created; refuse a folder holding another run's chunks unless resuming
+    or sharing the run with ``peers`` (live processes of it, or ``True`` for a run split over
+    processes: their chunks are checked against this run's when loaded)."""
     cdir = out / "chunks"
     try:
         cdir.mkdir(exist_ok=True)
@@ -171,6 +176,36 @@ def _run_chunks(study: Study, mine, cdir, meta: dict, pi: int, progress: bool, o
         bar.update(1)
         bar.set_postfix(samples_per_s=f"{done_samples / (time.perf_counter() - start):.2f}")
     bar.close()
+    return results
+
+
+def _run_tasks(executor, study: Study, cdir, meta: dict, opts: StudyOptions, on_chunk) -> dict:
+    """Submit one task per missing chunk to ``executor``, wait for each, and load every chunk
+    (those written before included): the results of :func:`_run_chunks`, computed elsewhere."""
+    missing = [k for k in range(study.n_chunks) if not chunk_path(cdir, k).exists()]
+    futures = [executor.submit(run_task, task) for task in tasks_for(study, missing, cdir, meta, opts)]
+    bar = progress_bar(study.n_chunks, "Monte Carlo (tasks)", "chunk", opts.progress)
+    bar.update(study.n_chunks - len(missing))
+    results: dict[int, dict] = {}
+    try:
+        for k, future in zip(missing, futures):
+            try:
+                future.result()
+            except JaxneError:
+                raise
+            except Exception as exc:
+                fail("executor", f"the task of chunk {k} failed ({type(exc).__name__}: {exc})",
+                     "run the same command with --resume: the chunks written are kept")
+            results[k] = load_chunk(chunk_path(cdir, k), _expect(meta, k))
+            if on_chunk is not None:
+                on_chunk(k, results[k])
+            bar.update(1)
+    except BaseException:
+        for future in futures:
+            future.cancel()
+        raise
+    finally:
+        bar.close()
     return results
 
 

@@ -17,14 +17,14 @@ import jax
 import numpy as np
 
 from . import metrics
-from ._options import check_horizon, check_saved_size
+from ._options import check_fixed_step, check_horizon, check_saved_size
 from ._simulate import simulate_loop
 from .equilibrium import _theory as theory
 from .equilibrium._assumptions import check_assumptions, slater_margins
 from .equilibrium._certificate import certify
 from .equilibrium._oracle import solve_ne
 from .errors import JaxneError
-from .io._files import atomic_write_json, output_folder, staged_folder
+from .io._files import RUN_MARKER, atomic_write_json, check_replaceable, output_folder, staged_folder
 from .io._provenance import Phases, provenance
 from .plants import ELPlant
 
@@ -225,8 +225,8 @@ def summarise(problem, traj, analysis: Analysis, *, gains=None, wall: float | No
         "peak_speed": float(np.abs(np.asarray(traj.states.xdot)).max()),
         "peak_control": float(metrics.peak_control(u)),
         "d_hat_final": dhat[-1].tolist(),
-        "invariants": {"max_drift_sum_rho": float(np.abs(rho_sum - rho_sum[0]).max()),
-                       "max_drift_sum_zeta": float(np.abs(zeta_sum - zeta_sum[0]).max()),
+        "invariants": {"max_drift_sum_rho": _drift(rho_sum),  # None: no coupling constraint
+                       "max_drift_sum_zeta": _drift(zeta_sum),
                        "final_eta_minus_x": float(np.abs(np.asarray(traj.eta[-1]) - x_final).max()),
                        "final_estimates_minus_eta": float(np.abs(
                            np.asarray(traj.estimates[-1]) - np.asarray(traj.eta[-1])[None]).max())},
@@ -234,6 +234,13 @@ def summarise(problem, traj, analysis: Analysis, *, gains=None, wall: float | No
         "scene": None if problem.scene is None else {
             f.name: getattr(problem.scene, f.name) for f in dataclasses.fields(problem.scene)},
     }
+
+
+def _drift(sums) -> float | None:
+    """The largest drift of a conserved sum from its start (``None`` when there is nothing to
+    sum: a game without coupling constraints has no ``rho``)."""
+    sums = np.asarray(sums)
+    return None if sums[0].size == 0 else float(np.abs(sums - sums[0]).max())
 
 
 def saved_floats(problem) -> int:
@@ -263,6 +270,16 @@ class RunResult:
     phases: Phases
 
 
+def check_before_work(problem, t1=None) -> float | None:
+    """What :func:`compute` checks before any work, for callers that check several problems
+    first: ``t1`` (``None``: the problem's own horizon; returned as a float), the size of the
+    saved trajectory, and a fixed step no longer than the save interval and the horizon."""
+    t1 = None if t1 is None else check_horizon(t1)
+    check_saved_size(t1 or float(problem.t1), float(problem.options.save_every), saved_floats(problem))
+    check_fixed_step(problem.options, t1 or float(problem.t1))
+    return t1
+
+
 def compute(problem, *, t1: float | None = None, gains=None, progress: bool = True, echo=None,
             overrides=None, argv=None) -> RunResult:
     """Analyse ``problem`` (:func:`analyse`), simulate it and summarise (:func:`summarise`).
@@ -274,8 +291,7 @@ def compute(problem, *, t1: float | None = None, gains=None, progress: bool = Tr
     checked before any work. Writes nothing.
     """
     gains = gains or problem.gains
-    t1 = None if t1 is None else check_horizon(t1)
-    check_saved_size(t1 or float(problem.t1), float(problem.options.save_every), saved_floats(problem))
+    t1 = check_before_work(problem, t1)
     phases = Phases()
     with phases("oracle and assumption checks"):
         analysis = analyse(problem, gains)
@@ -302,16 +318,22 @@ def write(result: RunResult, out) -> list[str]:
     (with the file names) of ``result`` into the folder ``out``, and return the file names.
 
     The files go into a temporary folder beside ``out`` that replaces ``out`` whole at the end
-    (:func:`jaxne.io._files.staged_folder`): an interrupted write leaves ``out`` as it was."""
+    (:func:`jaxne.io._files.staged_folder`): an interrupted write leaves ``out`` as it was. An
+    existing ``out`` is replaced only when it is a jaxne run folder that no jaxne process holds
+    locked and that holds nothing jaxne did not write (:func:`jaxne.io._files.check_replaceable`,
+    checked before the files are written and again just before the swap); the new folder holds
+    the marker ``.jaxne-run`` that says so."""
     from .figures._plots import plot_all
 
     problem, traj, analysis, summary = result.problem, result.trajectory, result.analysis, result.summary
     phases = result.phases
     output_folder(out, "out", create=False)  # a file is never replaced by the run's folder
-    with staged_folder(out) as staged:  # out is replaced whole, or left as it was
+    check_replaceable(out, "out")  # nor a folder a run did not write, nor a locked one
+    with staged_folder(out, check=lambda: check_replaceable(out, "out")) as staged:
         with phases("trajectory file"):
             traj.save(staged / TRAJECTORY_FILE, problem.game, x_star=analysis.x_star,
-                      attrs={"scenario": problem.name, "provenance": summary.get("provenance")})
+                      attrs={"scenario": problem.name, "provenance": summary.get("provenance")},
+                      coalition_names=None if problem.scene is None else problem.scene.coalition_names)
         summary["trajectory_file"] = TRAJECTORY_FILE
         with phases("figures"):
             summary["figures"] = plot_all(traj, problem.game, staged, x_star=analysis.x_star,
@@ -320,6 +342,9 @@ def write(result: RunResult, out) -> list[str]:
         if "provenance" in summary:
             summary["provenance"].update(phases.to_dict())
         atomic_write_json(staged / "summary.json", summary)
+        atomic_write_json(staged / RUN_MARKER, {"written_by": "jaxne run", "scenario": problem.name,
+                                                "jaxne_version": (summary.get("provenance") or {})
+                                                .get("jaxne_version")})
     return ["summary.json", TRAJECTORY_FILE, *summary["figures"]]
 
 
@@ -347,6 +372,7 @@ def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
     **Returns:** the summary dict (also written to ``out/summary.json``).
     """
     output_folder(out, "out", create=False)  # checked before any work
+    check_replaceable(out, "out")
     result = compute(problem, t1=t1, gains=gains, progress=progress, echo=echo,
                      overrides=overrides, argv=argv)
     write(result, out)

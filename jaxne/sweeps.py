@@ -10,24 +10,27 @@ several sweeps as a Markdown table (README "Beyond the ideal model").
 from __future__ import annotations
 
 import dataclasses
+import json
+import pathlib
 
-import jax
-import jax.numpy as jnp
 import numpy as np
-from jax.sharding import NamedSharding, PartitionSpec
 
 from ._options import with_fields
 from ._progress import progress_bar
-from .batch._chunks import FIELDS
 from .batch._options import StudyOptions
-from .batch._rollout import batch_rollout, sample_mesh
 from .batch._stats import aggregate
 from .batch._study import prepare
-from .errors import fail
+from .batch._sweep import sweep_chunk, variants
+from .batch._tasks import run_sweep_task, sweep_tasks
+from .errors import JaxneError, fail
 from .io._files import atomic_write_json, output_folder
+from .io._lock import folder_lock
 from .metrics import time_to
 
 __all__ = ["SweepResult", "sweep", "sweep_table", "write"]
+
+#: The files :func:`write` puts into its folder; ``sweep.json`` says whose they are.
+SWEEP_FILES = ("sweep.json", "sweep.png")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,22 +70,8 @@ class SweepResult:
         return out
 
 
-def swept_stack(pairs):
-    """``(gains, realism)`` pairs, one per value, stacked on a leading axis; a half that is the
-    same at every value is ``None`` instead (:func:`jaxne.montecarlo.batch_rollout` then keeps it
-    unbatched, one computation for the whole batch)."""
-    def stack(parts):
-        leaves = [jax.tree.leaves(p) for p in parts]
-        if all(all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in zip(leaves[0], other))
-               for other in leaves[1:]):
-            return None
-        return jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x, float) for x in a]), *parts)
-
-    return stack([p[0] for p in pairs]), stack([p[1] for p in pairs])
-
-
 def sweep(problem, setting: str, values, n_samples: int, key,
-          options: StudyOptions | None = None, *, out=None, **fields) -> SweepResult:
+          options: StudyOptions | None = None, *, out=None, executor=None, **fields) -> SweepResult:
     """Monte Carlo of ``problem`` at every value of one numeric setting, batched: each chunk of
     samples runs at every value in **one** vmapped rollout (values x samples wide).
 
@@ -95,27 +84,28 @@ def sweep(problem, setting: str, values, n_samples: int, key,
     ``options``: a :class:`jaxne.batch.StudyOptions` (its ``chunk``, ``t1``, ``config`` and
     ``progress`` apply), or its fields as keywords (``sweep(problem, "gains.alpha", [1, 3], 8,
     0, t1=5.0)``). ``out``: a folder to :func:`write` the result into (none: keep it in memory).
+    ``executor``: any executor (``submit(fn, arg)`` returning futures, as for
+    :func:`jaxne.montecarlo.montecarlo`): each chunk is then one task that rebuilds the problem
+    on its worker and returns its arrays (no shared folder needed); results are identical.
     """
     opts = with_fields(options, fields, StudyOptions, "sweep",
                        'sweep(problem, "gains.alpha", [1, 3], 8, 0, t1=5.0)')
     values = list(values)
-    if not values:
-        fail("values", "the sweep has no values", f"give {setting} at least one value")
-    variants = [problem.with_setting(setting, v) for v in values]
-    pairs = [(p.gains, p.realism) for p in variants]
-    if len({jax.tree.structure(pr) for pr in pairs}) > 1:
-        fail(setting, "changes the compiled program (which effects are on, a mode, the delay or a "
-             "seed), so its values cannot share one batch", "sweep a numeric setting, or run "
-             "each value on its own with --set")
+    probs, stacked = variants(problem, setting, values)
     if opts.gains is not None:
         fail("sweep.gains", "a sweep runs on the problem's own gains (and the swept one)",
              "pass problem.replace(gains=...) instead")
-    study = prepare(variants[0], n_samples, key, opts, values=len(values))
-    stacked = swept_stack(pairs)
+    if out is not None:  # before any work: a folder that cannot take the files
+        check_folder(output_folder(out, "out", create=False), problem.name, setting)
+    study = prepare(probs[0], n_samples, key, opts, values=len(values))
     per_value: list[list[dict]] = [[] for _ in values]
     bar = progress_bar(study.n_chunks, f"sweep {setting}", "chunk", opts.progress)
-    for k in range(study.n_chunks):
-        for v, arrays in enumerate(_sweep_chunk(study, k, stacked, len(values))):
+    if executor is None:
+        chunks = (sweep_chunk(study, k, stacked, len(values)) for k in range(study.n_chunks))
+    else:
+        chunks = _tasks_results(executor, study, problem, setting, values, opts)
+    for per_chunk in chunks:
+        for v, arrays in enumerate(per_chunk):
             per_value[v].append(arrays)
         bar.update(1)
     bar.close()
@@ -127,38 +117,69 @@ def sweep(problem, setting: str, values, n_samples: int, key,
     return result
 
 
-def write(result: SweepResult, out, *, provenance: dict | None = None) -> list[str]:
+def check_folder(out, scenario: str, setting: str, *, replace: bool = False, flag: str = "out") -> None:
+    """Refuse (one line naming the folder and the fix) to overwrite another sweep's files in
+    ``out``: a ``sweep.json`` of another scenario or setting, or a ``sweep.json`` / ``sweep.png``
+    that is no sweep's. A sweep of the same ``setting`` on the same ``scenario`` is a rerun and
+    replaces them; ``replace`` replaces any."""
+    out = pathlib.Path(out)
+    present = [f for f in SWEEP_FILES if (out / f).exists()]
+    if replace or not present:
+        return
+    try:
+        old = json.loads((out / "sweep.json").read_text())
+    except (OSError, ValueError):
+        old = None
+    if isinstance(old, dict) and "setting" in old and "scenario" in old:
+        if old["scenario"] == scenario and old["setting"] == setting:
+            return  # a rerun of the same sweep
+        what = f"the sweep of {old['setting']} on {old['scenario']!r}"
+    else:
+        what = f"{' and '.join(present)} that jaxne cannot read as a sweep's"
+    fail(flag, f"{out} already holds {what}; this sweep of {setting} on {scenario!r} would "
+         "overwrite its sweep.json and sweep.png", "choose another --out, or delete "
+         f"{out / 'sweep.json'} and {out / 'sweep.png'} yourself if they may go")
+
+
+def write(result: SweepResult, out, *, provenance: dict | None = None, replace: bool = False) -> list[str]:
     """Write a sweep's ``result`` into the folder ``out``: ``sweep.json`` (the scenario, the
     setting, samples and seed, :meth:`SweepResult.rows` and ``provenance``) and ``sweep.png``
-    (:func:`jaxne.figures.sweep_figure`). Returns the file names."""
+    (:func:`jaxne.figures.sweep_figure`). Returns the file names.
+
+    Another sweep's files in ``out`` are never overwritten (:func:`check_folder`; ``replace``
+    overwrites them), and the files are written under the folder's lock
+    (:mod:`jaxne.io._lock`), as Monte Carlo writes its own: a run writing into ``out`` at the
+    same time is refused."""
     from .figures._plots import sweep_figure
 
     out = output_folder(out, "out")
-    atomic_write_json(out / "sweep.json", {"scenario": result.scenario, "setting": result.setting,
-                                           "samples": result.samples, "seed": result.seed,
-                                           "rows": result.rows(), "provenance": provenance})
-    sweep_figure([result], out / "sweep.png", name=result.scenario)
-    return ["sweep.json", "sweep.png"]
+    config = f"sweep {result.scenario} {result.setting}"
+    with folder_lock(out, config=config):
+        check_folder(out, result.scenario, result.setting, replace=replace)
+        atomic_write_json(out / "sweep.json", {"written_by": "jaxne sweep", "scenario": result.scenario,
+                                               "setting": result.setting, "samples": result.samples,
+                                               "seed": result.seed, "rows": result.rows(),
+                                               "provenance": provenance})
+        sweep_figure([result], out / "sweep.png", name=result.scenario)
+    return list(SWEEP_FILES)
 
 
-def _sweep_chunk(study, k: int, stacked, V: int) -> list[dict]:
-    """Chunk ``k`` of ``study`` at each of the ``V`` values of ``stacked`` in one vmapped
-    rollout, value-major (value ``v``, sample ``s`` at ``v W + s``): one dict per value."""
-    lo, hi = study.span(k)
-    idx = list(range(lo, hi))
-    dists, mus, streams = study.inputs(idx)
-    W = len(idx)
-    tile = lambda a: jnp.concatenate([a] * V)
-    dists_t, mus_t, streams = jax.tree.map(tile, dists), jax.tree.map(tile, mus), tile(streams)
-    settings = jax.tree.map(lambda a: jnp.repeat(a, W, axis=0), stacked)  # None stays
-    devices = jax.local_devices()
-    if len(devices) > 1 and (V * W) % len(devices) == 0:  # shard as montecarlo does
-        spec = NamedSharding(sample_mesh(devices), PartitionSpec("samples"))
-        dists_t, mus_t, streams, settings = jax.device_put((dists_t, mus_t, streams, settings), spec)
-    base = study.problem
-    res = batch_rollout(study.loop, study.y0, study.x_star, base.gains, dists_t, mus_t, study.ts,
-                        study.t1, base.options, streams=streams, settings=settings)
-    return [{f: np.asarray(res[f])[v * W:(v + 1) * W] for f in FIELDS} for v in range(V)]
+def _tasks_results(executor, study, problem, setting: str, values: list, opts: StudyOptions):
+    """Each chunk's per-value arrays, computed as tasks of ``executor``, in chunk order."""
+    futures = [executor.submit(run_sweep_task, task)
+               for task in sweep_tasks(study, problem, setting, values, opts)]
+    try:
+        for k, future in enumerate(futures):
+            try:
+                yield future.result()
+            except JaxneError:
+                raise
+            except Exception as exc:
+                fail("executor", f"the task of chunk {k} failed ({type(exc).__name__}: {exc})",
+                     "run the sweep again (a sweep keeps no chunk files)")
+    finally:
+        for future in futures:
+            future.cancel()
 
 
 def _finite_or_none(v):

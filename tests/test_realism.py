@@ -272,7 +272,7 @@ def test_a_sweep_is_the_settings_run_one_by_one_on_the_same_samples():
 def test_a_sweep_batches_only_the_half_that_varies():
     """swept_stack: the unswept half (gains for a realism setting, realism for a gain) is None,
     so batch_rollout keeps it unbatched and vmap shares what does not vary across the batch."""
-    from jaxne.sweeps import swept_stack
+    from jaxne.batch._sweep import swept_stack
 
     base = load(TINY, {"actuators.limit": 10.0})
     limits = [base.with_setting("actuators.limit", v) for v in (10.0, 20.0, 40.0)]

@@ -20,7 +20,7 @@ from jax.sharding import NamedSharding, PartitionSpec
 from .._memory import check_fits
 from .._options import check_horizon, save_grid
 from ..errors import fail
-from ._chunks import FIELDS, as_key
+from ._chunks import FIELDS, as_key, config_hash
 from ._draws import MCConfig, check_sampled_plants, sample_batch
 from ._options import StudyOptions, count
 from ._rollout import batch_rollout, sample_mesh, setup
@@ -56,6 +56,13 @@ class Study:
     def n_chunks(self) -> int:
         """Chunks of ``chunk`` samples covering ``n_samples``."""
         return -(-self.n_samples // self.chunk)
+
+    def meta(self) -> dict:
+        """What every chunk file of this study records (its configuration hash included)."""
+        return {"seed": self.seed, "key": self.key_words, "n_samples": self.n_samples,
+                "chunk": self.chunk, "t1": self.t1,
+                "config": config_hash(self.problem, self.n_samples, self.key_words, self.t1,
+                                      self.chunk, self.cfg, self.gains)}
 
     def span(self, k: int) -> tuple[int, int]:
         """The sample indices ``[lo, hi)`` of chunk ``k``."""

@@ -57,11 +57,11 @@ def finish(fig, ax, path, *, xlabel, ylabel, title, legend=True):
 def _spread_labels(points, ax, *, near: float = 0.03, step: float = 7.0):
     """Offsets (points) for one label per point so that labels of points closer than ``near``
     of the plot's span do not sit on one another: each such neighbour moves one ``step`` up."""
-    pts = np.asarray(points, dtype=float)
-    span = max(float(np.ptp(pts[:, 0])), float(np.ptp(pts[:, 1])), 1e-12)
+    pts = np.asarray(points, dtype=float).reshape(len(points), -1)  # one coordinate (r = 1) too
+    span = max(float(np.ptp(pts, axis=0).max(initial=0.0)), 1e-12)
     offsets, placed = [], []
     for p in pts:
-        k = sum(1 for q in placed if np.hypot(*(p - q)) < near * span)
+        k = sum(1 for q in placed if np.linalg.norm(p - q) < near * span)
         offsets.append((3.0, 3.0 + step * k))
         placed.append(p)
     return offsets
@@ -83,12 +83,17 @@ def _name(game, a):
 
 def battlefield(traj, game, path, *, x_star=None, scene=None, title="Battlefield"):
     """Trajectories in the plane, start (circle), end (square), NE (cross), and the scene's box,
-    centres and lines (:class:`jaxne.Scene`)."""
+    centres and lines (:class:`jaxne.Scene`). Agents of one coordinate (``r = 1``) are drawn
+    against time instead (the NE's crosses at the last time)."""
     box = None if scene is None else scene.box
     centres = None if scene is None else scene.centres
     supply = None if scene is None else scene.lines
     names = None if scene is None else scene.coalition_names
     pos = np.asarray(traj.positions)
+    line = pos.shape[-1] == 1  # one coordinate per agent: x[0] against time
+    if line:
+        ts = np.asarray(traj.ts, dtype=float)
+        pos = np.stack([np.broadcast_to(ts[:, None], pos.shape[:2]), pos[..., 0]], axis=-1)
     fig, ax = plt.subplots(figsize=(7.5, 6.5))
     if box is not None:
         x0, x1, y0, y1 = box
@@ -114,7 +119,8 @@ def battlefield(traj, game, path, *, x_star=None, scene=None, title="Battlefield
                  Line2D([], [], ls="", marker="s", color="k", label="end")]
     if x_star is not None:
         xs = np.asarray(x_star)
-        ax.plot(xs[:, 0], xs[:, 1], "x", color="k", ms=7, mew=1.5)
+        ax.plot(*((np.full(len(xs), pos[-1, 0, 0]), xs[:, 0]) if line else (xs[:, 0], xs[:, 1])),
+                "x", color="k", ms=7, mew=1.5)
         extra.append(Line2D([], [], ls="", marker="x", color="k", label="NE (oracle)"))
     if centres is not None:
         for i, c in enumerate(centres):
@@ -127,10 +133,14 @@ def battlefield(traj, game, path, *, x_star=None, scene=None, title="Battlefield
             ax.axvline(front, color=COALITION_COLOURS[i], ls=":", lw=1)
         extra += [Line2D([], [], color="0.3", ls="--", label="supply line"),
                   Line2D([], [], color="0.3", ls=":", label="limit on the swarm's mean x (coupling)")]
-    ax.set_xlabel("x (m)" if box is not None else "x[0] (first coordinate)")
-    ax.set_ylabel("y (m)" if box is not None else "x[1] (second coordinate)")
+    if line:
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("x[0] (the one coordinate)")
+    else:
+        ax.set_xlabel("x (m)" if box is not None else "x[0] (first coordinate)")
+        ax.set_ylabel("y (m)" if box is not None else "x[1] (second coordinate)")
+        ax.set_aspect("equal", adjustable="datalim")
     ax.set_title(title)
-    ax.set_aspect("equal", adjustable="datalim")
     _team_legend(ax, game, extra, names)
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=DPI)
@@ -182,8 +192,9 @@ def plot_all(traj, game, out, *, x_star=None, scene=None, name="", cost_scale: f
     ts = np.asarray(traj.ts)
     names = None if scene is None else scene.coalition_names
     files = []
+    what = "trajectories in the plane" if game.r >= 2 else "the one coordinate over time"
     battlefield(traj, game, out / "battlefield.png", x_star=x_star, scene=scene,
-                title=f"{name}: trajectories in the plane" if name else "Trajectories")
+                title=f"{name}: {what}" if name else what.capitalize())
     files.append("battlefield.png")
     if scene is not None and scene.heading is not None:
         _time_series(ts, np.rad2deg(np.asarray(traj.x[..., scene.heading])), game,

@@ -10,7 +10,7 @@ import pathlib
 import numpy as np
 
 from .._problem import Scene
-from .._trajectory import load_trajectory
+from .._trajectory import _read
 from ..errors import fail
 from ..io._files import atomic_path, output_folder
 
@@ -35,9 +35,11 @@ class SavedGame:
 
 
 def load_result(folder):
-    """``(trajectory, game, x_star, scene, name, cost_scale)`` of a folder ``jaxne run`` wrote."""
-    import xarray as xr
+    """``(trajectory, game, x_star, scene, name, cost_scale)`` of a folder ``jaxne run`` wrote.
 
+    Raises :class:`jaxne.errors.ValidationError` (one line: the file, what is wrong, the fix)
+    for a missing or damaged folder, ``summary.json`` or ``trajectory.nc``
+    (:func:`jaxne.load_trajectory`'s checks)."""
     folder = pathlib.Path(folder)
     how = "pass a folder written by jaxne run (jaxne run SCENARIO --out DIR writes DIR/NAME/)"
     if not folder.exists():
@@ -48,21 +50,40 @@ def load_result(folder):
     for p in (summary_path, traj_path):
         if not p.is_file():
             fail("result", f"{folder} has no {p.name}", how)
+    again = "re-run jaxne run to write it again"
     try:
         summary = json.loads(summary_path.read_text())
     except (OSError, ValueError) as exc:
-        fail("result", f"{summary_path} is not readable JSON ({exc})", "re-run jaxne run to write it again")
-    traj = load_trajectory(traj_path)
-    with xr.open_dataset(traj_path) as ds:
-        coalition = np.asarray(ds["coalition"].values, dtype=int)
-        game = SavedGame(names=tuple(str(v) for v in ds["agent"].values), coalition_index=coalition,
-                         num_coalitions=int(coalition.max()) + 1, n=ds.sizes["agent"],
-                         r=ds.sizes["coord"], q=ds.sizes.get("local", 0), p=ds.sizes.get("coupling", 0))
-        x_star = np.asarray(ds["x_star"].values) if "x_star" in ds else None
-    scene = Scene(**{k: _tuples(v) for k, v in summary.get("scene", {}).items()}) \
-        if summary.get("scene") else None
-    return traj, game, x_star, scene, summary.get("scenario", folder.name), \
-        float((summary.get("simulation") or {}).get("cost_scale", 1.0))
+        fail("result", f"{summary_path} is not readable JSON ({' '.join(str(exc).split())})", again)
+    if not isinstance(summary, dict):
+        fail("result", f"{summary_path} holds a JSON {type(summary).__name__}, not a run's summary "
+             "(an object)", again)
+    traj, ds = _read(traj_path)  # checked: one line naming the file for anything it lacks
+    coalition = np.asarray(ds["coalition"].values, dtype=int)
+    game = SavedGame(names=tuple(str(v) for v in ds["agent"].values), coalition_index=coalition,
+                     num_coalitions=int(coalition.max()) + 1, n=ds.sizes["agent"],
+                     r=ds.sizes["coord"], q=ds.sizes.get("local", 0), p=ds.sizes.get("coupling", 0))
+    x_star = np.asarray(ds["x_star"].values) if "x_star" in ds else None
+    scene = _scene(summary.get("scene"), summary_path, again)
+    cost_scale = (summary.get("simulation") or {}).get("cost_scale", 1.0) \
+        if isinstance(summary.get("simulation") or {}, dict) else None
+    if isinstance(cost_scale, bool) or not isinstance(cost_scale, (int, float)) \
+            or not np.isfinite(cost_scale) or cost_scale <= 0:
+        fail("result", f"{summary_path}: simulation.cost_scale = {cost_scale!r} is not a positive "
+             "number", again)
+    name = summary.get("scenario", folder.name)
+    return traj, game, x_star, scene, str(name), float(cost_scale)
+
+
+def _scene(raw, path, fix):
+    """The :class:`jaxne.Scene` a summary records (``None``: none), or a one-line error."""
+    if not raw:
+        return None
+    fields = {f.name for f in dataclasses.fields(Scene)}
+    if not isinstance(raw, dict) or not set(raw) <= fields:
+        extra = sorted(set(raw) - fields) if isinstance(raw, dict) else type(raw).__name__
+        fail("result", f"{path}: scene is not a jaxne.Scene's fields ({extra})", fix)
+    return Scene(**{k: _tuples(v) for k, v in raw.items()})
 
 
 def _tuples(v):

@@ -11,11 +11,28 @@ import os
 import pathlib
 import shutil
 import tempfile
+import time
 
 from ..errors import fail
 
-__all__ = ["atomic_path", "atomic_write_text", "atomic_write_json", "atomic_savefig", "folder_name",
-           "json_ready", "output_folder", "readable", "staged_folder", "writable"]
+__all__ = ["RUN_MARKER", "atomic_path", "atomic_write_text", "atomic_write_json", "atomic_savefig",
+           "check_replaceable", "folder_name", "json_ready", "output_folder", "readable",
+           "staged_folder", "writable"]
+
+#: The file every ``jaxne run`` writes into its folder: what says that the folder may be replaced
+#: whole by a rerun (:func:`check_replaceable`).
+RUN_MARKER = ".jaxne-run"
+
+#: What a run folder may hold besides its figures: the files ``jaxne run`` writes, and the GIFs
+#: ``jaxne animate`` writes beside them by default.
+RUN_FILES = frozenset({RUN_MARKER, "summary.json", "trajectory.nc", "battlefield.gif",
+                       "configurations.gif", "battlefield.png", "headings.png",
+                       "local_multipliers.png", "coupling_multipliers.png", "error.png"})
+
+#: What :func:`staged_folder` appends to a folder's name for its temporary folders, at most
+#: (``.NAME.partial-XXXXXXXX``): a name must leave room for it within the file system's 255 bytes.
+STAGED_EXTRA = len(".") + len(".partial-") + 8
+NAME_BYTES = 255 - STAGED_EXTRA
 
 
 def readable(tmp) -> None:
@@ -121,7 +138,9 @@ def output_folder(path, flag: str = "--out", *, create: bool = True) -> pathlib.
 def folder_name(name, field: str = "scenario.name") -> str:
     """``name`` if it is safe as one folder's name inside an output folder, else a one-line
     error: no path separators, not ``.`` or ``..``, no leading dot (jaxne's temporary
-    folders), no control characters, at most 200 characters."""
+    folders), no control characters, at most :data:`NAME_BYTES` (237) bytes in UTF-8 (a
+    file name's 255 bytes less what :func:`staged_folder` appends; counted in bytes, not
+    characters: 80 three-byte characters are 240 bytes)."""
     bad = None
     if not isinstance(name, str) or not name:
         bad = "is empty"
@@ -131,20 +150,126 @@ def folder_name(name, field: str = "scenario.name") -> str:
         bad = "starts with a dot ('..' would write outside --out; '.x' is hidden)"
     elif any(ord(c) < 32 or ord(c) == 127 for c in name):
         bad = "contains control characters"
-    elif len(name) > 200:
-        bad = f"is {len(name)} characters long"
+    elif _name_bytes(name) > NAME_BYTES:
+        size = _name_bytes(name)
+        bad = ("cannot be encoded as a file name" if size == float("inf") else
+               f"is {size} bytes long in UTF-8 ({len(name)} characters); a folder's name may have "
+               f"at most {NAME_BYTES} (the file system's 255, less the {STAGED_EXTRA} of jaxne's "
+               "temporary '.NAME.partial-XXXXXXXX')")
     if bad:
         fail(field, f"{name!r} {bad}; each run is written to OUT/NAME/",
              "give the scenario a plain name, e.g. name = \"my-scenario\" (letters, digits, '-', '_', '.')")
     return name
 
 
+def _name_bytes(name: str) -> float:
+    """The length of ``name`` as the file system sees it (``inf`` when it cannot be encoded)."""
+    try:
+        return len(os.fsencode(name))
+    except UnicodeError:
+        return float("inf")
+
+
+def _lock_holder(folder: pathlib.Path) -> tuple[pathlib.Path, dict] | None:
+    """A lock file of :mod:`jaxne.io._lock` in ``folder`` whose holder may still run (an
+    unreadable one counts while it is young, as the lock itself counts it), and its record."""
+    from ._lock import PREFIX, holder_alive
+
+    for path in sorted(folder.glob(PREFIX + "*")):
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, ValueError):
+            record = None
+        if not isinstance(record, dict):
+            try:
+                young = time.time() - path.stat().st_mtime <= 60
+            except OSError:
+                continue  # removed meanwhile: released
+            if young:
+                return path, {}
+            continue
+        if holder_alive(record):
+            return path, record
+    return None
+
+
+def _run_summary(folder: pathlib.Path) -> dict | None:
+    """``folder/summary.json`` when it is the summary of a ``jaxne run`` (its provenance names
+    jaxne's version, or its ``trajectory_file`` is ``trajectory.nc``: folders written before
+    :data:`RUN_MARKER` existed), else ``None``."""
+    try:
+        doc = json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(doc, dict):
+        return None
+    prov = doc.get("provenance")
+    if (isinstance(prov, dict) and "jaxne_version" in prov) or doc.get("trajectory_file") == "trajectory.nc":
+        return doc
+    return None
+
+
+def _own_leftover(name: str, known) -> bool:
+    """Whether ``name`` is a temporary of jaxne's own atomic writes of one of the ``known``
+    files (``.summary.json.XXXX.tmp``, ``.error.XXXX.png``) or a released lock file."""
+    from ._lock import PREFIX
+
+    if name.startswith(PREFIX):
+        return True
+    return name.startswith(".") and any(name.startswith(f".{k}.") or name.startswith(
+        f".{pathlib.Path(k).stem}.") for k in known)
+
+
+def check_replaceable(folder, flag: str = "out") -> None:
+    """Refuse, with one line naming ``folder`` and the fix, unless a run may replace ``folder``
+    whole (:func:`staged_folder`): it is absent or empty, or a jaxne run folder (it holds
+    :data:`RUN_MARKER`, or the ``summary.json`` of a ``jaxne run``) that no live jaxne process
+    holds locked (:mod:`jaxne.io._lock`) and that holds only what jaxne writes there (its
+    summary, trajectory, figures and GIFs). Anything else (a Monte Carlo study, a user's notes)
+    would be deleted by the replacement, so it is never replaced."""
+    folder = pathlib.Path(folder)
+    if not folder.is_dir():
+        return  # absent (a file there is output_folder's refusal)
+    fix = ("choose another --out, or another scenario name (--set scenario.name=NEW), or delete "
+           f"{folder} yourself if what it holds may go")
+    held = _lock_holder(folder)
+    if held is not None:
+        path, rec = held
+        who = f"pid {rec.get('pid')} on {rec.get('host')}" if rec else "a process that has just started"
+        fail(flag, f"{folder} is locked by a running jaxne process ({who}: {path.name}); a run "
+             "would replace the folder whole", "wait for it to finish, or " + fix)
+    entries = sorted(p.name for p in folder.iterdir())
+    if not entries:
+        return
+    summary = _run_summary(folder)
+    if RUN_MARKER not in entries and summary is None:
+        fail(flag, f"{folder} exists and is not a jaxne run folder (no {RUN_MARKER} and no "
+             "summary.json of a jaxne run in it); a run would replace it whole, deleting "
+             f"{_listed(entries)}", fix)
+    figures = (summary or {}).get("figures")
+    known = set(RUN_FILES) | {f for f in (figures if isinstance(figures, list) else [])
+                              if isinstance(f, str)}
+    foreign = [n for n in entries if not ((n in known and (folder / n).is_file()
+                                           and not (folder / n).is_symlink())
+                                          or _own_leftover(n, known))]
+    if foreign:
+        fail(flag, f"{folder} is a jaxne run folder that also holds {_listed(foreign)}, which "
+             "jaxne did not write; a rerun would replace the folder whole, deleting it",
+             f"move {foreign[0]!r} out of {folder}, or " + fix)
+
+
+def _listed(names) -> str:
+    shown = ", ".join(repr(n) for n in names[:3])
+    return shown + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+
+
 @contextlib.contextmanager
-def staged_folder(final):
+def staged_folder(final, check=None):
     """A fresh temporary folder beside ``final`` to write a whole result into; when the block
     ends without an exception it replaces ``final`` (an older ``final`` is moved aside, then
     deleted), otherwise it is deleted and ``final`` is left as it was. A reader therefore sees
-    either the old result or the new one, never a mix."""
+    either the old result or the new one, never a mix. ``check`` (no arguments) is called just
+    before ``final`` is replaced: it may refuse (raise), and ``final`` is left as it was."""
     final = pathlib.Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = pathlib.Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.partial-"))
@@ -153,6 +278,8 @@ def staged_folder(final):
         mask = os.umask(0)
         os.umask(mask)
         os.chmod(tmp, 0o777 & ~mask)  # mkdtemp's folder is private (0700)
+        if check is not None:
+            check()  # e.g. a Monte Carlo run that started in final meanwhile
         old = None
         if final.exists():
             old = pathlib.Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.old-"))

@@ -28,7 +28,13 @@ def arm_parameters(m1=1.0, m2=0.8, l1=0.5, lc1=0.25, lc2=0.2, I1=0.02, I2=0.015,
 class TwoLinkArm(ELPlant):
     """Planar two-link arm, ``x = (q1, q2)`` joint angles; gravity acts along ``-y``."""
 
-    COORDINATES: ClassVar[tuple[str, ...]] = ("q1", "q2")  # names of x's entries (result files)
+    # What the numbers mean, for result files (ELPlant's class attributes; nothing computed
+    # reads them): joint angles, joint torques, and the lumped parameters' SI units.
+    coordinates: ClassVar[tuple[str, ...]] = ("q1", "q2")
+    units: ClassVar[tuple[str, ...]] = ("rad", "rad")
+    force_units: ClassVar[tuple[str, ...]] = ("N m", "N m")
+    parameter_units: ClassVar[dict] = {"p1": "kg m2", "p2": "kg m2", "p3": "kg m2",
+                                       "p4": "kg m2 s-2", "p5": "kg m2 s-2"}
 
     def __init__(self, mu: dict | None = None):
         mu = arm_parameters() if mu is None else mu

@@ -9,11 +9,19 @@ Lemma 2(3): ``E yhat + C ytilde + d_term(x, xd, ytilde)`` is affine in the unkno
 ``mu``. The regressor ``Upsilon`` is its Jacobian in ``mu``, taken by ``jax.jacfwd`` (never
 written by hand), and ``known`` is its value at ``mu = 0`` (the part from known constants such
 as the USV's mass), so that ``expression = Upsilon mu + known`` exactly.
+
+What a plant's numbers mean (for result files, never for the computation): class attributes
+``coordinates``, ``units``, ``force_units``, ``input_units`` and ``parameter_units`` name the
+generalised coordinates and give their units; :meth:`ELPlant.labels` fills in what a plant
+leaves undeclared. They are class attributes, not pytree fields, so no jitted computation sees
+them.
 """
 
 from __future__ import annotations
 
 import abc
+import dataclasses
+from typing import ClassVar
 
 import equinox as eqx
 import jax
@@ -22,7 +30,54 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float
 
-__all__ = ["ELPlant", "inertia_defects", "small_solve", "stacked_inertias"]
+__all__ = ["ELPlant", "PlantLabels", "inertia_defects", "small_solve", "stacked_inertias"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantLabels:
+    """The names and units of a plant's numbers (:meth:`ELPlant.labels`), as result files
+    write them. Units are UDUNITS strings (what CF files use: ``"m"``, ``"rad"``, ``"N m"``,
+    ``"kg m2 s-1"``); ``"1"`` is a pure number.
+
+    - ``coordinates``, ``units``: the name and unit of each of the ``r`` generalised coordinates;
+    - ``force_units``: the unit of each entry of a generalised force (the EL-coordinate input
+      ``u``, and the disturbance bound ``d_hat``);
+    - ``input_units``: the unit of each entry of the physical input ``tau``
+      (:meth:`ELPlant.physical_input`);
+    - ``parameter_names``, ``parameter_units``: each entry of ``mu`` (``mu_hat``'s columns);
+    - ``undeclared``: the declarations the plant's class left out (filled with ``x[k]`` and
+      ``"1"``), e.g. ``("units", "parameter_units")``; empty when it declares all.
+    """
+
+    plant: str
+    coordinates: tuple[str, ...]
+    units: tuple[str, ...]
+    force_units: tuple[str, ...]
+    input_units: tuple[str, ...]
+    parameter_names: tuple[str, ...]
+    parameter_units: tuple[str, ...]
+    undeclared: tuple[str, ...] = ()
+
+
+def _label_tuple(cls_name: str, attr: str, value, size: int, what: str) -> tuple[str, ...]:
+    """``value`` as a tuple of ``size`` non-empty strings, or a ValidationError naming
+    ``Class.attr``. Commas are refused in units: a file lists per-coordinate units with them."""
+    from ..errors import fail
+
+    where = f"{cls_name}.{attr}"
+    if isinstance(value, str) or not isinstance(value, (tuple, list)):
+        fail(where, f"must be a tuple of strings, one per {what} ({size}), got {value!r}",
+             f"declare a tuple, e.g. {attr} = ('q1', 'q2') for two {what}s")
+    if len(value) != size or not all(isinstance(v, str) and v.strip() and v == v.strip()
+                                      for v in value):
+        fail(where, f"must hold one non-empty string per {what} ({size}), got {tuple(value)!r}",
+             f"give one name or unit per {what}")
+    if attr != "coordinates" and any("," in v for v in value):
+        fail(where, f"a unit may not contain a comma, got {tuple(value)!r}",
+             "write one UDUNITS string per entry, e.g. 'N m', 'kg m2 s-1'")
+    if attr == "coordinates" and len(set(value)) != size:
+        fail(where, f"names must be distinct, got {tuple(value)!r}", "name each coordinate once")
+    return tuple(value)
 
 
 def small_solve(A: Float[Array, "r r"], b: Float[Array, " r"]) -> Float[Array, " r"]:
@@ -47,9 +102,56 @@ class ELPlant(eqx.Module):
 
     Subclasses implement :meth:`inertia`, :meth:`coriolis`, :meth:`d_term` and may override
     :meth:`input_map`. Everything is per agent (one ``r``-vector ``x``); the closed loop vmaps.
+
+    A subclass may declare, as class attributes, what its numbers mean (result files write
+    them; nothing computed depends on them): ``coordinates`` (a name per generalised
+    coordinate, e.g. ``("x", "y", "psi")``), ``units`` (a UDUNITS unit per coordinate, e.g.
+    ``("m", "m", "rad")``), ``force_units`` (per entry of a generalised force, e.g.
+    ``("N", "N", "N m")``), ``input_units`` (per entry of :meth:`physical_input`; default
+    ``force_units``) and ``parameter_units`` (a dict: ``mu``'s name -> unit). Left out, the
+    coordinates are ``x[0]``, ``x[1]``, ... and every unit is ``"1"`` (the files say the plant
+    declared none). They are checked when a plant is made.
     """
 
     mu: dict
+
+    coordinates: ClassVar[tuple[str, ...] | None] = None
+    units: ClassVar[tuple[str, ...] | None] = None
+    force_units: ClassVar[tuple[str, ...] | None] = None
+    input_units: ClassVar[tuple[str, ...] | None] = None
+    parameter_units: ClassVar[dict | None] = None
+
+    def __check_init__(self):
+        """The declared names and units fit the plant (:meth:`labels`)."""
+        self.labels()
+
+    def labels(self) -> PlantLabels:
+        """The names and units of this plant's numbers (:class:`PlantLabels`): its class's
+        declarations, checked against ``dof`` and ``mu``, with ``x[k]`` and ``"1"`` for what it
+        leaves out. Raises :class:`jaxne.errors.ValidationError` naming ``Class.attribute``."""
+        from ..errors import fail
+
+        cls, r, names = type(self), int(self.dof), self.param_names
+        undeclared = tuple(a for a in ("coordinates", "units", "force_units", "parameter_units")
+                           if getattr(cls, a) is None)
+        if cls.input_units is None and cls.force_units is None:
+            undeclared += ("input_units",)
+        pick = lambda attr, default, what: _label_tuple(cls.__name__, attr, default if getattr(
+            cls, attr) is None else getattr(cls, attr), r, what)
+        coords = pick("coordinates", tuple(f"x[{k}]" for k in range(r)), "coordinate")
+        units = pick("units", ("1",) * r, "coordinate")
+        force = pick("force_units", ("1",) * r, "coordinate")
+        inputs = force if cls.input_units is None else pick("input_units", force, "coordinate")
+        pu = cls.parameter_units
+        if pu is None:
+            pu = dict.fromkeys(names, "1")
+        if not isinstance(pu, dict) or set(pu) != set(names):
+            got = sorted(pu) if isinstance(pu, dict) else pu
+            fail(f"{cls.__name__}.parameter_units", f"must map every parameter {list(names)} to a "
+                 f"unit, got {got!r}", "give one UDUNITS unit per key of mu, e.g. {'mass': 'kg'}")
+        params = _label_tuple(cls.__name__, "parameter_units", tuple(pu[k] for k in names),
+                              len(names), "parameter")
+        return PlantLabels(cls.__name__, coords, units, force, inputs, names, params, undeclared)
 
     @property
     @abc.abstractmethod

@@ -135,7 +135,19 @@ class USV3DOF(ELPlant):
     :data:`TABLE_I`), and the known ``mass`` (23.8 kg), ``x_g`` (0.046 m), ``I_z`` (1.76).
     """
 
-    COORDINATES: ClassVar[tuple[str, ...]] = ("x", "y", "psi")  # names of x's entries (result files)
+    # What the numbers mean, for result files (ELPlant's class attributes; nothing computed
+    # reads them). The heading is called psi in the files, phi in the docstrings.
+    coordinates: ClassVar[tuple[str, ...]] = ("x", "y", "psi")
+    units: ClassVar[tuple[str, ...]] = ("m", "m", "rad")
+    #: the inertial-frame forces and yaw moment of ``u``; ``tau``'s body-frame surge and sway
+    #: forces and yaw moment have the same units
+    force_units: ClassVar[tuple[str, ...]] = ("N", "N", "N m")
+    #: SI units of the hydrodynamic derivatives (Fossen): damping per velocity (kg s-1), per
+    #: yaw rate (kg m s-1, kg m2 s-1); added mass (kg, kg m, kg m2)
+    parameter_units: ClassVar[dict] = {
+        "X_rho": "kg s-1", "Y_delta": "kg s-1", "Y_theta": "kg m s-1", "N_delta": "kg m s-1",
+        "N_theta": "kg m2 s-1", "X_rhodot": "kg", "Y_deltadot": "kg", "Y_thetadot": "kg m",
+        "N_deltadot": "kg m", "N_thetadot": "kg m2"}
 
     mass: float = eqx.field(static=True, default=23.8)
     x_g: float = eqx.field(static=True, default=0.046)

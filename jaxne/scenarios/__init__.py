@@ -42,11 +42,15 @@ def load(name_or_path, overrides=None) -> Problem:
     ``overrides``: ``{dotted key: value}`` (or ``["key=value", ...]``, the CLI's ``--set``)
     set over the resolved tables before validation, e.g. ``{"gains.alpha": 2.5}``; the
     problem's ``config`` then holds them, and errors name the field as for the file.
+    ``scenario.extends`` names the parent to start from, as in the file (it replaces the file's
+    own ``extends``; the parent's tables are merged first, the other overrides last).
     """
-    data, path = read_tables(name_or_path)
+    if overrides and not isinstance(overrides, dict):
+        overrides = parse_overrides(overrides)
+    overrides = dict(overrides or {})
+    parent = overrides.pop("scenario.extends", None)  # read before the parent's tables merge
+    data, path = read_tables(name_or_path, extends=parent)
     if overrides:
-        if not isinstance(overrides, dict):
-            overrides = parse_overrides(overrides)
         data = apply_overrides(data, overrides)
     return from_dict(data, default_name=path.stem, folder=path.parent, path=path)
 

@@ -3,6 +3,10 @@
 ``build = "FILE.py:FUNCTION"``, ``FILE`` relative to the TOML file's folder. The file is
 imported as a fresh module (its folder first on ``sys.path`` while it loads, so it may import
 its neighbours), ``FUNCTION()`` is called with no arguments and must return a Problem.
+
+The file runs inside jaxne: a ``sys.exit()`` while it is imported or built (``argparse``'s
+``parse_args()`` reading jaxne's own command line exits so) is an error that names the file,
+never a quiet exit with status 0; Ctrl-C goes through as Ctrl-C.
 """
 
 from __future__ import annotations
@@ -21,10 +25,10 @@ def build_python(spec: str, folder: pathlib.Path):
     """``(problem, source_info)`` from ``"FILE.py:FUNCTION"`` resolved against ``folder``."""
     from .._problem import Problem
 
-    if spec.count(":") != 1 or not spec.split(":")[0].endswith(".py") or not spec.split(":")[1]:
+    file, sep, func = spec.rpartition(":")  # the last ':': a folder's name may hold one
+    if not sep or not file.endswith(".py") or not func:
         fail("scenario.build", f"expected 'FILE.py:FUNCTION', got {spec!r}",
              'write build = "my_problem.py:build" (the file relative to this TOML file)')
-    file, func = spec.split(":")
     path = (pathlib.Path(folder) / file).resolve()
     if not path.is_file():
         fail("scenario.build", f"no file {path}", "give the .py file's path relative to the TOML file")
@@ -41,6 +45,8 @@ def build_python(spec: str, folder: pathlib.Path):
             module_spec.loader.exec_module(module)
         except BaseException as exc:
             del sys.modules[mod_name]
+            if isinstance(exc, SystemExit):
+                raise _exited(exc, f"importing {path}") from None
             if isinstance(exc, JaxneError) or not isinstance(exc, Exception):
                 raise
             raise ValidationError(f"scenario.build: importing {path} raised {type(exc).__name__}: "
@@ -53,6 +59,8 @@ def build_python(spec: str, folder: pathlib.Path):
         fail("scenario.build", f"{path.name} has no function {func!r}", f"use one of {names}")
     try:
         problem = fn()
+    except SystemExit as exc:
+        raise _exited(exc, f"{path}:{func}()") from None
     except JaxneError:
         raise
     except Exception as exc:  # noqa: BLE001
@@ -62,3 +70,17 @@ def build_python(spec: str, folder: pathlib.Path):
         fail("scenario.build", f"{file}:{func}() returned {type(problem).__name__}, not a jaxne.Problem",
              "return jaxne.Problem(game, plants, coalition_graphs, global_graph, x0, ...)")
     return problem, {"build": spec, "build_file": str(path), "build_sha256": digest}
+
+
+def _exited(exc: SystemExit, where: str) -> ValidationError:
+    """The error for a build file that called ``sys.exit`` (``exc``) while jaxne ran ``where``."""
+    tb, frames = exc.__traceback__, []
+    while tb is not None:
+        frames.append(tb.tb_frame.f_code.co_filename)
+        tb = tb.tb_next
+    parsed = any(pathlib.Path(f).name == "argparse.py" for f in frames)
+    why = (" from argparse (it parsed jaxne's own command line, sys.argv)" if parsed else "")
+    return ValidationError(f"scenario.build: {where} called sys.exit({exc.code!r}){why}, so no "
+                           "problem was built. Fix: a build file runs inside jaxne: return the "
+                           "jaxne.Problem instead of exiting, and keep command-line parsing under "
+                           "`if __name__ == \"__main__\":`")

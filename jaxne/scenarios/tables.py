@@ -172,13 +172,28 @@ def extend(data: dict, folder: pathlib.Path, seen=()) -> dict:
     if not isinstance(parent, str) or not parent or parent in seen:
         fail("scenario.extends", f"bad or circular parent {parent!r}", "name another scenario")
     sibling = folder / f"{parent}.toml"
-    base, _ = read_tables(sibling if sibling.exists() else parent, seen + (parent,))
+    base, base_path = read_tables(sibling if sibling.exists() else parent, seen + (parent,))
     data = dict(data, scenario={k: v for k, v in meta.items() if k != "extends"})
-    return merge(base, data)
+    return merge(_anchored_build(base, base_path.parent), data)
 
 
-def read_tables(name_or_path, seen=()) -> tuple[dict, pathlib.Path]:
-    """The merged tables of a scenario (``extends`` resolved) and the file they came from."""
+def _anchored_build(data: dict, folder: pathlib.Path) -> dict:
+    """``data`` with its ``[scenario] build = "FILE.py:FUNCTION"`` made absolute against
+    ``folder`` (the file that wrote it): a parent's build file is the parent's neighbour, not
+    the extending child's (a child that sets its own ``build`` replaces it, relative to itself)."""
+    meta = data.get("scenario")
+    build = meta.get("build") if isinstance(meta, dict) else None
+    if not isinstance(build, str) or ":" not in build:
+        return data  # absent or malformed: the loader names it
+    file, _, func = build.rpartition(":")
+    if pathlib.Path(file).is_absolute():
+        return data
+    return dict(data, scenario=dict(meta, build=f"{pathlib.Path(folder) / file}:{func}"))
+
+
+def read_tables(name_or_path, seen=(), extends=None) -> tuple[dict, pathlib.Path]:
+    """The merged tables of a scenario (``extends`` resolved) and the file they came from;
+    ``extends`` (``--set scenario.extends=PARENT``) replaces the file's own parent."""
     p = pathlib.Path(str(name_or_path))
     if p.suffix != ".toml" or not p.is_file():
         cands = [d / f"{name_or_path}.toml" for d in scenario_dirs()] + [p]
@@ -192,4 +207,9 @@ def read_tables(name_or_path, seen=()) -> tuple[dict, pathlib.Path]:
         text = p.read_text()
     except (OSError, UnicodeDecodeError) as exc:
         fail("scenario", f"cannot read {p} ({exc})", "pass a readable UTF-8 TOML file")
-    return extend(parse(text, p), p.parent, seen), p.resolve()
+    data = parse(text, p)
+    if extends is not None:
+        meta = data.get("scenario", {})
+        if isinstance(meta, dict):  # else the loader names [scenario]
+            data = dict(data, scenario=dict(meta, extends=extends))
+    return extend(data, p.parent, seen), p.resolve()

@@ -18,13 +18,22 @@ from ._loss import evaluate_gains
 from ._options import FIELDS, TuneOptions, options_from
 from ._train import tune
 
-__all__ = ["pareto", "front_loss"]
+__all__ = ["check_count", "pareto", "front_loss"]
 
 
 def front_loss(ev: dict) -> float | None:
     """Tracking + effort parts of an evaluation (``None`` when it diverged)."""
     parts = ev.get("loss_parts") if ev else None
     return None if not parts else float(parts["tracking"] + parts["effort"])
+
+
+def check_count(k, field: str = "pareto") -> int:
+    """``k`` when it is a number of limits :func:`pareto` takes (an integer from 1 to 50), else
+    a :class:`jaxne.errors.ValidationError` naming ``field``: checked before any rollout."""
+    if not isinstance(k, int) or isinstance(k, bool) or k < 1 or k > 50:
+        fail(field, f"invalid number of limits {k!r}", "pass an integer between 1 and 50 (each "
+             "is a full tuning run), or leave it out for no Pareto front")
+    return k
 
 
 def pareto(problem, k: int = 5, *, options: TuneOptions | None = None, factors=None,
@@ -38,8 +47,7 @@ def pareto(problem, k: int = 5, *, options: TuneOptions | None = None, factors=N
     U0}``: per point the limit, the tuned gains (or ``None``), held-out loss (tracking +
     effort), peak control and time to 1e-3.
     """
-    if not isinstance(k, int) or isinstance(k, bool) or k < 1 or k > 50:
-        fail("pareto", f"invalid number of limits {k!r}", "pass an integer between 1 and 50")
+    check_count(k)
     factors = np.geomspace(0.5, 3.0, k) if factors is None else np.asarray(factors, float)
     fields = {key: tune_kwargs.pop(key) for key in list(tune_kwargs) if key in FIELDS + ("gains",)}
     opts = options_from(options, fields)

@@ -10,7 +10,7 @@ from ..dynamics import Gains
 from ..equilibrium import _theory as theory
 from ..io._provenance import Phases
 from ._options import TuneOptions, options_from
-from ._pareto import pareto
+from ._pareto import check_count, pareto
 from ._sensitivity import sensitivity
 from ._train import TuneResult, tune
 
@@ -50,6 +50,8 @@ def compute(problem, options: TuneOptions | None = None, *, key=0, with_sensitiv
     tuning (its compilation apart) and the Pareto runs.
     """
     opts = options_from(options, fields)
+    if pareto_k:  # every argument before the first rollout (None or 0: no front)
+        check_count(pareto_k, "pareto_k")
     phases = Phases() if phases is None else phases
     bounds = theory.gain_bounds(problem.game, problem.coalition_graphs, problem.global_graph)
     theory_gains, theory_note = theory.sufficient_gains(bounds, problem.gains)
