@@ -2,37 +2,47 @@
 
 A game whose every cost is quadratic has an affine pseudo-gradient ``F``; the oracle then
 solves one affine VI (:func:`jaxne.solve_ne`) and the certificate reads ``F`` and ``dF/dx``
-off the model (:func:`jaxne.certify`). The model comes from one of two places:
+off the model (:func:`jaxne.certify`). Quadratic means proved so, in one of two ways:
 
 - **a declaration**: a cost with a method ``quadratic_form() -> (P, p)`` (as
   :class:`jaxne.random_games.QuadraticCost`) gives its matrices; the model is a few numpy
   means (:func:`model_of_form`), checked once against ``J`` itself at a random point
   (:func:`check_declaration`: a wrong declaration is refused, naming ``cost.quadratic_form``);
-- **autodiff**: ``dF/dx`` at the origin and at two random points, equal to ``rtol`` means
-  affine; the origin's Jacobian is then the exact ``M`` and ``q = F(0)``.
+- **the jaxpr**: :func:`jaxne._polynomial.degree` reads ``J``'s jaxpr and proves every cost a
+  polynomial of degree at most 2 in the actions; the origin's Jacobian is then the exact ``M``
+  and ``q = F(0)``. ``dF/dx`` at two random points must agree with it to ``rtol`` (a check of the
+  proof's rules and of custom derivative rules, which the jaxpr does not show).
+
+Agreement at sampled points is never enough: a kink, a step or a narrow well that the points
+miss would make the model a different game. A cost the jaxpr does not prove quadratic goes the
+non-quadratic way (Josephy-Newton, a local or sampled certificate, the loop on its own gradient).
 
 Every function takes the :class:`jaxne.CoalitionGame`; its methods ``is_quadratic``,
 ``declared_quadratic`` and ``quadratic_model`` call them. Results are kept per game object
-(:func:`jaxne._memo.memo`) and, for the autodiff verdict, per content key, so that a scenario
-loaded again does not pay the Jacobians again.
+(:func:`jaxne._memo.memo`) and, for the jaxpr verdict, per content key, so that a scenario
+loaded again does not pay the proof and the Jacobians again.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ._memo import memo, shared
+from ._polynomial import degree
 from .errors import fail
 
 __all__ = ["check_declaration", "declared_form", "declared_model", "exact_model",
            "model_of_form", "monotonicity_margin", "verdict"]
 
 def verdict(game, rtol: float = 1e-9, seed: int = 0) -> tuple:
-    """``(is_quadratic, dF/dx at 0 or the declared M, the declared q or None)``, computed on
-    the first call for this game (later calls return it, whatever their ``rtol`` and ``seed``).
+    """``(is_quadratic, dF/dx at 0 or the declared M, the declared q or None)`` (``M`` is
+    ``None`` for a game that is not quadratic), computed on the first call for this game (later
+    calls return it, whatever their ``rtol`` and ``seed``).
 
-    The test points are spread over the scale of the constraint data (the largest ``|b|``).
+    The random points of the checks are spread over the scale of the constraint data (the
+    largest ``|b|``).
     """
     kept = memo(game)
     if "quadratic" in kept:
@@ -48,12 +58,15 @@ def verdict(game, rtol: float = 1e-9, seed: int = 0) -> tuple:
         kept["quadratic"] = (True, *model_of_form(game, *form))
         return kept["quadratic"]
     kept["quadratic"] = shared(game, "quadratic verdict",
-                               lambda: _sampled_verdict(game, rng, scale, rtol))
+                               lambda: _proved_verdict(game, rng, scale, rtol))
     return kept["quadratic"]
 
 
-def _sampled_verdict(game, rng, scale: float, rtol: float) -> tuple:
-    """``(is_quadratic, dF/dx at 0, None)``: ``dF/dx`` at the origin against two random points."""
+def _proved_verdict(game, rng, scale: float, rtol: float) -> tuple:
+    """``(is_quadratic, dF/dx at 0, None)``: quadratic when the jaxpr proves every cost of
+    degree <= 2 in the actions and ``dF/dx`` at two random points agrees with the origin's."""
+    if degree(game.cost, jax.ShapeDtypeStruct((game.n, game.r), jnp.float64)) > 2:
+        return (False, None, None)
     J0 = np.asarray(game.pseudo_gradient_jacobian(jnp.zeros((game.n, game.r))))
     result = bool(np.all(np.isfinite(J0)))  # a cost undefined at 0 is not quadratic
     for _ in range(2 if result else 0):

@@ -20,8 +20,10 @@ user's guess). It measures, in float64:
 - The **scope** of these claims. ``"global"``: they hold on the whole feasible set, so an
   exploitability of 0 proves an NE; for a quadratic game (constant Hessian, detected by
   :meth:`CoalitionGame.is_quadratic`) whose coalition costs are convex in their own actions
-  this is exact; for other costs it rests on sampled evidence (:mod:`jaxne.equilibrium._scope`: convexity
-  at hit-and-run samples of each bounded feasible set). ``"local"``: the numbers describe
+  this is exact; for other costs it needs a proof that each coalition cost is convex in its own
+  actions, read off its jaxpr (:mod:`jaxne.equilibrium._convexity`), and sampled evidence
+  (:mod:`jaxne.equilibrium._scope`: convexity at hit-and-run samples of each bounded feasible
+  set, none of them cheaper than the best response computed). ``"local"``: the numbers describe
   ``x``'s neighbourhood only; an exploitability is then given only as a proven lower bound (a
   cheaper feasible point found by a multi-start search), never as 0.
 
@@ -356,12 +358,15 @@ def _exploitability_scales(game, x, pt: _Point, top):
 
 def _exploitabilities(game, pt: _Point, conv, conv_tol, evidence, scales, Jc):
     """``(per, reasons, scales)``: each coalition's exploitability (or ``None``) and why it is
-    ``None`` or a bound; a scale is raised to a sampled cheaper point's cost."""
+    ``None`` or a bound; a scale is raised to a sampled cheaper point's cost. A coalition whose
+    ``evidence`` a sample undercuts (:func:`_undercut`) is made local there, in place."""
     tol = 1e-13 * max(np.abs(pt.Fv).max() * (1 + np.abs(pt.xv).max()), _TINY)
     per, reasons, scales = [], [], list(scales)
     for i in range(game.num_coalitions):
         val, why = _convex_gap(game, i, pt, tol, conv[i], conv_tol)
         ev = None if evidence is None else evidence[i]
+        if ev is not None and ev.scope == "global" and val is not None:
+            ev = evidence[i] = _undercut(ev, val, float(Jc[i]))
         if ev is not None and ev.scope == "local":  # only a proven gap (a cheaper point) is kept
             val, why, scales[i] = _local_bound(i, ev, val, scales[i], Jc[i])
         per.append(val)
@@ -384,6 +389,19 @@ def _convex_gap(game, i, pt: _Point, tol, conv_i, conv_tol):
     except JaxneError as exc:
         return None, f"coalition {i}: {exc}"
     return val, None
+
+
+def _undercut(ev, val, Jc_i):
+    """``ev``, made local when its cheapest sample costs less than the best response computed
+    from the derivatives (``J_i(x) - val``) by more than its tolerance: a feature the sampled
+    Hessians missed (a narrow well, a steep step), so the computed gap is not the whole story."""
+    if ev.cheapest is None or Jc_i - ev.cheapest[1] <= val + ev.tolerance:
+        return ev
+    z, cost = ev.cheapest
+    return dataclasses.replace(ev, scope="local", better_response=(z, cost), gap=Jc_i - cost, reason=(
+        f"a sampled point of {ev.region} costs {cost:.6g} against {Jc_i:.6g} at x, less than the "
+        f"best response computed from its derivatives ({Jc_i - val:.6g}), so its cost is not "
+        "convex there whatever its Hessians at the samples"))
 
 
 def _local_bound(i, ev, val, scale, Jc_i):

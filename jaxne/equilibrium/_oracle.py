@@ -247,7 +247,7 @@ def _josephy_newton(game, A, c, x0, tol, max_iter, statuses):
     x = proj(x)[0]
     start = "x0" if x0 is not None else "the Josephy-Newton start (0 projected onto the feasible set)"
     M, q = game.affine_model(jnp.asarray(x.reshape(game.n, game.r)), start)
-    lip = max(float(np.linalg.norm(M, 2)), 1e-300)
+    lip = float(np.linalg.norm(M, 2)) or 1.0  # a zero linearisation (dF/dx = 0 at the start): unit steps
     F, residual = _natural_residual(game, proj, 1.0 / lip)
     scale = 1.0 + np.linalg.norm(x)
     res = residual(x)

@@ -14,24 +14,34 @@ evidence over ``K_i`` (:func:`sample_coalitions`):
 - when some sample is not convex or beats ``x_i``: local descents (a sequential QP on the
   convexified model, line search on ``J_i``) from the best samples, inside the sampled region.
 
-A sampled check proves nothing on its own; a coalition is given ``scope = "global"`` only when
-``K_i`` is bounded, every sample is convex and nothing beats ``x_i``. A better response found is
-a proof that ``x`` is not an NE (a feasible point with a lower cost), reported with its gap.
+A sampled check proves nothing on its own: Hessians at samples miss a narrow well between them
+and say nothing of a kink or a step. So a coalition is given ``scope = "global"`` only when its
+cost is also *proved* convex in its own actions (:func:`unproved`: the jaxpr splits it into a
+quadratic and a convex part, :mod:`jaxne.equilibrium._convexity`, and the quadratic part's own
+Hessian is positive semidefinite), ``K_i`` is bounded, every sample is convex and nothing beats
+``x_i``; otherwise its samples and descents are searched for a better response. A better
+response found is a proof that ``x`` is not an NE (a feasible point with a lower cost), reported
+with its gap; so is a sample cheaper than the best response :func:`jaxne.certify` computes,
+which then makes the coalition local too (``cheapest``).
 """
 
 from __future__ import annotations
 
 import dataclasses
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from scipy.optimize import linprog
 
+from .._memo import memo
 from ..errors import JaxneError, ValidationError
+from ._convexity import split
 from ._qp import box_qp_min, psd_part
 
-__all__ = ["CoalitionEvidence", "feasible_set_bounded", "hit_and_run", "sample_coalitions"]
+__all__ = ["CoalitionEvidence", "feasible_set_bounded", "hit_and_run", "sample_coalitions",
+           "unproved"]
 
 _TINY = 1e-300
 
@@ -45,7 +55,8 @@ class CoalitionEvidence:
     when nothing could be sampled); ``better_response``: ``(z_i, J_i(z_i, x_-i))`` of a feasible
     point cheaper than ``x_i`` by more than the tolerance, else ``None``; ``gap``: ``J_i(x)``
     minus that cost (0 when none); ``tolerance``: the least decrease that counts; ``scope``:
-    ``"global"`` or ``"local"``; ``reason``: why.
+    ``"global"`` or ``"local"``; ``reason``: why; ``cheapest``: ``(z_i, J_i(z_i, x_-i))`` of the
+    cheapest sample (``None`` when nothing could be sampled).
     """
 
     bounded: bool
@@ -57,6 +68,7 @@ class CoalitionEvidence:
     tolerance: float
     scope: str
     reason: str
+    cheapest: tuple[np.ndarray, float] | None = None
 
 
 def feasible_set_bounded(A: np.ndarray, c: np.ndarray) -> bool:
@@ -127,8 +139,10 @@ class _Coalition:
         return jnp.asarray(v.reshape(self.game.n, self.game.r))
 
     def costs(self, Z):
-        pts = jnp.stack([self.full(z) for z in Z])
-        return np.asarray(jax.vmap(self.game.coalition_costs)(pts))[:, self.i]
+        pts = np.repeat(self.xv[None], len(Z), axis=0)
+        pts[:, self.cols] = Z
+        pts = jnp.asarray(pts.reshape(len(Z), self.game.n, self.game.r))
+        return np.asarray(_batched_costs(self.game, pts))[:, self.i]
 
     def hessian(self, z):
         p = self.full(z)
@@ -137,6 +151,14 @@ class _Coalition:
     def derivatives(self, z):
         g = np.asarray(self.game.pseudo_gradient(self.full(z))).reshape(-1)[self.cols]
         return g, self.hessian(z)
+
+
+@eqx.filter_jit
+def _batched_costs(game, pts):
+    """``J_i`` at each of ``pts`` (``(k, n, r)``), compiled once per game structure: an eager
+    ``vmap`` costs 8 ms a call in its debug information alone, and a line search makes
+    hundreds of calls."""
+    return jax.vmap(game.coalition_costs)(pts)
 
 
 def _not_finite(game, i, z, what):
@@ -186,11 +208,55 @@ def sample_coalitions(game, xv: np.ndarray, A: np.ndarray, c: np.ndarray, gap_to
     (default ``10 (1 + ||x||_inf)``)."""
     rng = np.random.default_rng(seed)
     R = 10.0 * (1.0 + float(np.abs(xv).max(initial=0.0))) if radius is None else float(radius)
+    why_not = unproved(game, conv_tol)
     out = []
     for i in range(game.num_coalitions):
         co = _Coalition(game, i, xv)
         region = _sampled_region(co, A, c, R)
-        out.append(_coalition_evidence(co, region, gap_tol[i], conv_tol, samples, rng))
+        out.append(_coalition_evidence(co, region, gap_tol[i], conv_tol, samples, rng, why_not[i]))
+    return out
+
+
+def unproved(game, conv_tol: float) -> list[str | None]:
+    """Per coalition, why its cost is not proved convex in its own actions everywhere, or
+    ``None``: the cost splits into ``Q + R`` (:func:`jaxne.equilibrium._convexity.split`) and the
+    own block of ``Q``'s coalition Hessian (a constant) has no eigenvalue below ``-conv_tol``.
+    The split and the eigenvalues are computed once per game object."""
+    kept = memo(game)
+    if "convexity" not in kept:
+        kept["convexity"] = _quadratic_part_margins(game)
+    found = kept["convexity"]
+    if isinstance(found, str):
+        return [f"its convexity is not proved: {found}"] * game.num_coalitions
+    return [None if m >= -conv_tol else "its convexity is not proved: the quadratic part of its "
+            f"cost is not convex in its own actions (eigenvalue {m:+.4g})" for m in found]
+
+
+def _quadratic_part_margins(game) -> list[float] | str:
+    """The smallest own-action eigenvalue of each coalition's quadratic part, or why the cost
+    does not split."""
+    n, r = game.n, game.r
+    try:
+        found = split(game.cost, jax.ShapeDtypeStruct((n, r), jnp.float64))
+    except Exception as exc:  # noqa: BLE001 - a jaxpr these rules cannot read proves nothing
+        first = (str(exc).splitlines() or [""])[0]
+        return f"its jaxpr could not be read ({type(exc).__name__}: {first})"
+    if isinstance(found, str):
+        return found
+    idx = jnp.asarray(game.coalition_index)
+    sizes = jnp.asarray(game.coalition_sizes, dtype=jnp.float64)
+
+    def coalition_q(v, consts):
+        q = found.quadratic(v.reshape(n, r), consts)
+        return jax.ops.segment_sum(q, idx, num_segments=game.num_coalitions) / sizes
+
+    H = np.asarray(jax.jit(jax.hessian(coalition_q))(jnp.zeros(n * r), found.consts))  # constant
+    out = []
+    for i in range(game.num_coalitions):
+        cols = game.coalition_columns(i)
+        Hi = H[i][np.ix_(cols, cols)]
+        out.append(float(np.linalg.eigvalsh(0.5 * (Hi + Hi.T)).min()) if np.all(np.isfinite(Hi))
+                   else -np.inf)
     return out
 
 
@@ -210,9 +276,9 @@ def _sampled_region(co: _Coalition, A, c, R):
     return False, Ar, cr, f"its feasible set within {R:.4g} of x per coordinate (the set is unbounded)"
 
 
-def _coalition_evidence(co: _Coalition, sampled_region, gap_tol, conv_tol, samples, rng):
+def _coalition_evidence(co: _Coalition, sampled_region, gap_tol, conv_tol, samples, rng, unproved):
     """One coalition's :class:`CoalitionEvidence` over its ``sampled_region``
-    (:func:`_sampled_region`)."""
+    (:func:`_sampled_region`); ``unproved``: why its convexity is not proved, or ``None``."""
     bounded, Ar, cr, region = sampled_region
     centre, rad = _chebyshev_centre(Ar, cr)
     if centre is None or rad <= 1e-12 * (1.0 + np.abs(cr).max()):
@@ -225,13 +291,17 @@ def _coalition_evidence(co: _Coalition, sampled_region, gap_tol, conv_tol, sampl
     thr = max(gap_tol, 1e-10 * float(np.abs(J).max()))
     convex = mins[worst] >= -conv_tol
     best_z, best_J = Z[0], J_x
-    if not (bounded and convex) and (not convex or J[1:].min() < J_x - thr):
+    if not (bounded and convex and not unproved) and (
+            not convex or unproved or J[1:].min() < J_x - thr):
         best_z, best_J = _multi_start(co, Z, J, Ar, cr, best_J)
     gap = J_x - best_J
     better = (best_z, best_J) if gap > thr else None
-    scope, reason = _verdict(bounded, convex, better, region, len(Z), J_x, mins[worst], Z[worst])
+    scope, reason = _verdict(bounded, convex, better, region, len(Z), J_x, mins[worst], Z[worst],
+                             unproved)
+    k = 1 + int(np.argmin(J[1:]))
     return CoalitionEvidence(bounded, region, len(Z), float(mins[worst]), better,
-                             float(gap) if better else 0.0, thr, scope, reason)
+                             float(gap) if better else 0.0, thr, scope, reason,
+                             (Z[k], float(J[k])))
 
 
 def _sampled_costs_and_convexity(co: _Coalition, Z):
@@ -261,12 +331,12 @@ def _multi_start(co: _Coalition, Z, J, Ar, cr, best_J):
     return best_z, best_J
 
 
-def _verdict(bounded, convex, better, region, count, J_x, min_eig, z_worst):
+def _verdict(bounded, convex, better, region, count, J_x, min_eig, z_worst, unproved):
     """A coalition's ``(scope, reason)`` from its sampled evidence (module docstring)."""
     shown = np.array2string(z_worst, precision=4, separator=", ")
-    if bounded and convex:
-        return "global", (f"sampled: its own-action Hessian is positive semidefinite "
-                          f"at {count} points of {region}")
+    if bounded and convex and not unproved:
+        return "global", ("proved convex in its own actions (its jaxpr), and sampled: its "
+                          f"own-action Hessian is positive semidefinite at {count} points of {region}")
     if better is not None:
         return "local", (f"a better response was found in {region} (cost "
                          f"{better[1]:.6g} against {J_x:.6g} at x)" + (
@@ -276,5 +346,8 @@ def _verdict(bounded, convex, better, region, count, J_x, min_eig, z_worst):
     if not convex:
         return "local", (f"its cost is not convex in its own actions on its feasible "
                          f"set (own-Hessian eigenvalue {min_eig:+.4g} at {shown})")
+    if unproved:
+        return "local", (f"{unproved}, and Hessians at samples prove none; no better response "
+                         f"was found in {region}")
     return "local", (f"no better response was found in {region}, but a sampled "
                      "search cannot cover an unbounded set")
