@@ -297,11 +297,14 @@ class CoalitionGame(eqx.Module):
     def is_quadratic(self, *, rtol: float = 1e-9, seed: int = 0) -> bool:
         """Whether every cost is quadratic, i.e. ``F`` is affine.
 
-        A cost that declares its matrices (:meth:`declared_quadratic`) is checked against
-        ``J`` itself at a random point, and its declaration is believed; otherwise this
-        compares ``dF/dx`` at the origin and at two random points (spread over the scale of
-        the constraint data): equal to ``rtol`` means affine. Cached on first call
-        (:func:`jaxne._quadratic.verdict`).
+        A proof, never a sample: a cost that declares its matrices (:meth:`declared_quadratic`)
+        is checked against ``J`` itself at a random point and its declaration is believed;
+        otherwise the cost's jaxpr is read and a polynomial degree propagated through its
+        primitives (:mod:`jaxne._polynomial`: anything but a polynomial of degree <= 2 in the
+        actions, an ``abs``, a ``maximum``, a comparison, an ``exp``, is not quadratic). A
+        proved model is also compared with ``dF/dx`` at two random points to ``rtol`` (a guard
+        against custom derivative rules, which the proof does not read). Cached on first
+        call (:func:`jaxne._quadratic.verdict`).
         """
         return quadratic.verdict(self, rtol, seed)[0]
 

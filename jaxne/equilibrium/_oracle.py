@@ -1,6 +1,6 @@
 """The reference NE oracle: convex KKT programmes on cvxpy + clarabel, then a certificate.
 
-For a quadratic game (detected by :meth:`CoalitionGame.is_quadratic`) the pseudo-gradient is
+For a quadratic game (proved by :meth:`CoalitionGame.is_quadratic` from the cost's jaxpr) the pseudo-gradient is
 affine, ``F(x) = M x + q``, and the NE conditions (the paper's KKT lemma, constraint_ija-ijf)
 are one convex QP when ``M + M^T >= 0`` (:func:`jaxne.equilibrium._qp.affine_vi_kkt`, which tries a
 primal-dual active-set method first and keeps its answer only at rounding-level KKT error;
