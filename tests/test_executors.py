@@ -10,8 +10,6 @@ import os
 import pathlib
 import signal
 import socket
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -40,12 +38,13 @@ def _identical(a, b):
 
 
 def test_process_pool_executor_is_identical_to_the_in_process_run(reference, tmp_path):
-    """8 chunks as tasks of a spawned 2-process pool; the tasks rebuild the problem from its
-    scenario file, and the aggregate equals the in-process run bit for bit. A task whose chunk
-    file exists is not run again (a retry or a straggler writes nothing new)."""
+    """8 chunks as tasks of a spawned process pool (one worker: another process, which is what
+    matters; the slow Dask test runs two); the tasks rebuild the problem from its scenario file,
+    and the aggregate equals the in-process run bit for bit. A task whose chunk file exists is
+    not run again (a retry or a straggler writes nothing new)."""
     sc = load(TINY)
     ctx = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(2, mp_context=ctx) as pool:
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
         res = montecarlo(sc, 8, 5, out=tmp_path, executor=pool, **ARGS)
         _identical(reference, res)
         first = tmp_path / "chunks" / "chunk_00000.npz"
@@ -73,28 +72,33 @@ def test_a_worker_with_another_problem_refuses_to_write(tmp_path):
     assert list((tmp_path / "chunks").glob("chunk_*.npz")) == []
 
 
-def _cli(*args, timeout=600):
-    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.run([sys.executable, "-m", "jaxne.cli", "montecarlo", str(TINY), "--samples", "8",
-                           "--seed", "5", "--chunk", "1", "--t1", "0.3", "--quiet", *args],
-                          env=env, capture_output=True, text=True, timeout=timeout)
+def _cli(capsys, *args):
+    """``jaxne montecarlo`` on the tiny scenario, in this process: (exit code, stdout, stderr)."""
+    from jaxne.cli import main
+
+    code = main(["montecarlo", str(TINY), "--samples", "8", "--seed", "5", "--chunk", "1", "--t1", "0.3",
+                 "--quiet", *args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
 
 
-def test_chunks_of_shares_with_no_coordinator_then_resume(reference, tmp_path):
+def test_chunks_of_shares_with_no_coordinator_then_resume(reference, tmp_path, capsys):
     """Two --chunks-of shares run one after the other with no coordinator (a Slurm array's
     tasks): the first writes its chunks and says to aggregate later; the second writes the rest
     and aggregates; both results equal the in-process run."""
     out = tmp_path / "mc"
-    first = _cli("--chunks-of", "0/2", "--out", str(out))
-    assert first.returncode == 0 and "run again with --resume" in first.stdout, first.stderr[-2000:]
+    code, stdout, err = _cli(capsys, "--chunks-of", "0/2", "--out", str(out))
+    assert code == 0 and "process 0: my chunks are written; run again with --resume" in stdout, err
     names = sorted(p.name for p in (out / "chunks").glob("chunk_*.npz"))
     assert names == [f"chunk_{k:05d}.npz" for k in (0, 2, 4, 6)]
-    second = _cli("--chunks-of", "1/2", "--out", str(out))
-    assert second.returncode == 0 and "8 samples" in second.stdout, second.stderr[-2000:]
+    code, stdout, err = _cli(capsys, "--chunks-of", "1/2", "--out", str(out))
+    assert code == 0 and "8 samples" in stdout, err
     again = montecarlo(load(TINY), 8, 5, out=out, resume=True, **ARGS)
     _identical(reference, again)
-    bad = _cli("--chunks-of", "2/2", "--out", str(tmp_path / "x"))
-    assert bad.returncode == 2 and "--chunks-of: expected I/P with 0 <= I < P" in bad.stderr
+    code, _, err = _cli(capsys, "--chunks-of", "2/2", "--out", str(tmp_path / "x"))
+    assert code == 2 and "--chunks-of: expected I/P with 0 <= I < P" in err
+    code, _, err = _cli(capsys, "--chunks-of", "0/2", "--executor", "processes:2", "--out", str(out))
+    assert code == 2 and "--chunks-of: cannot be combined with --executor" in err
 
 
 def test_another_hosts_lock_is_kept_until_its_timeout(tmp_path, monkeypatch):
