@@ -1,18 +1,40 @@
-"""Writing a generated block into README.md: the one helper every ``--readme`` uses."""
+"""Writing a generated block into README.md and the docs site: the one helper every
+``--readme`` uses."""
 
 from __future__ import annotations
 
 import pathlib
 
-__all__ = ["README", "update_readme"]
+__all__ = ["DOCS", "README", "update_readme"]
 
 README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+#: The docs site's pages (docs/*.md): a page holding a README block's marks shows the same table.
+DOCS = README.parent / "docs"
 
 
 def update_readme(path, table: str, mark: str = "results.md") -> None:
     """Put ``table`` between the README's ``<!-- MARK -->`` and ``<!-- /MARK -->`` lines (the
-    marks stay; what was between them goes)."""
-    text = pathlib.Path(path).read_text()
+    marks stay; what was between them goes).
+
+    For the repository's README the block is also written into every docs page that holds
+    the same marks, and a README without them is left alone when a docs page has them (the
+    tables live on the site's pages). Raises ``ValueError`` when no file has the marks."""
+    targets = [pathlib.Path(path)]
+    if targets[0].resolve() == README:
+        targets += sorted(DOCS.rglob("*.md"))
+    if not [p for p in targets if _write_block(p, table, mark)]:
+        raise ValueError(f"no <!-- {mark} --> ... <!-- /{mark} --> marks in {path}"
+                         + (" or docs/*.md" if len(targets) > 1 else ""))
+
+
+def _write_block(path: pathlib.Path, table: str, mark: str) -> bool:
+    if not path.is_file():
+        return False
+    text = path.read_text()
     start, end = f"<!-- {mark} -->\n", f"<!-- /{mark} -->"
-    a, b = text.index(start) + len(start), text.index(end)
-    pathlib.Path(path).write_text(text[:a] + table + "\n" + text[b:])
+    if start not in text or end not in text.split(start, 1)[1]:
+        return False
+    a = text.index(start) + len(start)
+    b = text.index(end, a)
+    path.write_text(text[:a] + table + "\n" + text[b:])
+    return True

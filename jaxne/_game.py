@@ -57,6 +57,26 @@ def _check_coalitions(coalitions) -> tuple[tuple[int, ...], ...]:
     return groups
 
 
+def _real(value, name: str) -> np.ndarray:
+    """``value`` as a float64 array; complex numbers (which ``np.asarray(..., dtype=float)``
+    would silently cut to their real parts), and what is not a number, are refused."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged lists
+        fail(name, f"expected an array of real numbers ({type(exc).__name__}: "
+             f"{' '.join(str(exc).split())[:120]})", "pass a numeric array")
+    if np.iscomplexobj(arr):
+        idx = np.argwhere(np.imag(arr) != 0)
+        where = (f"e.g. {arr[tuple(idx[0])]!r} at index {idx[0].tolist()}" if len(idx)
+                 else "with zero imaginary parts")
+        fail(name, f"has complex entries ({arr.dtype}, {where}); jaxne would otherwise keep only "
+             "their real parts", f"pass real numbers (np.real({name}) if the imaginary parts are "
+             "meant to be dropped)")
+    if arr.dtype.kind not in "biuf":
+        fail(name, f"expected an array of real numbers, got dtype {arr.dtype}", "pass a numeric array")
+    return arr.astype(float)
+
+
 def _check_pair(A, b, n, r, nameA, nameb, rows):
     """Validate one (A, b) constraint pair; returns float64 jnp arrays or (None, None)."""
     if A is None and b is None:
@@ -64,8 +84,7 @@ def _check_pair(A, b, n, r, nameA, nameb, rows):
     if A is None or b is None:
         fail(nameb if A is None else nameA, "given without its partner",
              f"pass both {nameA} and {nameb}, or neither")
-    A = np.asarray(A, dtype=float)
-    b = np.asarray(b, dtype=float)
+    A, b = _real(A, nameA), _real(b, nameb)
     if A.ndim != 3 or A.shape[0] != n or (r is not None and A.shape[2] != r):
         fail(nameA, f"expected shape (n={n}, {rows}, r{'' if r is None else '=' + str(r)}), "
              f"got {A.shape}", f"give one ({rows}, r) matrix per agent")
@@ -159,6 +178,11 @@ class CoalitionGame(eqx.Module):
             fail("cost", f"J(x) must return shape (n,) = ({n},), one cost per agent, got "
                  f"{getattr(out, 'shape', type(out).__name__)}",
                  "return the vector of every agent's local cost J_ij")
+        if jnp.issubdtype(out.dtype, jnp.complexfloating):
+            fail("cost", f"J(x) returns complex values ({out.dtype}); a cost is a real number per "
+                 "agent (jax.grad of a complex cost raises, and no order compares complex costs)",
+                 "return real costs, e.g. jnp.real(...) or jnp.abs(...) ** 2 of a complex "
+                 "expression")
         if names is not None:
             names = tuple(str(s) for s in names)
             if len(names) != n:
@@ -203,8 +227,9 @@ class CoalitionGame(eqx.Module):
         return 0 if self.coupling_A is None else int(self.coupling_A.shape[1])
 
     def check_point(self, x, name: str = "x") -> jnp.ndarray:
-        """Return ``x`` as a float64 ``(n, r)`` array, or raise a clear error."""
-        arr = np.asarray(x, dtype=float)
+        """Return ``x`` as a float64 ``(n, r)`` array, or raise a clear error (complex entries
+        included: they are never cut to their real parts)."""
+        arr = _real(x, name)
         if arr.shape != (self.n, self.r):
             fail(name, f"expected shape (n, r) = ({self.n}, {self.r}), got {arr.shape}",
                  "pass one r-vector per agent")

@@ -23,12 +23,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._integrate import Substepped, rollout, stepping
+from ._memory import check_saved_points
 from ._options import (
     SimulationOptions,
     as_gains,
     as_options,
     check_horizon,
-    check_saved_size,
     default_options,
     phase_step,
     save_grid,
@@ -38,7 +38,7 @@ from ._progress import progress_bar
 from ._trajectory import Trajectory
 from .dynamics import ClosedLoop, Gains, LoopState
 from .errors import fail
-from .metrics import norm
+from .metrics import error_note, norm
 
 __all__ = ["SAVES_PER_CALL", "simulate_loop"]
 
@@ -84,8 +84,8 @@ def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
     gains = as_gains(gains)
     opts = as_options(options, default_options(loop.options))
     # kept: the saved states twice (chunks, then joined) and the controls u, e re-evaluated
-    check_saved_size(t1, opts.save_every, 2 * sum(np.size(a) for a in jax.tree.leaves(y0))
-                     + 2 * np.size(y0.x))
+    check_saved_points(t1, opts.save_every, 2 * sum(np.size(a) for a in jax.tree.leaves(y0))
+                       + 2 * np.size(y0.x))  # a state too large names the state, not t1
     if opts.dt_after and loop.realism.sampled:
         fail("options.dt_after", "a step schedule with sampled effects (control, communication, "
              "sensing) is not supported: their instants are counted in steps of dt",
@@ -95,7 +95,8 @@ def simulate_loop(loop: ClosedLoop, y0: LoopState, gains: Gains, t1: float, *,
     ref_arr = np.zeros(np.shape(y0.x)) if ref is None else ref
     bound = opts.divergence_factor * (np.linalg.norm(np.asarray(y0.x) - ref_arr) + 1.0)
     ts_all, ys_all = [grid[:1]], [jax.tree.map(lambda a: np.asarray(a)[None], y0)]
-    fault = ("ok", "completed", None, ())
+    note = None if ref is None else error_note(y0.x, ref)  # a start at the NE: absolute error
+    fault = ("ok", "completed" if note is None else f"completed; {note}", None, ())
     spans = _spans(opts, grid)
     bar = progress_bar(len(spans), "simulating", "chunk", progress)
     start = time.perf_counter()

@@ -19,10 +19,11 @@ __all__ = ["main", "use_all_cpu_cores"]
 
 
 def _run(args) -> int:
+    from ._memory import check_saved_points
     from .errors import fail
     from .io._files import check_replaceable, folder_name, output_folder
     from .io._provenance import resolved_toml
-    from .run import check_before_work, run_scenario
+    from .run import check_before_work, run_scenario, saved_floats
     from .scenarios import load
     from .scenarios.tables import parse_overrides
 
@@ -47,6 +48,8 @@ def _run(args) -> int:
         seen[sc.name] = arg
         output_folder(pathlib.Path(args.out) / sc.name, create=False)
         check_replaceable(pathlib.Path(args.out) / sc.name, "--out")  # never another's folder
+        # a state too large for even two save points names the problem's size, not t1
+        check_saved_points(args.t1 or float(sc.t1), float(sc.options.save_every), saved_floats(sc))
         check_before_work(sc, args.t1)
     done = []
     try:
@@ -182,9 +185,9 @@ def _check_montecarlo_flags(args) -> None:
                              ("--num-processes", args.num_processes, 1)):
         if value < low:
             fail(flag, f"must be at least {low}, got {value}", f"pass {flag} {low} or more")
-    if args.cpu_devices is not None and args.cpu_devices < 1:
-        fail("--cpu-devices", f"must be at least 1, got {args.cpu_devices}",
-             "pass --cpu-devices N >= 1, or leave it out (one device per core)")
+    from .runtime import check_cpu_devices
+
+    check_cpu_devices(args.cpu_devices)  # at least 1, at most a few per core
     if not 0 <= args.process_id < args.num_processes:
         fail("--process-id", f"must be between 0 and {args.num_processes - 1} (--num-processes "
              f"{args.num_processes}), got {args.process_id}", "number the processes 0 .. P-1")
@@ -222,7 +225,8 @@ def _tune(args) -> int:
         print("--gains is deprecated for jaxne tune: use --params", file=sys.stderr)
         params = args.gains
     options = TuneOptions(steps=args.steps, batch=args.batch, t1=args.t1, learning_rate=args.lr,
-                          heldout=args.heldout, params=params, peak_limit=args.peak_limit)
+                          heldout=args.heldout, params=params, peak_limit=args.peak_limit,
+                          global_budget=args.global_budget)
     sc = load(args.scenario, args.overrides)
     check_fixed_step(sc.options, options.t1)
     phases = Phases()
@@ -284,7 +288,9 @@ _EXAMPLES = {
     "tune": "examples:\n  jaxne tune examples/custom_game.toml --steps 10 --t1 10 --out results/tune\n"
             "  jaxne tune usv-monotone --sensitivity --steps 0 --t1 10\n"
             "  jaxne tune examples/sparse-arms.toml --t1 60 --params alpha,sigma --peak-limit 50",
-    "plot": "example:\n  jaxne plot results/usv-monotone --out redrawn",
+    "plot": "examples:\n  jaxne plot results/usv-monotone --out redrawn\n"
+            "  jaxne plot results/usv-monotone --style paper --out paper   (PDF, one column)\n"
+            "  jaxne plot results/usv-monotone --paper   (the paper's Figs. 2-4, PDF)",
     "animate": "example:\n  jaxne animate results/usv-monotone --frames 60",
 }
 
@@ -366,22 +372,43 @@ def parser() -> argparse.ArgumentParser:
     tu.add_argument("--peak-limit", type=float, default=None, metavar="U",
                     help="largest peak control allowed on every held-out sample (None: the "
                     "scenario gains' own held-out peak plus 0.1 %%)")
+    tu.add_argument("--global-budget", type=int, default=40, metavar="N",
+                    help="at most N candidates for the coarse global phase (a log-spaced design, "
+                    "then a pattern search, on the exact-sgn validation loss) before the "
+                    "gradient steps; 0: none")
     tu.add_argument("--sensitivity", action="store_true",
                     help="first write d(loss)/d(log p) for every gain and loop parameter "
                     "(sensitivity.json, sensitivity.png)")
     tu.add_argument("--pareto", type=int, default=None, metavar="K",
                     help="also tune under K limits from 0.5x to 3x the scenario gains' peak "
                     "(pareto.json, pareto.png; K full tuning runs)")
+    _figure_verbs(sub)
+    return ap
+
+
+def _figure_verbs(sub) -> None:
+    """``jaxne plot`` and ``jaxne animate``: figures from a saved run."""
     pl = _verb(sub, "plot", "re-draw every figure of a jaxne run from its saved files")
     pl.add_argument("result", help="a folder jaxne run wrote (summary.json, trajectory.nc)")
     pl.add_argument("--out", default=None, help="where to write the figures (None: the result folder)")
+    pl.add_argument("--style", choices=("screen", "paper"), default="screen",
+                    help="screen: 8 x 4.5 in, 10-pt text, titles; paper: one IEEE column (3.5 in "
+                    "wide), 8-pt text, mathtext labels, no titles, colour-blind-safe colours")
+    pl.add_argument("--format", choices=("png", "pdf", "svg"), default=None,
+                    help="file format (None: png for screen, pdf for paper)")
+    pl.add_argument("--dpi", type=float, default=None,
+                    help="resolution in dots per inch (None: 110 for screen, 300 for paper)")
+    pl.add_argument("--paper", action="store_true",
+                    help="draw the paper's Figs. 2-4 in its layout instead (a USV confrontation's "
+                    "run; pdf unless --format says otherwise)")
     an = _verb(sub, "animate", "write an animated GIF of a saved run (battlefield.gif or configurations.gif)")
     an.add_argument("result", help="a folder jaxne run wrote (summary.json, trajectory.nc)")
     an.add_argument("--out", default=None, help="where to write the GIF (None: the result folder)")
     an.add_argument("--frames", type=int, default=60,
                     help="number of frames, 2 to 2000, evenly spaced in time")
     an.add_argument("--fps", type=int, default=12, help="frames per second, 1 to 100")
-    return ap
+    an.add_argument("--style", choices=("screen", "paper"), default="screen",
+                    help="the still figures' styles (colours, fonts, size)")
 
 
 def main(argv=None) -> int:
@@ -413,13 +440,14 @@ def main(argv=None) -> int:
         if args.verb == "plot":
             from .figures._replot import replot
 
-            figs = replot(args.result, args.out)
+            figs = replot(args.result, args.out, style=args.style, format=args.format, dpi=args.dpi,
+                          paper=args.paper)
             print(f"wrote {len(figs)} figures to {args.out or args.result}: " + ", ".join(figs))
             return 0
         if args.verb == "animate":
             from .figures._replot import animate
 
-            path = animate(args.result, args.out, frames=args.frames, fps=args.fps)
+            path = animate(args.result, args.out, frames=args.frames, fps=args.fps, style=args.style)
             print(f"wrote {path}")
             return 0
     except JaxneError as exc:

@@ -3,6 +3,11 @@
 Conventions (the same everywhere):
 
 - **relative error** ``||x(t) - x*|| / ||x(0) - x*||`` (Frobenius over agents and coordinates);
+  from a start at the NE (``||x(0) - x*|| <= AT_THE_NE max(||x*||, 1)``) it has nothing to be
+  relative to (before: ``||x - x*|| / 1e-300``, 1e299 for a loop that moved a metre, judged
+  "converging"), so it is the **absolute** error ``||x(t) - x*||``, in the plant's units, and
+  :func:`error_note` says so (``jaxne run`` prints it with the run's status and writes it in
+  ``summary.json``'s ``message``);
 - **time to a threshold**: the first saved time after which the error stays below the
   threshold to the end; ``NaN`` when it is not below at the last saved time (never reached,
   or reached and left), and ``NaN`` for a non-finite curve;
@@ -25,6 +30,10 @@ from jaxtyping import Array, Float
 
 __all__ = ["effort_rate", "peak_control", "relative_error", "time_to"]
 
+#: A start within this distance of the NE, relative to ``max(||x*||, 1)``, is at the NE: the
+#: relative error is then the absolute one (:func:`relative_error`).
+AT_THE_NE = 1e-9
+
 
 @functools.partial(jax.jit, static_argnames="axis")
 def norm(v: Float[Array, "..."], axis=None) -> Float[Array, "..."]:
@@ -39,8 +48,27 @@ def norm(v: Float[Array, "..."], axis=None) -> Float[Array, "..."]:
 
 def relative_error(x: Float[Array, "*T n r"], x_star: Float[Array, "n r"],
                    x0: Float[Array, "n r"] | None = None) -> Float[Array, "*T"]:
-    """``||x - x*|| / ||x0 - x*||``; ``x0`` defaults to ``x[0]`` (a time axis first)."""
+    """``||x - x*|| / ||x0 - x*||``; ``x0`` defaults to ``x[0]`` (a time axis first). From a
+    start at the NE (:func:`starts_at_the_ne`) the absolute error ``||x - x*||``: see the
+    module's conventions and :func:`error_note`."""
     return _relative_error(*(_array(a) for a in (x, x_star, x0)))
+
+
+def starts_at_the_ne(x0, x_star) -> bool:
+    """Whether ``||x0 - x*|| <= AT_THE_NE max(||x*||, 1)``: the relative error of a run from
+    ``x0`` is then its absolute error (host numpy)."""
+    x0, x_star = np.asarray(x0, dtype=float), np.asarray(x_star, dtype=float)
+    return bool(np.linalg.norm(x0 - x_star) <= AT_THE_NE * max(np.linalg.norm(x_star), 1.0))
+
+
+def error_note(x0, x_star) -> str | None:
+    """What a report says of its error from ``x0`` to ``x_star``: ``None``, or, from a start at
+    the NE, that the error reported as relative is absolute."""
+    if not starts_at_the_ne(x0, x_star):
+        return None
+    gap = float(np.linalg.norm(np.asarray(x0, dtype=float) - np.asarray(x_star, dtype=float)))
+    return (f"x(0) is at the reference NE (||x(0) - x*|| = {gap:.3g}), so the error reported as "
+            "relative is the absolute ||x - x*|| (in the plant's units)")
 
 
 def _array(a):
@@ -52,7 +80,8 @@ def _array(a):
 def _relative_error(x, x_star, x0):
     err = norm(x - x_star, axis=(-2, -1))
     base = norm((x[0] if x0 is None else x0) - x_star, axis=(-2, -1))
-    return err / jnp.maximum(base, 1e-300)
+    at_ne = base <= AT_THE_NE * jnp.maximum(norm(x_star, axis=(-2, -1)), 1.0)
+    return err / jnp.where(at_ne, 1.0, base)  # at the NE: absolute (see the conventions)
 
 
 def time_to(ts: Float[Array, " T"], err: Float[Array, "*S T"], threshold: float) -> np.ndarray:

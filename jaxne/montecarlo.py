@@ -17,22 +17,25 @@ process ``k mod process_count``. Every chunk is written to ``out/chunks/chunk_KK
 its key, index and configuration hash as soon as it is done, so an interrupted run resumes
 where it stopped (``resume=True``) and ends with files identical to an uninterrupted one; a
 resume with anything that changes the results (problem, gains, options, sampling bounds, key,
-samples, chunk, horizon) is refused. While a run writes into a folder it holds its lock
-(:mod:`jaxne.io._lock`); a run whose saved results cannot fit in memory is refused before it starts
-(:mod:`jaxne._memory`).
+samples, chunk, horizon, and the code the loop runs: :func:`jaxne.batch._chunks.code_hash`) is
+refused, and so is a chunk file whose arrays do not have the run's shapes. While a run writes
+into a folder it holds its lock (:mod:`jaxne.io._lock`); a run whose saved results cannot fit in
+memory is refused before it starts (:mod:`jaxne._memory`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 
 import jax
+import numpy as np
 
 from ._options import with_fields
 from ._progress import progress_bar
-from .batch._chunks import FIELDS, load_chunk, save_chunk
-from .batch._draws import MCConfig
+from .batch._chunks import FIELDS, chunk_shapes, code_hash, load_chunk, save_chunk
+from .batch._draws import MCConfig, plant_draws, sized_config
 from .batch._options import StudyOptions
 from .batch._stats import MCResult, aggregate, montecarlo_dataset
 from .batch._study import Study, prepare
@@ -85,6 +88,7 @@ def montecarlo(problem, n_samples: int, key, options: StudyOptions | None = None
         results = _run_chunks(study, range(study.n_chunks), None, meta, pi, opts.progress, on_chunk)
         return _with_record(aggregate(results, study.n_chunks, study.ts), study, meta)
     out = output_folder(out, "out")
+    meta = {**meta, "code": code_hash(study.loop, study.y0, study.gains)}  # checked when resumed
     with folder_lock(out, config=meta["config"], process_index=pi, process_count=pc) as peers:
         cdir = _chunk_folder(out, resume, peers or pc > 1)
         with phases.compiling("samples", "compilation"):
@@ -118,6 +122,8 @@ def write(result: MCResult, out, *, provenance: dict | None = None, figures: boo
                            attrs={"scenario": rec.get("scenario"), "provenance": provenance}).to_netcdf(tmp)
     atomic_write_json(out / "montecarlo_summary.json",
                       {"scenario": rec.get("scenario"), **meta, "mc_config": rec.get("mc_config"),
+                       "draws_sized_to_plant": rec.get("draws_sized_to_plant"),
+                       "draws_check": rec.get("draws_check"),
                        "gains": rec.get("gains"), "stats": result.stats, "provenance": provenance})
     files = ["montecarlo.npz", "montecarlo.nc", "montecarlo_summary.json"]
     if figures:
@@ -128,15 +134,68 @@ def write(result: MCResult, out, *, provenance: dict | None = None, figures: boo
 
 
 def _with_record(result: MCResult, study: Study, meta: dict) -> MCResult:
-    """``result`` with what :func:`write` records beside its arrays."""
+    """``result`` with what :func:`write` records beside its arrays: the draws as drawn (each
+    field the plant sized, and how: :func:`jaxne.batch._draws.plant_draws`), the plant's force
+    units (the figures' peak-control axis) and the pre-study check of the draws."""
+    cfg = sized_config(study.problem, study.cfg)
+    sizes = plant_draws(study.problem) if cfg.plant_sized else None
     record = {"scenario": study.problem.name, "names": study.problem.game.names, **meta,
-              "mc_config": dataclasses.asdict(study.cfg), "gains": study.gains.to_dict()}
+              "mc_config": {**dataclasses.asdict(cfg), "plant_sized": list(cfg.plant_sized)},
+              "gains": study.gains.to_dict(),
+              "draws_sized_to_plant": sizes, "force_units": list(_force_units(study.problem)),
+              "draws_check": draws_check(result.finite[: min(PRECHECK, len(result.finite))], cfg)}
     return dataclasses.replace(result, record=record)
+
+
+#: How many of a study's first draws :func:`draws_check` reports on (the first chunk's).
+PRECHECK = 64
+
+
+def _force_units(problem) -> tuple:
+    plants = problem.plants
+    first = plants if hasattr(plants, "labels") else list(plants)[0]
+    return first.labels().force_units
+
+
+def draws_check(finite, cfg: MCConfig) -> dict:
+    """The pre-study check of the draws: how many of the first samples (their ``finite`` flags,
+    the problem's own gains rolled out on them) turned non-finite, and, when any did, the
+    sampling settings to change (``message``). The gains are not the cause a rerun with
+    ``jaxne run`` would find: it rolls them out on the nominal plant without these draws."""
+    finite = [bool(f) for f in finite]
+    bad = [i for i, f in enumerate(finite) if not f]
+    out = {"samples": len(finite), "non_finite": len(bad), "message": None}
+    if bad:
+        sized = f" (sized to the plant: {', '.join(cfg.plant_sized)})" if cfg.plant_sized else ""
+        out["message"] = (
+            f"the problem's gains turn non-finite on {len(bad)} of the first {len(finite)} "
+            f"draws (samples {bad[:5]}{' ...' if len(bad) > 5 else ''}): the draws, not the gains "
+            f"alone, are what diverges: disturbance up to {cfg.bound():.3g} per channel "
+            f"(amplitude {cfg.amplitude:g}, square_amplitude {cfg.square_amplitude:g}, "
+            f"noise_amplitude {cfg.noise_amplitude:g}) and plant parameters within "
+            f"+-{cfg.mu_spread:.0%}{sized}. Fix: draw gentler samples, e.g. --set "
+            f"sampling.mu_spread={cfg.mu_spread / 2:g} or --set sampling.amplitude="
+            f"{cfg.amplitude / 2:g} (a [sampling] table in the scenario file, or "
+            "Problem(sampling=MCConfig(...)))")
+    return out
+
+
+def _first_chunk_check(study: Study, arrays: dict) -> None:
+    """Warn, as soon as the first chunk is done, when its draws turn non-finite."""
+    check = draws_check(np.asarray(arrays["finite"])[:PRECHECK], sized_config(study.problem, study.cfg))
+    if check["message"]:
+        warnings.warn(check["message"], RuntimeWarning, stacklevel=3)
 
 
 def _expect(meta: dict, k: int) -> dict:
     """What chunk ``k``'s file must record to belong to this run (an int seed or its key: one run)."""
     return {**{key: v for key, v in meta.items() if key != "seed"}, "chunk_index": k}
+
+
+def _shapes(study: Study, k: int) -> dict:
+    """The shapes of chunk ``k``'s arrays in this run: its samples, save times and agents."""
+    lo, hi = study.span(k)
+    return chunk_shapes(hi - lo, len(study.ts), study.problem.game.n)
 
 
 def _chunk_folder(out, resume: bool, peers):
@@ -163,11 +222,13 @@ def _run_chunks(study: Study, mine, cdir, meta: dict, pi: int, progress: bool, o
     for k in mine:
         path = None if cdir is None else cdir / f"chunk_{k:05d}.npz"
         if path is not None and path.exists():
-            results[k] = load_chunk(path, _expect(meta, k))
+            results[k] = load_chunk(path, _expect(meta, k), _shapes(study, k))
             bar.update(1)
             continue
         lo, hi = study.span(k)
         results[k] = arrays = study.run(k)
+        if k == 0:
+            _first_chunk_check(study, arrays)  # before the other chunks: the draws' check
         if path is not None:
             save_chunk(path, arrays, {**meta, "chunk_index": k, "samples": [lo, hi], "process": pi})
         if on_chunk is not None:
@@ -196,7 +257,7 @@ def _run_tasks(executor, study: Study, cdir, meta: dict, opts: StudyOptions, on_
             except Exception as exc:
                 fail("executor", f"the task of chunk {k} failed ({type(exc).__name__}: {exc})",
                      "run the same command with --resume: the chunks written are kept")
-            results[k] = load_chunk(chunk_path(cdir, k), _expect(meta, k))
+            results[k] = load_chunk(chunk_path(cdir, k), _expect(meta, k), _shapes(study, k))
             if on_chunk is not None:
                 on_chunk(k, results[k])
             bar.update(1)
@@ -216,5 +277,5 @@ def _load_the_others(results: dict, study: Study, cdir, meta: dict) -> bool:
             path = cdir / f"chunk_{k:05d}.npz"
             if not path.exists():
                 return False
-            results[k] = load_chunk(path, _expect(meta, k))
+            results[k] = load_chunk(path, _expect(meta, k), _shapes(study, k))
     return True

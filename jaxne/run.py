@@ -99,15 +99,23 @@ def verdict(traj, err=None) -> str:
 def _assumption_lines(assump, bounds, gains) -> list[str]:
     lines = []
     a1 = assump["assumption_1_strong_monotonicity"]
+    # the certificate's qualifier (summary.json's "exact"): proved for a quadratic game, else
+    # measured near the reference point only
+    scope = (" (exact: the game is quadratic, so it holds everywhere)" if a1.get("exact") else
+             " (a local estimate: the game is not quadratic, so this is the margin near the "
+             "reference point, not a proof on the whole set)")
     if not a1["holds"]:
         conv = ", ".join(f"{c:+.4g}" for c in a1["coalition_convexity"])
         lines.append(f"Assumption 1 FAILS: the pseudo-gradient is not strongly monotone (margin "
                      f"lambda_min(sym dF/dx) = {a1['monotonicity_margin']:+.4g}; own-action "
-                     f"convexity per coalition: {conv})")
+                     f"convexity per coalition: {conv}){scope}")
     else:
-        lines.append(f"Assumption 1 holds: strong-monotonicity margin {a1['monotonicity_margin']:+.4g}")
+        verb = "holds" if a1.get("exact") else "holds locally"
+        lines.append(f"Assumption 1 {verb}: strong-monotonicity margin "
+                     f"{a1['monotonicity_margin']:+.4g}{scope}")
     a2 = assump["assumption_2_lipschitz"]
-    lines.append(f"Assumption 2 holds: Lipschitz constant {a2['lipschitz']:.4g}")
+    lines.append(f"Assumption 2 holds: Lipschitz {'constant' if a2.get('exact') else 'estimate (local)'} "
+                 f"{a2['lipschitz']:.4g}")
     a3 = assump["assumption_3_slater"]
     lines.append(f"Assumption 3 {'holds' if a3['holds'] else 'FAILS'}: Slater margins "
                  + ", ".join(f"{m:.4g}" for m in a3["margins"]))
@@ -164,7 +172,8 @@ def analyse(problem, gains=None) -> Analysis:
     warnings += [line for line in lines if "FAILS" in line or "NOT met" in line or ": none (" in line]
     changed = problem.loop.changed_from_printed()
     changed.pop("sign", None)
-    if changed:
+    printed = (problem.source or {}).get("kind") == "usv-confrontation"  # the paper's set-up
+    if changed and printed:
         warnings.append("numerical options differ from the printed set-up (same equations, same "
                         f"NE): {changed}")
     if not problem.realism.ideal:
@@ -338,7 +347,8 @@ def write(result: RunResult, out) -> list[str]:
         with phases("figures"):
             summary["figures"] = plot_all(traj, problem.game, staged, x_star=analysis.x_star,
                                           scene=problem.scene, name=problem.name,
-                                          cost_scale=float(problem.loop.cost_scale))
+                                          cost_scale=float(problem.loop.cost_scale),
+                                          labels=None if traj.loop is None else traj.loop.plant.labels())
         if "provenance" in summary:
             summary["provenance"].update(phases.to_dict())
         atomic_write_json(staged / "summary.json", summary)

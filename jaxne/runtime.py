@@ -20,6 +20,38 @@ import jax
 
 __all__ = ["use_all_cpu_cores"]
 
+#: CPU devices per core that ``--cpu-devices`` may ask for (at least :data:`MIN_CPU_DEVICES`,
+#: at most :data:`MAX_CPU_DEVICES` on any machine): a chunk is padded to a multiple of the
+#: devices, so more devices than samples only repeat rollouts (2000 devices turn a chunk of 64
+#: into 2000 rollouts), and JAX's CPU client crashes with very many (100000: a segfault).
+CPU_DEVICES_PER_CORE = 8
+MIN_CPU_DEVICES = 64
+MAX_CPU_DEVICES = 1024
+
+
+def max_cpu_devices() -> int:
+    """The most CPU devices :func:`check_cpu_devices` allows on this machine."""
+    return min(MAX_CPU_DEVICES, max(MIN_CPU_DEVICES, CPU_DEVICES_PER_CORE * (os.cpu_count() or 1)))
+
+
+def check_cpu_devices(count, flag: str = "--cpu-devices") -> None:
+    """Refuse a count of CPU devices below 1 or above :func:`max_cpu_devices`, in one line
+    naming ``flag`` (``None``: one per core, always allowed)."""
+    from .errors import fail
+
+    if count is None:
+        return
+    if count < 1:
+        fail(flag, f"must be at least 1, got {count}",
+             f"pass {flag} N >= 1, or leave it out (one device per core)")
+    top = max_cpu_devices()
+    if count > top:
+        fail(flag, f"{count} CPU devices is more than {top} ({CPU_DEVICES_PER_CORE} per core on "
+             f"this machine's {os.cpu_count() or 1}, at least {MIN_CPU_DEVICES}, at most "
+             f"{MAX_CPU_DEVICES}): each chunk would be padded to a multiple of {count} rollouts "
+             "(repeats of its last sample), and JAX crashes with very many devices",
+             f"pass {flag} N with N <= {top}, or leave it out (one device per core)")
+
 
 def use_all_cpu_cores(count: int | None = None) -> None:
     """Expose ``count`` (default: one per core) CPU devices; a no-op when the user set

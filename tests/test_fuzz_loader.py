@@ -13,6 +13,7 @@ import pytest
 from conftest import examples
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_cli_fuzz import _chunk_edit, _edit_json  # the edits of result files the CLI reads
 
 from jaxne import scenarios
 from jaxne.errors import JaxneError
@@ -34,26 +35,8 @@ values = st.recursive(scalars, lambda inner: st.one_of(
 def edited(draw):
     data = copy.deepcopy(BASES[draw(st.sampled_from(sorted(BASES)))])
     for _ in range(draw(st.integers(1, 3))):
-        node, depth = data, 0
-        while True:  # walk down to a container, then edit one of its entries
-            keys = list(node) if isinstance(node, dict) else list(range(len(node)))
-            if not keys:
-                break
-            key = draw(st.sampled_from(keys))
-            child = node[key]
-            if isinstance(child, (dict, list)) and child and draw(st.integers(0, 2)) and depth < 5:
-                node, depth = child, depth + 1
-                continue
-            op = draw(st.sampled_from(["delete", "replace", "replace", "add"]))
-            if op == "delete":
-                del node[key]
-            elif op == "replace":
-                node[key] = draw(values)
-            elif isinstance(node, dict):
-                node[draw(st.text(min_size=1, max_size=6))] = draw(values)
-            else:
-                node.append(draw(values))
-            break
+        if data:  # the tables as a whole stay a table
+            data = _edit_json(draw, data, values)
     return data
 
 
@@ -88,3 +71,49 @@ def test_random_tables_raise_only_jaxne_errors(data):
 def test_unedited_bases_load(name):
     sc = scenarios.from_dict(copy.deepcopy(BASES[name]))
     assert sc.name == name and math.isfinite(sc.t1)
+
+
+# ------------------------------------------------------------------------------ chunk files
+@pytest.fixture(scope="module")
+def chunk_file(tmp_path_factory):
+    """``(path, expect, shapes)``: a chunk file of 2 samples, 4 save times and 4 agents as
+    Monte Carlo writes it, what its run expects of its metadata, and its arrays' shapes."""
+    import numpy as np
+
+    from jaxne.batch._chunks import chunk_shapes, save_chunk
+
+    shapes = chunk_shapes(2, 4, 4)
+    meta = {"seed": 0, "key": [0, 0], "n_samples": 4, "chunk": 2, "t1": 0.3, "config": "0123456789abcdef",
+            "code": "fedcba9876543210", "chunk_index": 1}
+    arrays = {f: np.random.default_rng(0).random(s) for f, s in shapes.items()}
+    arrays["finite"] = np.ones(2, dtype=bool)
+    path = tmp_path_factory.mktemp("chunk") / "chunk_00001.npz"
+    save_chunk(path, arrays, {**meta, "samples": [2, 4], "process": 0})
+    return path, {k: v for k, v in meta.items() if k != "seed"}, shapes
+
+
+@settings(max_examples=examples(1000, 100), deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(data=st.data())
+def test_edited_chunk_files_raise_only_jaxne_errors_or_load_as_the_run_expects(data, chunk_file, tmp_path):
+    """Random edits of a chunk file (its metadata, an array's shape or type, its bytes): the
+    loader returns the arrays with the shapes the run expects, or raises a one-line
+    :class:`jaxne.JaxneError` with its fix; nothing else (tests/test_cli_fuzz.py runs the same
+    edits through ``jaxne montecarlo --resume``)."""
+    import shutil
+    import uuid
+
+    from jaxne.batch._chunks import load_chunk
+
+    pristine, expect, shapes = chunk_file
+    path = pristine.parent / f"{uuid.uuid4().hex}.npz"
+    shutil.copy(pristine, path)
+    _chunk_edit(data.draw, path)
+    try:
+        arrays = load_chunk(path, expect, shapes)
+    except JaxneError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and "Fix:" in msg and str(path) in msg, msg
+        return
+    for name, shape in shapes.items():
+        assert arrays[name].shape == shape and arrays[name].dtype.kind in "biuf", (name, arrays[name])

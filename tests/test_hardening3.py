@@ -7,6 +7,7 @@ import json
 import os
 import pathlib
 import re
+import shutil
 import socket
 import textwrap
 
@@ -21,40 +22,9 @@ TINY = pathlib.Path(__file__).with_name("data") / "tiny.toml"
 
 # Four point masses (r = 1) in two coalitions, no constraint at all (p = 0): both late crashes
 # of the second round at once, on a loop that compiles in seconds.
-LINE_PY = textwrap.dedent('''
-    import jax.numpy as jnp
-    import numpy as np
+LINE_PY = "from point_mass import line_problem\n\n\ndef build():\n    return line_problem()\n"
+POINT_MASS = pathlib.Path(__file__).with_name("data") / "point_mass.py"
 
-    import jaxne
-
-
-    class PointMass(jaxne.plants.ELPlant):
-        def __init__(self, m=1.0):
-            self.mu = {"m": jnp.asarray(float(m))}
-
-        @property
-        def dof(self):
-            return 1
-
-        def inertia(self, x, mu):
-            return mu["m"] * jnp.eye(1)
-
-        def coriolis(self, x, xd, mu):
-            return jnp.zeros((1, 1))
-
-        def d_term(self, x, xd, y, mu):
-            return jnp.zeros(1)
-
-
-    def build():
-        game = jaxne.CoalitionGame([[0, 1], [2, 3]], lambda x: jnp.sum(x ** 2, axis=1), action_dim=1)
-        pair = jaxne.Graph.from_edges(2, [(0, 1)], directed=False)
-        ring = jaxne.Graph.from_edges(4, [(0, 1), (1, 2), (2, 3), (3, 0)], directed=True)
-        return jaxne.Problem(game, PointMass(), [pair, pair], ring,
-                             np.array([[1.0], [-0.5], [0.3], [0.8]]),
-                             loop=jaxne.LoopOptions(eta0="x0", estimates0="eta0", mu_hat0="plant"),
-                             options=jaxne.SimulationOptions(save_every=0.05), name="line", t1=0.2)
-''')
 
 
 def _one_line(capsys, match, *, last=False):
@@ -82,6 +52,7 @@ def line(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("line")
     (root / "line.py").write_text(LINE_PY)
+    shutil.copy(POINT_MASS, root)
     toml = _toml(root, "line.toml", '[scenario]\nkind = "python"\nbuild = "line.py:build"\n')
     return toml, compute(load(toml), progress=False)
 
@@ -102,12 +73,12 @@ def test_uncoupled_one_coordinate_game_runs_to_the_end_and_writes_everything(lin
     assert summary["invariants"]["max_drift_sum_zeta"] is not None
     out = tmp_path / "line"
     files = write(result, out)
-    assert {"summary.json", "trajectory.nc", "battlefield.png", "error.png"} <= set(files)
+    assert {"summary.json", "trajectory.nc", "configurations.png", "error.png"} <= set(files)  # no box
     assert all((out / f).stat().st_size > 0 for f in files)
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk["invariants"]["max_drift_sum_rho"] is None
     assert main(["plot", str(out), "--out", str(tmp_path / "redrawn")]) == 0
-    assert (tmp_path / "redrawn" / "battlefield.png").exists()
+    assert (tmp_path / "redrawn" / "configurations.png").exists()
     assert len(_spread_labels(np.array([[0.0], [0.0], [1.0]]), None)) == 3  # one column
 
 

@@ -71,7 +71,8 @@ def test_every_verb_runs_on_a_user_problem(tmp_path):
     assert main(["run", str(CUSTOM), "--t1", "1", "--out", str(run), "--quiet"]) == 0
     summary = json.loads((run / "custom-game" / "summary.json").read_text())
     assert summary["scenario"] == "custom-game" and summary["status"] == "ok"
-    assert summary["final_relative_error"] < 1.0 and "battlefield.png" in summary["figures"]
+    # not the USV battlefield: the plane plot is configurations.png (issue 32; jaxne animate's name)
+    assert summary["final_relative_error"] < 1.0 and "configurations.png" in summary["figures"]
     # d_hat stays at rounding level here (no disturbance): not reported as growing
     assert not [w for w in summary["warnings"] if "d_hat keeps growing" in w], summary["warnings"]
     mc = tmp_path / "mc"

@@ -3,16 +3,11 @@ sampled control converges to the continuous loop as its period shrinks; dropouts
 noise follow their laws and do not depend on chunking or sharding; a sweep is the one-by-one runs."""
 
 import json
-import os
 import pathlib
-import platform
-import subprocess
-import sys
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import jaxlib
 import numpy as np
 import pytest
 
@@ -48,23 +43,6 @@ def _final(problem, t1=0.5, **kw):
     return problem.simulate(t1=t1, progress=False, **kw)
 
 
-def cpu_fingerprint() -> str:
-    """What decides whether XLA's CPU code is reproducible bit for bit on another machine: the
-    vendor and model, and the vector extensions XLA may use (FMA, AVX-512), from /proc/cpuinfo."""
-    info = pathlib.Path("/proc/cpuinfo")
-    fields = {}
-    for line in (info.read_text() if info.exists() else "").splitlines():
-        key, _, value = line.partition(":")
-        fields.setdefault(key.strip(), value.strip())
-    flags = set(fields.get("flags", "").split())
-    ext = sorted(flags & {"fma", "avx", "avx2", "avx512f", "avx512dq", "avx512vl", "avx512bw",
-                          "avx512_bf16", "amx_tile", "avx_vnni"})
-    return f"{platform.machine()} {fields.get('model name', 'unknown')} {'+'.join(ext)}"
-
-
-OPT0 = "--xla_backend_optimization_level=0"  # tests/conftest.py's setting for the suite
-
-
 def final_states(problem) -> dict:
     """Every state field and the controls of the ideal loop over [0, 0.5], as numpy arrays."""
     traj = _final(problem)
@@ -72,39 +50,52 @@ def final_states(problem) -> dict:
     return {k: np.asarray(getattr(traj.states, k)) for k in FIELDS} | {"u": np.asarray(traj.controls()[0])}
 
 
-def _in_a_default_process(tmp_path) -> dict:
-    """:func:`final_states` of the tiny problem in a fresh process without ``OPT0``."""
-    env = dict(os.environ, XLA_FLAGS=os.environ["XLA_FLAGS"].replace(OPT0, "").strip())
-    env["PYTHONPATH"] = str(DATA.parents[1]) + os.pathsep + env.get("PYTHONPATH", "")
-    out = tmp_path / "now.npz"
-    proc = subprocess.run([sys.executable, str(DATA.parent / "mc_worker.py"), "ideal-loop", str(out)],
-                          env=env, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    with np.load(out) as z:
-        return {k: z[k] for k in z.files}
+def test_every_effect_off_is_the_plain_field_bit_for_bit_and_the_independent_baseline():
+    """With every effect off the loop is the plain field of the paper's loop: a problem whose
+    effects are switched off again (``Realism()``) gives the same states and controls bit for
+    bit, and a loop with effects on, switched off with ``with_realism``, the same field bit for
+    bit at random states. The plain loop itself follows the independent numpy baseline
+    (benchmarks/baseline.py) over the same 500 Heun steps to 1e-9 of each field.
 
+    This replaces the check against tests/data/ideal_loop_before_realism*.npz (files written by
+    the commit before jaxne.Realism existed): issue 29 reorganised the field's arithmetic (only
+    the nonzero entries of the gradient rows, neighbour lists, a written-out regressor), so its
+    rounding is no longer the first release's; tests/test_field_structure.py checks every block
+    against the baseline at random states and the trajectories over 1.5 s (exact sgn) and 2 s
+    (tanh)."""
+    from benchmarks.usv12 import baseline  # the numpy baseline, built for a problem
 
-def test_every_effect_off_is_the_loop_before_realism_existed(tmp_path):
-    """tests/data/ideal_loop_before_realism*.npz were written by the commit before jaxne.Realism
-    (35ff459; the tiny problem, 0.5 s), each on one machine: the loop with every effect off gives
-    the same states and controls bit for bit as one of them written with this jax. XLA's CPU code
-    depends on the processor (FMA and vector widths reassociate sums), so a file that names its
-    processor must match bit for bit on that processor; with no file for this one (or another jax)
-    the check is to 1e-9 relative. The files were compiled at XLA's default optimisation level,
-    so under the suite's ``OPT0`` the loop runs in a fresh process without it."""
-    refs = [np.load(f) for f in sorted(DATA.glob("ideal_loop_before_realism*.npz"))]
-    versions = f"jax {jax.__version__} jaxlib {jaxlib.__version__} {platform.machine()}"
-    if OPT0 in os.environ.get("XLA_FLAGS", ""):  # the files were compiled at the default level
-        now = _in_a_default_process(tmp_path)
-    else:
-        now = final_states(load(TINY))
-    same = [r for r in refs if str(r["versions"]) == versions]
-    exact = [r for r in same if all(np.array_equal(v, r[k]) for k, v in now.items())]
-    mine = [r for r in same if "cpu" in r.files and str(r["cpu"]) == cpu_fingerprint()]
-    assert exact or not mine, f"not bit for bit on the processor that wrote the file ({cpu_fingerprint()})"
-    for r in refs:
-        for k, v in now.items():
-            assert np.allclose(v, r[k], rtol=1e-9, atol=1e-12), k
+    plain = load(TINY)
+    now = final_states(plain)
+    on = plain.replace(realism=jaxne.Realism(actuators=jaxne.Actuators([15.0, 15.0, 1.5]),
+                                             sensing=jaxne.Sensing([0.01, 0.01, 0.001])))
+    off = final_states(on.replace(realism=jaxne.Realism()))
+    assert all(np.array_equal(off[k], now[k]) for k in now)
+    loop, y0 = plain.build()
+    loop_on, _ = on.build()
+    field = eqx.filter_jit(lambda lp, t, y: lp(t, y, plain.gains))
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        y = jax.tree.map(lambda a: a + rng.normal(size=a.shape), y0)
+        a, b = field(loop, jnp.asarray(0.3), y), field(loop_on.with_realism(jaxne.Realism()), jnp.asarray(0.3), y)
+        assert all(np.array_equal(np.asarray(getattr(a, k)), np.asarray(getattr(b, k))) for k in FIELDS)
+    base, yb = baseline(plain, "exact")
+    dt = float(plain.options.dt)
+    t = 0.0
+    for _ in range(int(round(0.5 / dt))):
+        k1 = base.rhs(t, yb)
+        k2 = base.rhs(t + dt, yb + dt * k1)
+        yb, t = yb + 0.5 * dt * (k1 + k2), t + dt
+    ref = base.unpack(yb)
+    order = [jaxne.plants.usv.USV_PARAM_NAMES.index(k) for k in loop.plant.param_names]
+    pairs = {"x": "x", "xdot": "xd", "d_hat": "dh", "eta": "eta", "theta": "th", "omega": "om",
+             "lam": "lam", "rho": "rho", "s": "s"}
+    for k, kb in pairs.items():
+        got, want = now[k][-1], ref[kb]
+        if k == "s":
+            got, want = [np.where(np.eye(4, dtype=bool)[..., None], 0.0, v) for v in (got, want)]
+        assert np.abs(got - want).max() <= 1e-9 * max(np.abs(want).max(), 1e-300), k
+    assert np.abs(now["mu_hat"][-1] - ref["mu"][:, order]).max() <= 1e-9 * np.abs(ref["mu"]).max()
 
 
 LIMITS = {"actuators.limit": [15.0, 15.0, 1.5]}

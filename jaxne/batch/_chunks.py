@@ -5,6 +5,16 @@ A resumed run must match the hash in everything that changes the results: the pr
 initial state, plants, graphs, constraints and costs), the gains, the loop and solver options,
 the sampling bounds, the whole key, the sample count, the chunk and the horizon. A damaged
 chunk file is named with the fix (delete it and resume).
+
+What the hash cannot see is code: a plant whose damping law lives in a module the build file
+imports hashes the same after that module changed (its parameters, tree structure and the build
+file's bytes are equal). Each chunk file therefore also records :func:`code_hash`, a hash of the
+jaxpr of the loop's vector field and outputs (every function the rollout calls, wherever it was
+imported from, jaxne's and the plant's included), as its own ``code`` field: checked when the
+file has one, so chunks written before it existed still resume (their code cannot be checked).
+A jaxpr, not the source files: it sees every module and closure the field calls, and nothing a
+comment or a refactoring changes. And every array of a chunk must have the shape the run
+expects (its samples, save times and agents) before it is used.
 """
 
 from __future__ import annotations
@@ -13,6 +23,7 @@ import dataclasses
 import hashlib
 import json
 import pathlib
+import re
 import zipfile
 
 import jax
@@ -23,10 +34,14 @@ from ..dynamics import stack_plants
 from ..errors import fail
 from ..io._files import atomic_path
 
-__all__ = ["FIELDS", "as_key", "config_hash", "load_chunk", "problem_fingerprint", "save_chunk"]
+__all__ = ["FIELDS", "as_key", "chunk_shapes", "code_hash", "config_hash", "load_chunk",
+           "problem_fingerprint", "save_chunk"]
 
 #: the per-sample arrays of a chunk file
 FIELDS = ("error", "effort", "peak_u", "d_hat", "mu_error", "finite")
+#: metadata a chunk file is checked against only when it records it (files written before
+#: the field existed still resume)
+OPTIONAL = ("code",)
 
 
 def as_key(key):
@@ -100,25 +115,129 @@ def config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains, sweep=None
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def code_hash(loop, y0, gains) -> str:
+    """A hash of the code a rollout of ``loop`` runs: the jaxpr of its vector field and of its
+    outputs at ``(0, y0, gains)`` (the plant's, the costs' and the disturbance's code wherever
+    it was imported from, and jaxne's), with the values of its constants.
+
+    The same in every process and on every machine of a run: the jaxpr is read equation by
+    equation (not as printed text, whose layout is the printer's: it names and hoists shared
+    sub-jaxprs), variables are numbered in order of use, object addresses are dropped and
+    floats, literals and constants alike, are rounded to 9 significant digits as
+    :func:`config_hash` rounds the problem's numbers. Another jax version may trace to another
+    jaxpr: a resume across an upgrade is then refused, as one with other code is.
+    """
+    def f(t, y, g):
+        return loop(t, y, g), loop.outputs(t, y, g).u
+
+    closed = jax.make_jaxpr(f)(jnp.zeros(()), y0, gains)
+    return _jaxpr_digest(closed, {})[:16]
+
+
+def _numbers(text: str) -> str:
+    """``text`` without object addresses, its floats to 9 significant digits."""
+    text = re.sub(r" at 0x[0-9a-fA-F]+", "", text)
+    return re.sub(r"(?<![\w.])\d+\.\d*(?:e[+-]?\d+)?|(?<![\w.])\d+e[+-]?\d+",
+                  lambda m: f"{float(m.group()):.9g}", text)
+
+
+def _jaxpr_digest(closed, seen: dict) -> str:
+    """The sha256 of a closed jaxpr's equations (primitives, parameters, shapes, the order in
+    which they use their variables) and constants; ``seen``: the digests of the sub-jaxprs
+    already read, by identity."""
+    jaxpr, consts = (closed.jaxpr, closed.consts) if hasattr(closed, "consts") else (closed, [])
+    if id(closed) in seen:
+        return seen[id(closed)][0]
+    names: dict = {}
+
+    def var(x):
+        if type(x).__name__ == "Literal":
+            return _numbers(f"{x.val!r}:{x.aval}")
+        if type(x).__name__ == "DropVar":
+            return "_"
+        names.setdefault(id(x), f"v{len(names)}")
+        return f"{names[id(x)]}:{x.aval.str_short()}"
+
+    def param(p):
+        if hasattr(p, "eqns") or (hasattr(p, "jaxpr") and hasattr(p, "consts")):
+            return "jaxpr " + _jaxpr_digest(p, seen)
+        if isinstance(p, (tuple, list)):
+            return "(" + ",".join(param(q) for q in p) + ")"
+        if callable(p) and hasattr(p, "__qualname__"):
+            return f"function {getattr(p, '__module__', '')}.{p.__qualname__}"
+        return _numbers(repr(p))
+
+    digest = hashlib.sha256()
+    digest.update((" ".join(var(x) for x in jaxpr.constvars) + " | "
+                   + " ".join(var(x) for x in jaxpr.invars) + "\n").encode())
+    for e in jaxpr.eqns:
+        ps = ",".join(f"{k}={param(e.params[k])}" for k in sorted(e.params))
+        digest.update(f"{e.primitive.name}[{ps}] {' '.join(var(x) for x in e.invars)} -> "
+                      f"{' '.join(var(x) for x in e.outvars)}\n".encode())
+    digest.update(("out " + " ".join(var(x) for x in jaxpr.outvars) + "\n").encode())
+    for c in consts:
+        if jnp.issubdtype(getattr(c, "dtype", np.float64), jax.dtypes.prng_key):
+            c = jax.random.key_data(c)
+        digest.update(_text(c).encode())
+    seen[id(closed)] = (digest.hexdigest(), closed)  # the object kept: its id stays its own
+    return seen[id(closed)][0]
+
+
+def chunk_shapes(rows: int, times: int, agents: int) -> dict:
+    """The shape of each of :data:`FIELDS` in a chunk of ``rows`` samples saved at ``times``
+    times, of ``agents`` agents."""
+    return {"error": (rows, times), "effort": (rows, times), "peak_u": (rows,),
+            "d_hat": (rows, agents), "mu_error": (rows, agents), "finite": (rows,)}
+
+
+def _line(value, limit: int) -> str:
+    """``value`` as text on one line, at most ``limit`` characters."""
+    text = " ".join(str(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def save_chunk(path: pathlib.Path, arrays: dict, meta: dict) -> None:
     """Write ``arrays`` and ``meta`` (as JSON) to the ``.npz`` file ``path`` atomically."""
     with atomic_path(path) as tmp:
         np.savez(tmp, **arrays, meta=json.dumps(meta, sort_keys=True))
 
 
-def load_chunk(path: pathlib.Path, expect: dict) -> dict:
+def load_chunk(path: pathlib.Path, expect: dict, shapes: dict | None = None) -> dict:
     """The :data:`FIELDS` arrays of the chunk file ``path``; a one-line error when it is damaged
-    (delete it and resume) or its metadata differs from ``expect`` (another run's file)."""
+    (delete it and resume), its metadata differs from ``expect`` (another run's file; a key of
+    :data:`OPTIONAL` is compared only when the file records it) or, with ``shapes``
+    (:func:`chunk_shapes`), an array is not a real number array of its shape there."""
+    fix = "delete it and resume (--resume recomputes the missing chunk)"
     try:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             arrays = {k: z[k] for k in FIELDS}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, TypeError) as exc:
-        fail(str(path), f"is damaged or not a chunk file ({type(exc).__name__}: {exc})",
-             "delete it and resume (--resume recomputes the missing chunk)")
-    if not isinstance(meta, dict) or {k: meta.get(k) for k in expect} != expect:
-        got = {k: meta.get(k) for k in expect} if isinstance(meta, dict) else meta
-        fail(str(path), f"was written by a different run ({got})",
-             "use another --out folder, or the same problem, gains, options, seed, samples, chunk "
-             "and t1")
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, TypeError,
+            RecursionError) as exc:
+        fail(str(path), f"is damaged or not a chunk file ({type(exc).__name__}: "
+             f"{_line(exc, 200)})", fix)
+    if not isinstance(meta, dict):
+        fail(str(path), f"was written by a different run (its metadata is {_line(repr(meta), 200)})",
+             "use another --out folder, or delete it and resume")
+    keys = [k for k in expect if k not in OPTIONAL or k in meta]
+    differ = [k for k in keys if meta.get(k) != expect[k]]
+    if differ == ["code"]:
+        fail(str(path), f"was written by a different run: by other code (its code hash "
+             f"{_line(repr(meta['code']), 40)}, this run's {expect['code']}): the plant's, the costs' or "
+             "the loop's code changed since (a module the build file imports, jaxne or jax)",
+             f"use another --out folder, or delete {pathlib.Path(path).parent} to recompute "
+             "every sample with the code as it is now")
+    if differ:
+        got = {k: meta.get(k) for k in keys}
+        fail(str(path), f"was written by a different run ({_line(got, 400)}; it differs in "
+             f"{', '.join(differ)})", "use another --out folder, or the same problem, gains, "
+             "options, seed, samples, chunk and t1")
+    for k, shape in (shapes or {}).items():
+        a = arrays[k]
+        if a.dtype.kind not in "biuf" or a.shape != tuple(shape):
+            axes = {"error": "save times", "effort": "save times"}.get(k, "agents")
+            what = f"{shape[0]} samples" + (f" x {shape[1]} {axes}" if len(shape) > 1 else "")
+            fail(str(path), f"holds {k} of shape {a.shape} ({a.dtype}) where this run's chunk "
+                 f"needs {tuple(shape)} real numbers ({what}): it is damaged, or not this "
+                 "run's", fix)
     return arrays

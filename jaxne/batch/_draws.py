@@ -1,5 +1,24 @@
 """What Monte Carlo, sweeps and tuning draw for each sample: a disturbance and the true plant
-parameters, from ``jax.random.fold_in(key, sample_index)`` within :class:`MCConfig`'s bounds."""
+parameters, from ``jax.random.fold_in(key, sample_index)`` within :class:`MCConfig`'s bounds,
+and those bounds sized to the problem's plant (:func:`sized_config`, :func:`plant_draws`).
+
+**The plant's default draws** (the fields of an :class:`MCConfig` left out):
+
+- *disturbance*: the USV defaults (sinusoids 3, square wave 0.5, noise 0.2: ``|d| <= 3.7`` per
+  channel) times ``lambda_max(E(x0)) / lambda_max(M_TableI)``, the plant's largest inertia
+  eigenvalue at ``x0`` (the smallest over the agents) over the Table-I ship's (33.84 kg), to
+  three significant figures: every plant gets the acceleration the USV defaults give the ship
+  (about 0.11 m/s^2 per unit of its heaviest direction). USV: 3, 0.5, 0.2 (ratio 1); the
+  default two-link arm at ``q = 0`` (``lambda_max = 0.524 kg m^2``): 0.0465, 0.00774, 0.0031 N m;
+  a 2.5 kg point mass: 0.222, 0.0369, 0.0148 N.
+- *parameter spread*: the largest of 20 %, 10 %, 5 %, 2 %, 1 % (else 0) at which every corner
+  of the box ``mu (1 +- spread)`` over the parameters ``E`` depends on keeps each agent's
+  smallest inertia eigenvalue at ``x0`` at half the nominal's or more, and the plant's
+  :meth:`~jaxne.plants.ELPlant.parameters_valid`. ``E`` is affine in ``mu`` (Lemma 2(3)), so its
+  smallest eigenvalue is concave in ``mu`` and the worst draw is a corner: no draw inside the box
+  is nearer singular. USV: 20 % (the corners keep 93 %); the default arm: 5 % (at 10 % a corner
+  keeps 43 %, at 20 % ``E`` turns singular).
+"""
 
 from __future__ import annotations
 
@@ -15,51 +34,18 @@ from ..disturbances import Sinusoids, SquareWaves
 from ..dynamics import stack_plants
 from ..errors import fail
 from ..plants.base import inertia_defects, stacked_inertias
+from ..scenarios.settings import PLANT_SIZED, SAMPLING_FIELDS, MCConfig
 
 __all__ = ["MCConfig", "MCDisturbance", "PiecewiseNoise", "check_sampled_plants", "nominal_mu",
-           "sample_batch", "sample_inputs"]
+           "plant_draws", "sample_batch", "sample_inputs", "sized_config"]
 
-
-class MCConfig(eqx.Module):
-    """Bounds of the random inputs (physical units of the plant's frame), checked when made (a
-    bad value names its field, ``config.NAME``).
-
-    ``amplitude``: total sinusoid amplitude per channel; ``max_frequency`` (rad/s);
-    ``components``: sinusoids per channel; ``square_amplitude``, ``square_max_frequency``;
-    ``noise_amplitude`` and ``noise_interval`` (s) of the piecewise-constant noise;
-    ``mu_spread``: relative spread of the true plant parameters around the nominal ones.
-    """
-
-    amplitude: float = 3.0
-    max_frequency: float = 1.0
-    components: int = 2
-    square_amplitude: float = 0.5
-    square_max_frequency: float = 0.5
-    noise_amplitude: float = 0.2
-    noise_interval: float = 1.0
-    mu_spread: float = 0.2
-
-    def __check_init__(self):
-        for name in ("amplitude", "max_frequency", "square_amplitude", "square_max_frequency",
-                     "noise_amplitude", "noise_interval", "mu_spread"):
-            v = getattr(self, name)
-            ok = not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating))
-            ok = ok and math.isfinite(v) and (v > 0 if name == "noise_interval" else v >= 0)
-            want = "> 0" if name == "noise_interval" else ">= 0"
-            if name == "mu_spread":  # a relative spread of 1 or more allows zero or negative masses
-                ok, want = ok and v < 1, "in [0, 1)"
-            if not ok:
-                fail(f"config.{name}", f"must be a finite number {want}, got {v!r}",
-                     f"pass MCConfig({name}=...) {want}")
-        c = self.components
-        if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 1:
-            fail("config.components", f"must be a positive integer, got {c!r}",
-                 "pass MCConfig(components=1) or more")
-
-    def bound(self) -> float:
-        """A bound on ``|d|`` per channel: the sum of the three parts' amplitudes."""
-        return self.amplitude + self.square_amplitude + self.noise_amplitude
-
+#: The spreads the plant's default ``mu_spread`` is chosen from, largest first.
+SPREADS = (0.2, 0.1, 0.05, 0.02, 0.01)
+#: What every corner of the spread box keeps of the nominal smallest inertia eigenvalue.
+KEEP = 0.5
+#: The most parameters whose corners are enumerated (2**12 corners); beyond, 4096 random corners.
+MAX_CORNER_PARAMETERS = 12
+_SIZES: dict = {}  # content key -> plant_draws(...) (a problem's plant and x0)
 
 
 class PiecewiseNoise(eqx.Module):
@@ -95,7 +81,9 @@ def nominal_mu(problem) -> dict:
 def sample_inputs(key, index: int, n: int, r: int, nominal_mu: dict, t1: float, cfg: MCConfig,
                   valid=None):
     """The random inputs of sample ``index``: ``(MCDisturbance, mu)`` with ``mu`` like ``nominal_mu``
-    (each parameter broadcast to ``(n,)`` and perturbed per agent).
+    (each parameter broadcast to ``(n,)`` and perturbed per agent), within ``cfg``'s numbers as
+    they stand (:func:`sample_batch` sizes a config's plant-sized fields to the problem first;
+    this function has no plant to size them to).
 
     ``valid(mu) -> (n,) bool`` (the plant's :meth:`jaxne.plants.ELPlant.parameters_valid`):
     an agent whose perturbed parameters are not physical has its perturbation halved until
@@ -148,7 +136,9 @@ def _draws(key, index, n: int, r: int, K: int, parameters: int, cfg: MCConfig):
 
 
 def sample_batch(problem, key, indices, t1: float, cfg: MCConfig):
-    """:func:`sample_inputs` for every index, stacked on a leading sample axis."""
+    """:func:`sample_inputs` for every index, stacked on a leading sample axis, with ``cfg``'s
+    plant-sized fields sized to ``problem``'s plant first (:func:`sized_config`)."""
+    cfg = sized_config(problem, cfg)
     mu = nominal_mu(problem)
     valid = stack_plants(problem.plants, problem.game.n).parameters_valid
     pairs = [sample_inputs(key, int(i), problem.game.n, problem.game.r, mu, t1, cfg, valid)
@@ -176,3 +166,100 @@ def check_sampled_plants(loop, x0, mus, indices) -> None:
              f"E is not positive definite at x0 for agents {agents} (smallest eigenvalue "
              f"{w[s].min():.4g})", "lower mu_spread (MCConfig(mu_spread=...)) or check the "
              "plant's nominal parameters")
+
+
+def _sig(v: float, digits: int = 3) -> float:
+    return 0.0 if v == 0 else float(f"{v:.{digits}g}")
+
+
+def _reference_scale() -> float:
+    """``lambda_max`` of the Table-I ship's mass matrix ``M`` (kg): what the USV defaults are for."""
+    if "reference" not in _SIZES:
+        from ..plants.usv import TABLE_I, USV3DOF
+
+        ship = USV3DOF()
+        M = np.asarray(ship.mass_matrix({k: np.float64(v) for k, v in TABLE_I.items()}))
+        _SIZES["reference"] = float(np.linalg.eigvalsh(0.5 * (M + M.T)).max())
+    return _SIZES["reference"]
+
+
+@eqx.filter_jit
+def _corner_inertias(plant, x, mus):
+    """``E(x_a)`` of every agent for each of the stacked parameter sets ``mus`` ``(V, n)``."""
+    return jax.vmap(lambda mu: stacked_inertias(eqx.tree_at(lambda p: p.mu, plant, mu), x))(mus)
+
+
+def _content(problem):
+    plant = stack_plants(problem.plants, problem.game.n)
+    leaves = [np.asarray(a) for a in jax.tree.leaves(plant)] + [np.asarray(problem.x0, float)]
+    return plant, (str(jax.tree.structure(plant)), tuple((a.shape, a.tobytes()) for a in leaves))
+
+
+def plant_draws(problem) -> dict:
+    """The plant's default draws (module docstring): ``{"amplitude", "square_amplitude",
+    "noise_amplitude", "mu_spread"}`` and how they were found: ``inertia_scale`` (the smallest
+    over the agents of ``lambda_max(E(x0))``), ``reference_scale`` (the Table-I ship's),
+    ``ratio``, ``corners_keep`` (the smallest share of the nominal smallest inertia eigenvalue a
+    corner of the chosen spread keeps, ``None`` for no spread) and ``mu_spread_reason``.
+    Remembered per plant and ``x0``."""
+    plant, key = _content(problem)
+    if key in _SIZES:
+        return _SIZES[key]
+    x0 = jnp.asarray(problem.x0, dtype=float)
+    E0 = np.asarray(stacked_inertias(plant, x0))
+    sym = 0.5 * (E0 + np.swapaxes(E0, -1, -2))
+    eig = np.linalg.eigvalsh(sym)
+    scale, low = float(eig[:, -1].min()), eig[:, 0]
+    ratio = scale / _reference_scale()
+    out = {k: _sig(SAMPLING_FIELDS[k][1] * ratio) for k in ("amplitude", "square_amplitude",
+                                                             "noise_amplitude")}
+    out.update(inertia_scale=scale, reference_scale=_reference_scale(), ratio=ratio)
+    out.update(_spread(plant, x0, low))
+    _SIZES[key] = out
+    return out
+
+
+def _spread(plant, x0, low) -> dict:
+    """The default ``mu_spread`` (module docstring) and why: one compiled call over the corners
+    of every candidate spread."""
+    names = sorted(plant.mu)
+    nominal = {k: jnp.asarray(plant.mu[k], dtype=float) for k in names}
+    if not np.all(low > 0):
+        return {"mu_spread": 0.0, "corners_keep": None, "mu_spread_reason": "the nominal inertia is "
+                "not positive definite at x0, so no spread is drawn"}
+    used = [k for k in names if np.any(np.asarray(nominal[k]) != 0)]  # a relative spread keeps 0
+    if len(used) <= MAX_CORNER_PARAMETERS:
+        signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * len(used), indexing="ij")).reshape(len(used), -1).T
+    else:
+        signs = np.random.default_rng(0).choice([-1.0, 1.0], size=(4096, len(used)))
+    V, S = len(signs), len(SPREADS)
+    rel = (np.asarray(SPREADS)[:, None, None] * signs[None]).reshape(S * V, len(used))
+    mus = {k: jnp.broadcast_to(nominal[k], (S * V,) + nominal[k].shape) for k in names}
+    for j, k in enumerate(used):
+        mus[k] = nominal[k][None] * (1 + jnp.asarray(rel[:, j]).reshape((-1,) + (1,) * nominal[k].ndim))
+    E = np.asarray(_corner_inertias(plant, x0, mus))
+    keeps = (np.linalg.eigvalsh(0.5 * (E + np.swapaxes(E, -1, -2)))[..., 0] / low).reshape(S, -1)
+    valid = np.asarray(plant.parameters_valid(mus)).reshape(S, -1)
+    for i, s in enumerate(SPREADS):
+        keep = float(keeps[i].min())
+        if keep >= KEEP and valid[i].all():
+            return {"mu_spread": s, "corners_keep": keep, "mu_spread_reason": f"the largest spread "
+                    f"whose {V} corners keep {keep:.0%} >= {KEEP:.0%} of the nominal smallest "
+                    "inertia eigenvalue at x0"}
+    return {"mu_spread": 0.0, "corners_keep": None, "mu_spread_reason": f"even at {SPREADS[-1]:.0%}, "
+            f"a corner's inertia falls below {KEEP:.0%} of the nominal's (or the plant's "
+            "parameters_valid refuses it)"}
+
+
+def sized_config(problem, cfg: MCConfig | None = None) -> MCConfig:
+    """``cfg`` (default: the problem's ``sampling``, else ``MCConfig()``) with each field it
+    leaves to the plant (``cfg.plant_sized``) replaced by :func:`plant_draws`'s value for
+    ``problem``; the fields given stay as given. On the Table-I USV the sized values are the
+    defaults, so ``sized_config`` changes nothing there."""
+    cfg = cfg if cfg is not None else (problem.sampling or MCConfig())
+    if not cfg.plant_sized:
+        return cfg
+    sizes = plant_draws(problem)
+    values = {k: getattr(cfg, k) for k in SAMPLING_FIELDS}
+    values.update({k: sizes[k] for k in cfg.plant_sized})
+    return MCConfig(**values, plant_sized=tuple(k for k in PLANT_SIZED if k in cfg.plant_sized))

@@ -3,9 +3,26 @@
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-__all__ = ["ne_seeking_auxiliary"]
+from .contractions import WRITTEN_OUT, columns_times, rows_times
+
+__all__ = ["ne_seeking_auxiliary", "own_block"]
+
+
+def own_block(xi: Float[Array, "n m r"], own_slot) -> Float[Array, "n r"]:
+    """``R_ij xi_ij = xi_ijj`` of (AuxSys) for every agent: its own member's block of its
+    tracked gradient (``own_slot[a]``: agent ``a``'s place among its coalition's members).
+    Selected slot by slot for small coalitions (no gather: XLA fuses the selects into the
+    readers), by one gather beyond :data:`~jaxne.dynamics.contractions.WRITTEN_OUT` members."""
+    m = xi.shape[1]
+    if m > WRITTEN_OUT:
+        return jnp.take_along_axis(xi, own_slot[:, None, None], axis=1)[:, 0]
+    out = xi[:, 0]
+    for j in range(1, m):
+        out = jnp.where((own_slot == j)[:, None], xi[:, j], out)
+    return out
 
 
 def ne_seeking_auxiliary(eta: Float[Array, " r"], theta: Float[Array, " r"],
@@ -18,5 +35,6 @@ def ne_seeking_auxiliary(eta: Float[Array, " r"], theta: Float[Array, " r"],
 
     **Returns:** ``(eta', vartheta')``.
     """
-    push = xi_own + G.T @ jax.nn.relu(lam) + B.T @ jax.nn.relu(omega + B @ eta - b)
+    push = (xi_own + columns_times(G, jax.nn.relu(lam))
+            + columns_times(B, jax.nn.relu(omega + rows_times(B, eta) - b)))
     return theta, -alpha * theta - push

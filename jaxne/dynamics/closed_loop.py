@@ -1,9 +1,17 @@
 """The assembled closed loop: plants + (EL_controller) + (AuxSys) + (LagMulti) + (TrackGrad) + (EstAct).
 
 :class:`ClosedLoop` is one pure vector field ``f(t, state, gains)`` over a :class:`LoopState`,
-vmapped over agents, with all consensus terms as segment sums over edge lists. It is what
-:func:`jaxne.rollout` hands to diffrax; beyond the ideal loop, the jump map of
-:mod:`jaxne.dynamics.sampling` (:meth:`ClosedLoop.sample`) runs before every step.
+vmapped over agents. It is what :func:`jaxne.rollout` hands to diffrax; beyond the ideal loop,
+the jump map of :mod:`jaxne.dynamics.sampling` (:meth:`ClosedLoop.sample`) runs before every step.
+
+The field does only the arithmetic it needs, its structure read once when the loop is built:
+each agent's gradient rows of (TrackGrad) only (the nonzero entries of a quadratic game's
+model, or reverse passes shared by agents whose costs read disjoint agents:
+:mod:`jaxne.dynamics.coalition_gradients`); every Laplacian term as neighbour lists or dense,
+per graph (:mod:`jaxne.dynamics.neighbours`); the plant's regressor written out where the plant
+gives one (:meth:`jaxne.plants.ELPlant.regressor`); the small contractions of (AuxSys) and
+(LagMulti) as products and sums XLA fuses, not matrix products. Measured on ``usv-monotone``
+(``python -m benchmarks.profile_field``): the XLA FLOP count and kernels of one evaluation.
 """
 
 from __future__ import annotations
@@ -18,14 +26,16 @@ from jaxtyping import Array, Float
 
 from .._game import CoalitionGame
 from .._graphs import Graph, validate_graphs
-from .._memo import shared
 from ..errors import fail
 from ..plants.base import ELPlant, inertia_defects, stacked_inertias
 from .action_estimation import estimate_actions
-from .auxiliary import ne_seeking_auxiliary
+from .auxiliary import ne_seeking_auxiliary, own_block
+from .coalition_gradients import QuadraticRows, full_autodiff, tracker_model
 from .controller import adaptive_el_controller
 from .gradient_tracking import track_coalition_gradient
+from .kernels import once
 from .multipliers import coupling_multiplier_consensus, local_multiplier_flow
+from .neighbours import NeighbourSums
 from .options import LoopOptions
 from .realism import Held, Realism, saturate
 from .sampling import sample_effects
@@ -47,47 +57,6 @@ def stack_plants(plants, n: int) -> ELPlant:
         fail("plants", f"all plants must be ELPlants of one class, got {sorted(k.__name__ for k in kinds)}",
              "simulate one plant class per run")
     return jax.tree.map(lambda *a: jnp.stack(a), *plants)
-
-
-_AFFINE_LIMIT = 20_000_000  # entries of the (n, m_max r, n r) Hessian kept for quadratic games
-
-
-@eqx.filter_jit
-def _cost_derivatives(game, v):
-    """Every agent's cost gradient and Hessian in ``vec(x)`` at ``v``: ``(n, nr)``, ``(n, nr, nr)``."""
-    flat = lambda w: game.cost(w.reshape(game.n, game.r))
-    return jax.jacrev(flat)(v), jax.jacfwd(jax.jacrev(flat))(v)
-
-
-def _affine_tracker_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray):
-    """``(H, h)`` with ``dJ_a/dx_{member j}(chi) = H[a, j] vec(chi) + h[a, j]``, or ``(None, None)``.
-
-    Exact for quadratic costs; skipped when the game is not quadratic or the array would be big.
-    Computed once per game (:func:`jaxne._memo.shared`; ``idx`` and ``mask`` follow from the
-    game's coalitions).
-    """
-    n, r = game.n, game.r
-    m = idx.shape[1]
-    if n * m * r * n * r > _AFFINE_LIMIT:
-        return None, None
-    return shared(game, "affine tracker model", lambda: _affine_model(game, idx, mask))
-
-
-def _affine_model(game: CoalitionGame, idx: np.ndarray, mask: np.ndarray):
-    """:func:`_affine_tracker_model`, uncached."""
-    n, r = game.n, game.r
-    m = idx.shape[1]
-    if not game.is_quadratic():
-        return None, None
-    zero = jnp.zeros(n * r)
-    h_full, H_full = _cost_derivatives(game, zero)  # one compiled call: eager autodiff is slow
-    h_full = np.asarray(h_full).reshape(n, n, r)  # (n, n, r)
-    H_full = np.asarray(H_full).reshape(n, n, r, n * r)
-    rows = np.take_along_axis(H_full, idx[:, :, None, None], axis=1)  # (n, m, r, nr)
-    hs = np.take_along_axis(h_full, idx[:, :, None], axis=1)  # (n, m, r)
-    rows = np.where(mask[:, :, None, None], rows, 0.0).reshape(n, m * r, n * r)
-    hs = np.where(mask[:, :, None], hs, 0.0).reshape(n, m * r)
-    return jnp.asarray(rows), jnp.asarray(hs)
 
 
 def _checked(disturbance, n: int, r: int):
@@ -159,8 +128,9 @@ class ClosedLoop(eqx.Module):
     member_index: jax.Array
     member_mask: jax.Array
     own_slot: jax.Array
-    quad_H: jax.Array | None
-    quad_h: jax.Array | None
+    tracker: object
+    coalition_sums: NeighbourSums
+    global_sums: NeighbourSums
     options: LoopOptions = eqx.field(static=True)
     realism: Realism
 
@@ -208,7 +178,9 @@ class ClosedLoop(eqx.Module):
                 own[a] = j
         self.member_index, self.member_mask = jnp.asarray(idx), jnp.asarray(mask)
         self.own_slot = jnp.asarray(own)
-        self.quad_H, self.quad_h = _affine_tracker_model(game, idx, mask)
+        self.tracker = tracker_model(game, idx, mask)
+        self.coalition_sums = NeighbourSums.of(self.coalition_graph)
+        self.global_sums = NeighbourSums.of(global_graph)
 
     # ------------------------------------------------------------ compatibility
     sign = property(lambda self: self.options.sign, doc="``options.sign``.")
@@ -221,6 +193,16 @@ class ClosedLoop(eqx.Module):
     def m_max(self) -> int:
         """Size of the largest coalition (the tracker's padded member axis)."""
         return int(self.member_index.shape[1])
+
+    @property
+    def quad_H(self):
+        """The stored entries of the game's quadratic model that (TrackGrad) uses (the nonzero
+        entries of each agent's coalition rows, or the dense rows), ``None`` when the loop
+        takes the gradients by reverse passes (:mod:`jaxne.dynamics.coalition_gradients`)."""
+        if not isinstance(self.tracker, QuadraticRows):
+            return None
+        rows = self.tracker
+        return rows.dense if rows.dense is not None else (rows.s_value, rows.eta_value)
 
     # ------------------------------------------------------------ variations
     def with_plant_parameters(self, mu: dict) -> ClosedLoop:
@@ -315,23 +297,26 @@ class ClosedLoop(eqx.Module):
                  "check the plant parameters (for the USV: erratum 1 makes M symmetric)")
 
     # ------------------------------------------------------------ the field
-    def tracker_inputs(self, estimates, *, exact_autodiff: bool = False, factor=None):
+    def tracker_inputs(self, estimates, *, exact_autodiff: bool = False, factor=None, eta=None):
         """``dJ_ij(chi_ij)/dx_ik`` on the padded member axis, times ``cost_scale`` (times a
         traced ``factor`` when given, :class:`jaxne.dynamics.FactoredGains`).
 
-        For quadratic games of moderate size the gradients are affine in the estimates and
-        are read off a precomputed Hessian (one batched matrix-vector product); otherwise, or
-        with ``exact_autodiff=True``, by autodiff of the costs at every agent's estimate.
+        ``estimates``: every agent's estimate ``chi`` ``(n, n, r)`` (row ``a`` is ``chi_a``), or,
+        with ``eta`` given, the state's ``s``, whose diagonal is then ``eta`` (not read).
+        Computed the way :mod:`jaxne.dynamics.coalition_gradients` chose for this game (the
+        nonzero entries of a quadratic model, or reverse passes shared by agents with disjoint
+        reads); with ``exact_autodiff=True``, by one reverse pass per agent through its cost.
         """
-        n, r = self.game.n, self.game.r
         c = self.options.cost_scale if factor is None else self.options.cost_scale * factor
-        if self.quad_H is not None and not exact_autodiff:
-            g = jnp.einsum("akl,al->ak", self.quad_H, estimates.reshape(n, n * r)) + self.quad_h
-            g = g.reshape(n, self.m_max, r)
-            return c * jnp.where(self.member_mask[:, :, None], g, 0.0)
-        full = self.game.partial_gradients(estimates)  # (n, n, r)
-        picked = jnp.take_along_axis(full, self.member_index[:, :, None], axis=1)
-        return c * jnp.where(self.member_mask[:, :, None], picked, 0.0)
+        model, s = self.tracker, estimates
+        if eta is None:
+            eta = jnp.diagonal(estimates, axis1=0, axis2=1).T
+        if isinstance(model, QuadraticRows) and not exact_autodiff:
+            return c * model(s, eta)
+        chi = jnp.where(np.eye(self.game.n, dtype=bool)[..., None], eta[None], s)
+        if exact_autodiff or model is None:
+            return c * full_autodiff(self.game.cost, chi, self.member_index, self.member_mask)
+        return c * model(self.game.cost, chi)
 
     def field_and_outputs(self, t, y: LoopState, gains: Gains) -> tuple[LoopState, LoopOutputs]:
         """``(dy/dt, outputs)`` at ``(t, y)`` in one evaluation: every block of the paper.
@@ -351,18 +336,22 @@ class ClosedLoop(eqx.Module):
         :meth:`_realistic_plants`)."""
         pair = lambda a, b: None if received is None else (received[a], received[b])
         S = y.estimates()
-        grad_in = self.tracker_inputs(S, factor=gains.loop_factor("cost_scale"))
+        grad_in = self.tracker_inputs(y.s, eta=y.eta, factor=gains.loop_factor("cost_scale"))
         deta, dtheta = self._auxiliary(y, gains)
         domega = local_multiplier_flow(y.eta, y.theta, y.omega, self.B, self.b)
         dlam, drho = coupling_multiplier_consensus(y.eta, y.lam, y.rho, self.G, self.g,
-                                                   self.coalition_graph, gains.sigma,
+                                                   self.coalition_sums, gains.sigma,
                                                    pair("pl", "rho"))
-        dxi, dzeta = track_coalition_gradient(y.xi, y.zeta, grad_in, self.coalition_graph,
+        dxi, dzeta = track_coalition_gradient(y.xi, y.zeta, grad_in, self.coalition_sums,
                                               gains.beta, pair("xi", "zeta"))
-        ds = estimate_actions(S, self.global_graph, gains.kappa,
+        ds = estimate_actions(S, self.global_sums, gains.kappa,
                               None if received is None else received["s"])
         plants = self._ideal_plants if self.realism.ideal else self._realistic_plants
         xdd, dmu, dd, held_rate, out = plants(t, y, dtheta, gains)
+        # each computed derivative in one kernel: a solver reads it twice or more (Heun's second
+        # stage and its update), and XLA would otherwise recompute it inside every reader
+        xdd, dmu, dd, dtheta, domega, dlam, drho, dxi, dzeta, ds = once(
+            (xdd, dmu, dd, dtheta, domega, dlam, drho, dxi, dzeta, ds))
         dy = LoopState(x=y.xdot, xdot=xdd, mu_hat=dmu, d_hat=dd, eta=deta, theta=dtheta,
                        omega=domega, lam=dlam, rho=drho, xi=dxi, zeta=dzeta, s=ds, held=held_rate)
         return dy, out
@@ -372,19 +361,24 @@ class ClosedLoop(eqx.Module):
         input ``u``: ``(x'', mu_hat', d_hat', None, outputs)`` (no held values)."""
         sign, adaptation = self._sign_and_adaptation(gains)
 
-        def agent(plant, x, xd, eta, theta, dth, mu_hat, d_hat, d):
+        def agent(plant, x, xd, eta, theta, dth, mu_hat, d_hat, d, frame):
             u, dmu, dd, e = adaptive_el_controller(plant, x, xd, eta, theta, dth, mu_hat, d_hat,
-                                                   gains.gamma, sign, adaptation)
-            return plant.acceleration(x, xd, u, d), u, dmu, dd, e
+                                                   gains.gamma, sign, adaptation, frame=frame)
+            return plant.acceleration(x, xd, u, d, frame=frame), u, dmu, dd, e
 
         d = self.disturbance(t)
         xdd, u, dmu, dd, e = jax.vmap(agent)(self.plant, y.x, y.xdot, y.eta, y.theta, dtheta,
-                                             y.mu_hat, y.d_hat, d)
+                                             y.mu_hat, y.d_hat, d, self._frame(y.x))
         return xdd, dmu, dd, None, LoopOutputs(u=u, e=e)
+
+    def _frame(self, x):
+        """Every plant's :meth:`~jaxne.plants.ELPlant.frame` at ``x``, computed once
+        (:func:`~jaxne.dynamics.kernels.once`: the USV's heading polynomial in one kernel)."""
+        return once(jax.vmap(lambda plant, xa: plant.frame(xa))(self.plant, x))
 
     def _auxiliary(self, y: LoopState, gains: Gains):
         """(AuxSys) for every agent: ``(eta', vartheta')``."""
-        xi_own = jnp.take_along_axis(y.xi, self.own_slot[:, None, None], axis=1)[:, 0]
+        xi_own = own_block(y.xi, self.own_slot)
         return jax.vmap(ne_seeking_auxiliary, in_axes=(0,) * 8 + (None,))(
             y.eta, y.theta, xi_own, y.lam, y.omega, self.B, self.b, self.G, gains.alpha)
 
@@ -404,13 +398,13 @@ class ClosedLoop(eqx.Module):
             x, xd = x + h.noise_x, xd + h.noise_xd
         sign, adaptation = self._sign_and_adaptation(gains)
 
-        def agent(plant, x, xd, eta, theta, dth, mu_hat, d_hat):
+        def agent(plant, x, xd, eta, theta, dth, mu_hat, d_hat, frame):
             u, dmu, dd, e = adaptive_el_controller(plant, x, xd, eta, theta, dth, mu_hat, d_hat,
-                                                   gains.gamma, sign, adaptation)
-            return plant.physical_input(x, u), dmu, dd, e
+                                                   gains.gamma, sign, adaptation, frame=frame)
+            return plant.physical_input(x, u, frame=frame), dmu, dd, e
 
         tau, dmu, dd, e = jax.vmap(agent)(self.plant, x, xd, y.eta, y.theta, dtheta, y.mu_hat,
-                                          y.d_hat)
+                                          y.d_hat, self._frame(x))
         A = R.actuators
         if A is not None and A.anti_windup:  # conditional integration
             free = ~jnp.any(jnp.abs(tau) > A.limit, axis=-1)
@@ -429,11 +423,11 @@ class ClosedLoop(eqx.Module):
             tau = saturate(tau, R.actuators)
         d = self.disturbance(t)
 
-        def plant_step(plant, x, xd, tau_a, d_a):
+        def plant_step(plant, x, xd, tau_a, d_a, frame):
             u = plant.input_map(x) @ tau_a
-            return plant.acceleration(x, xd, u, d_a), u
+            return plant.acceleration(x, xd, u, d_a, frame=frame), u
 
-        xdd, u = jax.vmap(plant_step)(self.plant, y.x, y.xdot, tau, d)
+        xdd, u = jax.vmap(plant_step)(self.plant, y.x, y.xdot, tau, d, self._frame(y.x))
         held_rate = None if h is None else jax.tree.map(jnp.zeros_like, h)
         return xdd, dmu, dd, held_rate, LoopOutputs(u=u, e=e, tau=tau)
 

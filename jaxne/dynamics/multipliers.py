@@ -5,6 +5,8 @@ from __future__ import annotations
 import jax
 from jaxtyping import Array, Float
 
+from .contractions import rows_times
+
 __all__ = ["local_multiplier_flow", "coupling_multiplier_consensus"]
 
 
@@ -12,8 +14,8 @@ def local_multiplier_flow(eta: Float[Array, "n r"], theta: Float[Array, "n r"],
                           omega: Float[Array, "n q"], B: Float[Array, "n q r"],
                           b: Float[Array, "n q"]) -> Float[Array, "n q"]:
     """(LagMulti) first line: ``omega' = B vartheta - omega + P_+(omega + B eta - b)``."""
-    Beta = jax.numpy.einsum("aqr,ar->aq", B, eta)
-    Btheta = jax.numpy.einsum("aqr,ar->aq", B, theta)
+    Beta = rows_times(B, eta)
+    Btheta = rows_times(B, theta)
     return Btheta - omega + jax.nn.relu(omega + Beta - b)
 
 
@@ -37,7 +39,7 @@ def coupling_multiplier_consensus(eta: Float[Array, "n r"], lam: Float[Array, "n
     pl_in, rho_in = (None, None) if received is None else received
     pl = jax.nn.relu(lam)
     L_pl = coalition_graph.laplacian_apply(pl, pl_in)
-    Geta = jax.numpy.einsum("apr,ar->ap", G, eta)
+    Geta = rows_times(G, eta)
     L_pl = sigma * L_pl
     L_rho = coalition_graph.laplacian_apply(rho, rho_in)
     return -lam + pl + Geta - g - sigma * L_rho - L_pl, L_pl

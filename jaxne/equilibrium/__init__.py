@@ -5,7 +5,8 @@ sufficient gain bounds (:func:`gain_bounds`).
 The oracle solves convex KKT programmes on cvxpy + clarabel (an active-set method first for
 quadratic games); the certificate says how far its verdict reaches (``scope``: exact for a
 quadratic game, proved from the cost's jaxpr; "global" for another cost only when its
-convexity is proved from the jaxpr too and the sampled checks agree; "local" otherwise). Nothing here simulates.
+convexity is proved from the jaxpr too and the sampled checks agree; "local" otherwise).
+Nothing here simulates.
 """
 
 from ._assumptions import check_assumptions as check_assumptions

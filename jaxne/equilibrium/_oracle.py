@@ -1,9 +1,10 @@
 """The reference NE oracle: convex KKT programmes on cvxpy + clarabel, then a certificate.
 
-For a quadratic game (proved by :meth:`CoalitionGame.is_quadratic` from the cost's jaxpr) the pseudo-gradient is
-affine, ``F(x) = M x + q``, and the NE conditions (the paper's KKT lemma, constraint_ija-ijf)
-are one convex QP when ``M + M^T >= 0`` (:func:`jaxne.equilibrium._qp.affine_vi_kkt`, which tries a
-primal-dual active-set method first and keeps its answer only at rounding-level KKT error;
+For a quadratic game (proved by :meth:`CoalitionGame.is_quadratic` from the cost's jaxpr) the
+pseudo-gradient is affine, ``F(x) = M x + q``, and the NE conditions (the paper's KKT lemma,
+constraint_ija-ijf) are one convex QP when ``M + M^T >= 0``
+(:func:`jaxne.equilibrium._qp.affine_vi_kkt`, which tries a primal-dual active-set method first
+and keeps its answer only at rounding-level KKT error;
 ``M`` and ``q`` come from the cost's declared matrices when it has them,
 :meth:`CoalitionGame.declared_quadratic`). For smooth
 non-quadratic costs the oracle runs a Josephy-Newton sequence of such QPs on the game

@@ -1,7 +1,10 @@
 """Figures: read results, never compute them. A run's figures (:func:`plot_all`), Monte Carlo's
 (:func:`montecarlo_figures`), a sweep's (:func:`sweep_figure`), tuning's
 (:func:`tuning_figures`), and the same from a saved run folder (:func:`replot`,
-:func:`animate`, what ``jaxne plot`` and ``jaxne animate`` call).
+:func:`animate`, what ``jaxne plot`` and ``jaxne animate`` call); the paper's Figs. 2-4 in its
+layout (``replot(RUN, paper=True)``, ``jaxne plot RUN --paper``). Every one takes its size,
+fonts, colours, format and resolution from one style (``style="screen"`` or ``"paper"``, one
+IEEE column; :mod:`jaxne.figures._style`).
 """
 
 from ._plots import battlefield as battlefield

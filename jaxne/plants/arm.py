@@ -67,3 +67,15 @@ class TwoLinkArm(ELPlant):
         """Gravity ``D(q)`` (independent of ``y``)."""
         c12 = cos(x[0] + x[1])
         return jnp.array([mu["p4"] * cos(x[0]) + mu["p5"] * c12, mu["p5"] * c12])
+
+    def regressor(self, x, xd, yhat, ytilde, frame=None):
+        """``(Upsilon, known)`` of Lemma 2(3) written out (what the closed loop uses): every
+        parameter is unknown, so ``known = 0``; columns ``p1 .. p5`` of ``E yhat + C ytilde +
+        D``. Equal to :meth:`jaxne.plants.ELPlant.regressor`'s autodiff one (a test checks it)."""
+        c1, c2, s2, c12 = cos(x[0]), cos(x[1]), sin(x[1]), cos(x[0] + x[1])
+        z = jnp.zeros_like(c2)
+        p3 = (2 * c2 * yhat[0] + c2 * yhat[1] - s2 * (xd[1] * ytilde[0] + (xd[0] + xd[1]) * ytilde[1]),
+              c2 * yhat[0] + s2 * xd[0] * ytilde[0])
+        ups = jnp.stack([jnp.stack([yhat[0], yhat[1], p3[0], c1, c12]),
+                         jnp.stack([z, yhat[0] + yhat[1], p3[1], z, c12])])
+        return ups, jnp.zeros(2, dtype=ups.dtype)

@@ -122,7 +122,10 @@ class ELPlant(eqx.Module):
     parameter_units: ClassVar[dict | None] = None
 
     def __check_init__(self):
-        """The declared names and units fit the plant (:meth:`labels`)."""
+        """The declared names and units fit the plant (:meth:`labels`), its parameters are
+        finite, and it has no integer field that jaxne would stack into an array
+        (:func:`_check_fields`)."""
+        _check_fields(self)
         self.labels()
 
     def labels(self) -> PlantLabels:
@@ -175,10 +178,18 @@ class ELPlant(eqx.Module):
         """``S(x)``: physical input and disturbance to EL coordinates (identity by default)."""
         return jnp.eye(self.dof)
 
-    def physical_input(self, x: Float[Array, " r"], u: Float[Array, " r"]) -> Float[Array, " r"]:
+    def physical_input(self, x: Float[Array, " r"], u: Float[Array, " r"],
+                       frame=None) -> Float[Array, " r"]:
         """``S(x)^{-1} u``: an EL-coordinate input in the plant's own input coordinates (what
         actuator limits bound, :class:`jaxne.Actuators`); its inverse is ``S(x) tau``."""
         return small_solve(self.input_map(x), u)
+
+    def frame(self, x: Float[Array, " r"]):
+        """What :meth:`regressor`, :meth:`acceleration` and :meth:`physical_input` compute from
+        the configuration alone and share (the USV's heading sine and cosine), or ``None`` (the
+        default). The closed loop computes it once per evaluation and passes it to them as
+        ``frame``; given ``None``, a plant's methods compute it themselves."""
+        return None
 
     def parameters_valid(self, mu: dict):
         """Whether parameters ``mu`` (entries of any common shape) describe a physical plant:
@@ -209,19 +220,52 @@ class ELPlant(eqx.Module):
             x, xd, ytilde, mu)
 
     def regressor(self, x: Float[Array, " r"], xd: Float[Array, " r"], yhat: Float[Array, " r"],
-                  ytilde: Float[Array, " r"]) -> tuple[Float[Array, "r v"], Float[Array, " r"]]:
-        """``(Upsilon, known)`` with ``E yhat + C ytilde + D = Upsilon mu + known`` (Lemma 2(3))."""
+                  ytilde: Float[Array, " r"], frame=None) -> tuple[Float[Array, "r v"], Float[Array, " r"]]:
+        """``(Upsilon, known)`` with ``E yhat + C ytilde + D = Upsilon mu + known`` (Lemma 2(3)).
+
+        By autodiff here; a plant may write its own out (the USV, the two-link arm), and the
+        closed loop then uses it instead of differentiating :meth:`expression`."""
         zero = jnp.zeros_like(self.mu_vector())
         f = lambda m: self.expression(x, xd, yhat, ytilde, m)
         known, Ups = jax.linearize(f, zero)
         return jax.vmap(Ups, out_axes=1)(jnp.eye(zero.shape[0], dtype=zero.dtype)), known
 
     def acceleration(self, x: Float[Array, " r"], xd: Float[Array, " r"], u: Float[Array, " r"],
-                     d: Float[Array, " r"]) -> Float[Array, " r"]:
+                     d: Float[Array, " r"], frame=None) -> Float[Array, " r"]:
         """``xdd`` from (EL_Sys) with EL-coordinate input ``u`` and physical disturbance ``d``."""
         mu = self.mu
         rhs = u + self.input_map(x) @ d - self.coriolis(x, xd, mu) @ xd - self.d_term(x, xd, xd, mu)
         return small_solve(self.inertia(x, mu), rhs)
+
+
+def _check_fields(plant: ELPlant) -> None:
+    """Refuse a plant with a non-static ``int`` or ``bool`` field, or concrete non-finite
+    parameters ``mu``, naming the field and the fix. jaxne stacks a plant's pytree leaves over
+    the agents (and vmaps over them), so a field ``dof: int = 2`` becomes an array there and
+    ``if dof != r`` or ``jnp.eye(dof)`` fail deep inside the loop; a NaN parameter passes the
+    inertia check when it is not in ``E``. Tracers (a plant made inside ``jit``) are not read."""
+    from ..errors import fail
+
+    cls = type(plant).__name__
+    for f in dataclasses.fields(plant):
+        v = getattr(plant, f.name, None)
+        if f.metadata.get("static") or f.name == "mu":
+            continue
+        if isinstance(v, (bool, int, np.bool_, np.integer)):
+            fail(f"{cls}.{f.name}", f"is a non-static {type(v).__name__} field ({v!r}): jaxne stacks "
+                 "a plant's fields over the agents and vmaps over them, so it would be an array "
+                 f"there (`if {f.name} != r` and `jnp.eye({f.name})` fail)",
+                 f"declare it `{f.name}: {type(v).__name__} = eqx.field(static=True)` (or make it a "
+                 "property or a class attribute)")
+    mu = plant.mu if isinstance(plant.mu, dict) else {}
+    for k, v in mu.items():
+        if isinstance(v, jax.core.Tracer):
+            continue
+        a = np.asarray(v)
+        if a.dtype.kind in "biufc" and not np.all(np.isfinite(a)):
+            fail(f"{cls}.mu[{k!r}]", f"must be finite, got {a.tolist()!r} (a non-finite parameter "
+                 "makes the plant's E, C or D non-finite, and NaN passes every `<= 0` check)",
+                 "give a finite value")
 
 
 # ---------------------------------------------------------------------- the inertia rule
@@ -233,11 +277,16 @@ def inertia_defects(E: Float[Array, "*batch r r"]) -> tuple[np.ndarray, np.ndarr
     (a defective ``E`` has no inverse, or a negative kinetic energy), used by every check of a
     plant: :meth:`jaxne.dynamics.ClosedLoop.check_inertia` (the plants at ``x0``), Monte Carlo's
     sampled plants, and :func:`jaxne.plants.usv.check_usv_parameters` (the USV's ``M``: ``E =
-    Psi M Psi^T`` has the same eigenvalues). A ``NaN`` margin is not flagged.
+    Psi M Psi^T`` has the same eigenvalues). A non-finite ``E`` (a ``NaN`` parameter) is
+    defective, with a ``NaN`` margin (``NaN <= 0`` is false, and ``eigvalsh`` of a matrix with a
+    ``NaN`` may raise or return finite numbers).
     """
     E = np.asarray(E)
+    finite = np.all(np.isfinite(E), axis=(-2, -1))
+    E = np.where(finite[..., None, None], E, 1.0)  # eigvalsh only of finite matrices
     margin = np.linalg.eigvalsh(0.5 * (E + np.swapaxes(E, -1, -2))).min(axis=-1)
-    return margin <= 0, margin
+    margin = np.where(finite, margin, np.nan)
+    return ~finite | (margin <= 0), margin
 
 
 @eqx.filter_jit

@@ -117,6 +117,23 @@ def _rot_T(c, s, v):
     return jnp.stack([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
 
 
+def _body(c, s, v):
+    """``Psi^T v`` as three scalars."""
+    return c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]
+
+
+def _inertial(c, s, f):
+    """``Psi f`` as three scalars, for ``f`` with ``None`` where it is structurally 0."""
+    f0, f1, f2 = f
+    if f0 is None and f1 is None:
+        return None, None, f2
+    if f1 is None:
+        return c * f0, s * f0, f2
+    if f0 is None:
+        return -s * f1, c * f1, f2
+    return c * f0 - s * f1, s * f0 + c * f1, f2
+
+
 def _gen(v):
     """``S v`` with ``S = [[0, -1, 0], [1, 0, 0], [0, 0, 0]]`` (``Psi^T dPsi/dphi = S``)."""
     return jnp.stack([-v[1], v[0], jnp.zeros_like(v[2])])
@@ -126,6 +143,12 @@ def _rotation_dot(phi, phid):
     s, c = sincos(phi)
     z = jnp.zeros_like(phi)
     return phid * jnp.array([[-s, -c, z], [c, -s, z], [z, z, z]])
+
+
+def _heading(x, frame):
+    """``(sin phi, cos phi)`` of the heading: the ``frame`` the closed loop computed once per
+    evaluation (:meth:`USV3DOF.frame`), or computed here when it is ``None``."""
+    return sincos(x[2]) if frame is None else frame
 
 
 class USV3DOF(ELPlant):
@@ -216,10 +239,16 @@ class USV3DOF(ELPlant):
         """``S(x) = Psi(phi)``: body-frame thrust and disturbance into the EL frame (TransMartixUSV)."""
         return rotation(x[2])
 
-    def physical_input(self, x, u):
+    def physical_input(self, x, u, frame=None):
         """``Psi(phi)^T u``: the body-frame surge force, sway force and yaw moment."""
-        s, c = sincos(x[2])
+        s, c = _heading(x, frame)
         return _rot_T(c, s, u)
+
+    def frame(self, x):
+        """``(sin phi, cos phi)`` of the heading: what every method the closed loop calls
+        reads of the configuration (it computes them once per evaluation, see
+        :meth:`jaxne.plants.ELPlant.frame`)."""
+        return sincos(x[2])
 
     # ------------------------------------------------ matrix-free forms used by the closed loop
     def _coriolis_terms(self, mu, nu):
@@ -247,17 +276,57 @@ class USV3DOF(ELPlant):
         body = self._M_apply(mu, a - xd[2] * _gen(b)) + self._Pi_Phi_apply(mu, nu, b)
         return _rot(c, s, body)
 
-    def acceleration(self, x, xd, u, d):
-        """``x''`` of (EL_Sys) through the body frame (module docstring)."""
-        mu = self.mu
-        s, c = sincos(x[2])
-        nu = _rot_T(c, s, xd)
-        rhs = _rot_T(c, s, u) + d - self._Pi_Phi_apply(mu, nu, nu)
+    def regressor(self, x, xd, yhat, ytilde, frame=None):
+        """``(Upsilon, known)`` of Lemma 2(3) written out (what the closed loop uses): the
+        expression's ten columns in the body frame (``a``, ``b``, ``nu`` as in
+        :meth:`expression`, ``bh = a - phi' S b``), rotated once. Equal to the autodiff
+        regressor of :meth:`jaxne.plants.ELPlant.regressor` to rounding (a test checks it).
+        Written on scalars (no stacked intermediate vectors: XLA:CPU gives a stacked vector
+        read by many kernels a kernel of its own), structural zeros as ``None``."""
+        s, c = _heading(x, frame)
+        n0, n1, n2 = _body(c, s, xd)
+        b0, b1, b2 = _body(c, s, ytilde)
+        a0, a1, a2 = _body(c, s, yhat)
+        h0, h1, h2 = a0 + xd[2] * b1, a1 - xd[2] * b0, a2
+        m, mxg = self.mass, self.mass * self.x_g
+        col = {"X_rho": (-b0, None, None), "Y_delta": (None, -b1, None),
+               "Y_theta": (None, -b2, None), "N_delta": (None, None, -b1),
+               "N_theta": (None, None, -b2), "X_rhodot": (-h0, -n0 * b2, n0 * b1),
+               "Y_deltadot": (n1 * b2, -h1, -n1 * b0), "Y_thetadot": (n2 * b2, -h2, -n2 * b0),
+               "N_deltadot": (None, None, -h1), "N_thetadot": (None, None, -h2)}
+        turn = m * n1 + mxg * n2
+        known = (m * h0 - turn * b2, m * h1 + mxg * h2 + m * n0 * b2,
+                 mxg * h1 + self.I_z * h2 + turn * b0 - m * n0 * b1)
+        zero = jnp.zeros_like(b0)
+        column = lambda f: jnp.stack([zero if v is None else v for v in _inertial(c, s, f)])
+        cols = [column(col[k]) for k in self.param_names]
+        # (3, v), as two stacks of five columns on a new axis: XLA:CPU fuses a concatenation
+        # of at most eight parts and gives each part of a longer one a kernel of its own (and
+        # merges nested concatenations along one axis into one)
+        F = jnp.stack([jnp.stack(cols[:5], axis=1), jnp.stack(cols[5:], axis=1)], axis=1)
+        return F.reshape(3, len(cols)), column(known)
+
+    def inverse_mass_entries(self, mu):
+        """The nonzero entries ``(i11, i22, i23, i32, i33)`` of ``M^{-1}`` (one inversion per
+        evaluation: the closed loop's every use multiplies by them)."""
         m11, m22, m23, m32, m33 = self.mass_entries(mu)
-        det = m22 * m33 - m23 * m32
-        nud = jnp.stack([rhs[0] / m11, (m33 * rhs[1] - m23 * rhs[2]) / det,
-                         (m22 * rhs[2] - m32 * rhs[1]) / det])
-        return _rot(c, s, nud + xd[2] * _gen(nu))
+        inv = 1.0 / (m22 * m33 - m23 * m32)
+        return 1.0 / m11, m33 * inv, -m23 * inv, -m32 * inv, m22 * inv
+
+    def acceleration(self, x, xd, u, d, frame=None):
+        """``x''`` of (EL_Sys) through the body frame (module docstring), on scalars."""
+        mu = self.mu
+        s, c = _heading(x, frame)
+        n0, n1, n2 = _body(c, s, xd)
+        t0, t1, t2 = _body(c, s, u)
+        m11, m22, m23, _, _ = self.mass_entries(mu)
+        cpi, a = -m22 * n1 - m23 * n2, m11 * n0
+        r0 = t0 + d[0] - (cpi * n2 - mu["X_rho"] * n0)
+        r1 = t1 + d[1] - (a * n2 - mu["Y_delta"] * n1 - mu["Y_theta"] * n2)
+        r2 = t2 + d[2] - (-cpi * n0 - a * n1 - mu["N_delta"] * n1 - mu["N_theta"] * n2)
+        i11, i22, i23, i32, i33 = self.inverse_mass_entries(mu)
+        q0, q1, q2 = i11 * r0 - n2 * n1, i22 * r1 + i23 * r2 + n2 * n0, i32 * r1 + i33 * r2
+        return jnp.stack(_inertial(c, s, (q0, q1, q2)))
 
     def body_acceleration(self, nu, tau, d, mu=None):
         """``nu' = M^{-1} (-Pi(nu) nu - Phi nu + tau + d)`` (the body-frame model, for checks)."""

@@ -22,7 +22,7 @@ from .._problem import Problem
 from ..dynamics import LoopOptions, Realism
 from ..errors import fail
 from .python_kind import build_python
-from .settings import read_gains, read_realism, read_simulation
+from .settings import read_gains, read_realism, read_sampling, read_simulation
 from .tables import Table, apply_overrides, extend, parse, parse_overrides, read_tables
 from .tables import scenario_dirs as scenario_dirs
 from .usv_game import SwarmSpec as SwarmSpec
@@ -91,16 +91,18 @@ def from_dict(data: dict, *, default_name: str = "scenario", folder=None, path=N
         gains = read_gains(top, None)
         options, loop, t1 = read_simulation(top, options=None, loop=LoopOptions(), t1=None)
         realism = read_realism(top, Realism(), 3, options.dt)
+        sampling = read_sampling(top, None)
         top.done()
         return Problem(name=name or default_name, description=description or "", gains=gains,
                        t1=t1, options=options, loop=loop, config=data, source=source,
-                       realism=realism, **parts)
+                       realism=realism, sampling=sampling, **parts)
     gains = read_gains(top, base.gains)
     options, loop, t1 = read_simulation(top, options=base.options, loop=base.loop, t1=base.t1)
     realism = read_realism(top, base.realism, base.game.r, options.dt)
+    sampling = read_sampling(top, base.sampling)
     top.done()
     if name is None:
         name = base.name if base.name != "problem" else default_name
     return base.replace(name=name, description=base.description if description is None
                         else description, gains=gains, options=options, loop=loop, t1=t1,
-                        config=data, source=source, realism=realism)
+                        config=data, source=source, realism=realism, sampling=sampling)

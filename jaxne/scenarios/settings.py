@@ -10,24 +10,148 @@ A key that is absent keeps the base value (the Problem's own, or the defaults).
 ``[actuators]``, ``[control]``, ``[communication]`` and ``[sensing]`` switch on the loop's
 departures from the ideal model (:class:`jaxne.Realism`); a table that is absent keeps the
 base's effect (off by default).
+
+``[sampling]`` (alias ``[montecarlo]``) holds how Monte Carlo, sweeps and tuning draw the
+random disturbances and plants (:class:`MCConfig`, re-exported as ``jaxne.montecarlo.MCConfig``
+and ``jaxne.batch.MCConfig``; it lives on this floor so that a scenario file can set it): one
+key per field; a key that is absent keeps the base problem's value, and a field no one sets is
+sized to the plant when the draws are made (:func:`jaxne.batch._draws.sized_config`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 import types
+
+import equinox as eqx
+import numpy as np
 
 from .._options import SimulationOptions, check_options, default_solver_name
 from ..dynamics import GAIN_NAMES, Actuators, Communication, Control, Gains, LoopOptions, Realism, Sensing
 from ..errors import JaxneError, fail
 from .tables import Table
 
-__all__ = ["read_gains", "read_realism", "read_simulation"]
+__all__ = ["MCConfig", "SAMPLING_FIELDS", "read_gains", "read_realism", "read_sampling",
+           "read_simulation"]
 
 _NUMERIC = {"solver": str, "dt": float, "rtol": float, "atol": float, "save_every": float,
             "chunks": int, "max_steps": int, "divergence_factor": float}
 _LOOP = {"sign": str, "epsilon": float, "eta0": str, "estimates0": str, "cost_scale": float,
          "adaptation_gain": float, "mu_hat0": str, "d_hat0": float}
+
+
+#: MCConfig's fields, their kinds and today's (the Table-I USV's) defaults; the fields of
+#: ``PLANT_SIZED`` are sized to each problem's plant when left out (jaxne.batch._draws.sized_config).
+SAMPLING_FIELDS = {"amplitude": (float, 3.0), "max_frequency": (float, 1.0), "components": (int, 2),
+                   "square_amplitude": (float, 0.5), "square_max_frequency": (float, 0.5),
+                   "noise_amplitude": (float, 0.2), "noise_interval": (float, 1.0),
+                   "mu_spread": (float, 0.2)}
+PLANT_SIZED = ("amplitude", "square_amplitude", "noise_amplitude", "mu_spread")
+
+
+class MCConfig(eqx.Module):
+    """Bounds of the random inputs that Monte Carlo, sweeps and tuning draw (physical units of
+    the plant's frame: ``force_units``), checked when made (a bad value names its field,
+    ``config.NAME``).
+
+    ``amplitude``: total sinusoid amplitude per channel; ``max_frequency`` (rad/s);
+    ``components``: sinusoids per channel; ``square_amplitude``, ``square_max_frequency``;
+    ``noise_amplitude`` and ``noise_interval`` (s) of the piecewise-constant noise;
+    ``mu_spread``: relative spread of the true plant parameters around the nominal ones.
+
+    **Sized to the plant.** A field left out reads as the Table-I USV's default (3, 1, 2, 0.5,
+    0.5, 0.2, 1, 0.2: what every release drew), and the four that depend on the plant
+    (``amplitude``, ``square_amplitude``, ``noise_amplitude``, ``mu_spread``; listed in
+    ``plant_sized``) are replaced by the plant's own when the draws are made
+    (:func:`jaxne.batch._draws.sized_config`, which :func:`jaxne.batch.sample_batch` applies): the
+    disturbance gives the plant the acceleration the USV defaults give the 23.8 kg ship, and
+    the spread is the largest of 20 %, 10 %, 5 %, ... that keeps every drawn plant's inertia
+    above half the nominal's. On the USV both are exactly the defaults. A field given is used
+    as given (``MCConfig(amplitude=0.1)``: 0.1 on any plant). ``plant_sized`` may be passed to
+    choose the sized fields explicitly (``plant_sized=()``: every number as written); a sized
+    config keeps it, as the record of which numbers came from the plant.
+    """
+
+    amplitude: float
+    max_frequency: float
+    components: int
+    square_amplitude: float
+    square_max_frequency: float
+    noise_amplitude: float
+    noise_interval: float
+    mu_spread: float
+    plant_sized: tuple = eqx.field(static=True)
+
+    def __init__(self, amplitude=None, max_frequency=None, components=None, square_amplitude=None,
+                 square_max_frequency=None, noise_amplitude=None, noise_interval=None,
+                 mu_spread=None, plant_sized=None):
+        given = dict(amplitude=amplitude, max_frequency=max_frequency, components=components,
+                     square_amplitude=square_amplitude, square_max_frequency=square_max_frequency,
+                     noise_amplitude=noise_amplitude, noise_interval=noise_interval,
+                     mu_spread=mu_spread)
+        for name, value in given.items():
+            setattr(self, name, SAMPLING_FIELDS[name][1] if value is None else value)
+        if plant_sized is None:
+            plant_sized = tuple(k for k in PLANT_SIZED if given[k] is None)
+        elif isinstance(plant_sized, str) or not all(k in PLANT_SIZED for k in plant_sized):
+            fail("config.plant_sized", f"must list some of {list(PLANT_SIZED)}, got "
+                 f"{plant_sized!r}", "pass plant_sized=() or a tuple of those names")
+        self.plant_sized = tuple(k for k in PLANT_SIZED if k in plant_sized)
+
+    def __check_init__(self):
+        for name in ("amplitude", "max_frequency", "square_amplitude", "square_max_frequency",
+                     "noise_amplitude", "noise_interval", "mu_spread"):
+            v = getattr(self, name)
+            ok = not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating))
+            ok = ok and math.isfinite(v) and (v > 0 if name == "noise_interval" else v >= 0)
+            want = "> 0" if name == "noise_interval" else ">= 0"
+            if name == "mu_spread":  # a relative spread of 1 or more allows zero or negative masses
+                ok, want = ok and v < 1, "in [0, 1)"
+            if not ok:
+                fail(f"config.{name}", f"must be a finite number {want}, got {v!r}",
+                     f"pass MCConfig({name}=...) {want}")
+        c = self.components
+        if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 1:
+            fail("config.components", f"must be a positive integer, got {c!r}",
+                 "pass MCConfig(components=1) or more")
+
+    def bound(self) -> float:
+        """A bound on ``|d|`` per channel: the sum of the three parts' amplitudes."""
+        return self.amplitude + self.square_amplitude + self.noise_amplitude
+
+    def given(self) -> dict:
+        """The fields set by hand (not sized to the plant), ``{name: value}``."""
+        return {k: getattr(self, k) for k in SAMPLING_FIELDS if k not in self.plant_sized}
+
+
+def read_sampling(top: Table, base):
+    """``[sampling]`` (or its alias ``[montecarlo]``, not both) over ``base`` (the problem's
+    :class:`MCConfig` or ``None``): one key per :class:`MCConfig` field, each optional; the
+    fields neither the table nor ``base`` sets stay sized to the plant. Returns ``base`` when
+    no table is given; errors name the table's key (``sampling.mu_spread``)."""
+    names = [k for k in ("sampling", "montecarlo") if k in top.data]
+    top.asked.update(("sampling", "montecarlo"))
+    if not names:
+        return base
+    if len(names) == 2:
+        fail("montecarlo", "both [sampling] and its alias [montecarlo] are given",
+             "keep one of the two tables (they mean the same)")
+    t = top.table(names[0])
+    values = base.given() if base is not None else {}
+    for k, (kind, _) in SAMPLING_FIELDS.items():
+        if k in t.data:
+            values[k] = t.get(k, kind)
+        else:
+            t.asked.add(k)
+    t.done()
+    try:
+        return MCConfig(**values)
+    except JaxneError as exc:  # name the file's table and key, not the Python field
+        text = re.sub(r"pass MCConfig\((\w+)=\.\.\.\)", rf"set {names[0]}.\1 to a value",
+                      str(exc).replace("config.", f"{names[0]}.", 1))
+        raise type(exc)(text) from exc
 
 
 def read_gains(top: Table, base: Gains | None) -> Gains:

@@ -44,7 +44,7 @@ from ..metrics import time_to
 
 __all__ = ["PART_NAMES", "HELDOUT_OFFSET", "VALIDATION_OFFSET", "loss_parts", "default_loss",
            "DefaultLoss", "LOSS_OUTPUTS", "BatchLoss", "loss_and_gradient", "training_loss", "evaluate_gains",
-           "with_parameters", "fixed_step", "reference_ne"]
+           "with_parameters", "fixed_step", "reference_ne", "evaluate_many"]
 
 #: The three parts of the default loss, in the order :func:`loss_parts` returns them.
 PART_NAMES = ("tracking", "effort", "peak")
@@ -213,6 +213,69 @@ def training_loss(problem, *, t1: float, config: MCConfig, refs: dict, loss=None
                      check_names(names), None if peak_unit is None else jnp.asarray(float(peak_unit)))
 
 
+def _sampled(problem, *, t1: float, samples: int, key, config, first: int, sign: str):
+    """``(problem on fixed steps with sign, loop, y0, x_star, ts, dists, mus)``: what scoring on
+    the samples ``first, ..., first + samples - 1`` rolls out."""
+    sc = fixed_step(problem, sign=sign)
+    cfg = config or problem.sampling or MCConfig()
+    x_star = reference_ne(sc.game)
+    loop, y0, xs = setup(sc, t1, cfg, x_star)
+    ts = jnp.asarray(save_grid(t1, float(sc.options.save_every)))
+    k = key if isinstance(key, jax.Array) else jax.random.PRNGKey(int(key))
+    dists, mus = sample_batch(sc, k, range(first, first + samples), t1, cfg)
+    return sc, loop, y0, xs, ts, dists, mus
+
+
+def _finite_mask(out) -> np.ndarray:
+    return np.asarray(out["finite"], dtype=bool) & np.all(np.isfinite(out["error"]), axis=1)
+
+
+def _own_refs(out, ts, t1, gains, samples, refs, peak_limit) -> dict:
+    """The references made from ``gains``' own rollouts ``out`` (entries of ``refs`` kept)."""
+    ok = _finite_mask(out)
+    given = dict(refs or {})
+    if not ok.any():
+        fail("gains", f"the reference gains {gains.to_dict()} turn non-finite on every one of "
+             f"the {samples} evaluation samples, so the loss has no reference",
+             "start from gains whose rollouts stay finite (try jaxne run with them first)")
+    track = [float(loss_parts(jax.tree.map(lambda a, i=i: a[i], out), ts, t1,
+                              {"effort": 1.0, "peak": 1.0, "tracking": 0.0}, 0.0, 0.0)[0])
+             for i in range(samples) if ok[i]]
+    new = {"effort": float(np.mean(out["effort"][ok, -1])), "tracking": float(np.mean(track)),
+           "peak": float(peak_limit) if peak_limit is not None else float(np.max(out["peak_u"][ok]))}
+    return new | {k: v for k, v in given.items() if v is not None}
+
+
+def _summary(out, ts, t1, refs, gains, *, samples, first, effort_weight, peak_weight, loss) -> dict:
+    """The evaluation dict of :func:`evaluate_gains` from one gain set's rollouts ``out``."""
+    ok = _finite_mask(out)
+    one = lambda i: jax.tree.map(lambda a: a[i], out)
+    if loss is None:
+        parts = np.array([np.asarray(loss_parts(one(i), ts, t1, refs, effort_weight, peak_weight))
+                          for i in range(samples)])
+        losses = parts.sum(axis=1)
+    else:
+        losses = np.array([float(loss(one(i), ts)) for i in range(samples)])
+        parts = None
+    t3 = [None if not (ok[i] and np.isfinite(v)) else float(v)
+          for i, v in enumerate(time_to(np.asarray(ts), out["error"], 1e-3))]
+    finite = bool(np.all(ok))
+    reached = [v for v in t3 if v is not None]
+    peaks = [float(v) if ok[i] else None for i, v in enumerate(out["peak_u"])]
+    return {"heldout_loss": float(np.mean(losses)) if finite else None,
+            "loss_parts": (dict(zip(PART_NAMES, parts.mean(axis=0).tolist()))
+                           if finite and parts is not None else None),
+            "loss_per_sample": [float(v) if ok[i] else None for i, v in enumerate(losses)],
+            "time_to_1e-3": float(np.median(reached)) if len(reached) == samples else None,
+            "time_to_1e-3_per_sample": t3,
+            "peak_control": float(np.max(out["peak_u"][ok])) if finite else None,
+            "peak_control_per_sample": peaks,
+            "within_peak_limit": bool(finite and np.max(out["peak_u"]) <= refs["peak"]),
+            "final_relative_error": float(np.median(out["error"][:, -1])) if finite else None,
+            "finite": finite, "non_finite_samples": int((~ok).sum()),
+            "samples": [first, first + samples], "gains": gains.to_dict()}
+
+
 def evaluate_gains(problem, gains: Gains, *, t1: float, samples: int = 4, key=0,
                    config: MCConfig | None = None, refs=None, effort_weight=1e-2,
                    peak_weight=100.0, loss=None, peak_limit: float | None = None,
@@ -227,50 +290,52 @@ def evaluate_gains(problem, gains: Gains, *, t1: float, samples: int = 4, key=0,
     references; pass the returned ``refs`` to score other gains on the same footing.
     **Returns:** ``(evaluation, refs)``.
     """
-    sc = fixed_step(problem, sign=sign)
-    cfg = config or problem.sampling or MCConfig()
-    x_star = reference_ne(sc.game)
-    loop, y0, xs = setup(sc, t1, cfg, x_star)
-    ts = jnp.asarray(save_grid(t1, float(sc.options.save_every)))
-    k = key if isinstance(key, jax.Array) else jax.random.PRNGKey(int(key))
-    dists, mus = sample_batch(sc, k, range(first, first + samples), t1, cfg)
+    sc, loop, y0, xs, ts, dists, mus = _sampled(problem, t1=t1, samples=samples, key=key,
+                                                config=config, first=first, sign=sign)
     out = batch_rollout(loop, y0, xs, gains, dists, mus, ts, t1, sc.options)
     out = jax.tree.map(np.asarray, out)
-    ok = np.asarray(out["finite"], dtype=bool) & np.all(np.isfinite(out["error"]), axis=1)
     if refs is None or refs.get("effort") is None or refs.get("peak") is None:
-        given = dict(refs or {})
-        if not ok.any():
-            fail("gains", f"the reference gains {gains.to_dict()} turn non-finite on every one of "
-                 f"the {samples} evaluation samples, so the loss has no reference",
-                 "start from gains whose rollouts stay finite (try jaxne run with them first)")
-        track = [float(loss_parts(jax.tree.map(lambda a, i=i: a[i], out), ts, t1,
-                                  {"effort": 1.0, "peak": 1.0, "tracking": 0.0}, 0.0, 0.0)[0])
-                 for i in range(samples) if ok[i]]
-        refs = {"effort": float(np.mean(out["effort"][ok, -1])), "tracking": float(np.mean(track)),
-                "peak": float(peak_limit) if peak_limit is not None else float(np.max(out["peak_u"][ok]))}
-        refs |= {k: v for k, v in given.items() if v is not None}
-    if loss is None:
-        parts = np.array([np.asarray(loss_parts(jax.tree.map(lambda a, i=i: a[i], out), ts, t1, refs,
-                                                effort_weight, peak_weight)) for i in range(samples)])
-        losses = parts.sum(axis=1)
-    else:
-        losses = np.array([float(loss(jax.tree.map(lambda a, i=i: a[i], out), ts)) for i in range(samples)])
-        parts = None
-    t3 = [None if not (ok[i] and np.isfinite(v)) else float(v)
-          for i, v in enumerate(time_to(np.asarray(ts), out["error"], 1e-3))]
-    finite = bool(np.all(ok))
-    reached = [v for v in t3 if v is not None]
-    peaks = [float(v) if ok[i] else None for i, v in enumerate(out["peak_u"])]
-    ev = {"heldout_loss": float(np.mean(losses)) if finite else None,
-          "loss_parts": (dict(zip(PART_NAMES, parts.mean(axis=0).tolist()))
-                         if finite and parts is not None else None),
-          "loss_per_sample": [float(v) if ok[i] else None for i, v in enumerate(losses)],
-          "time_to_1e-3": float(np.median(reached)) if len(reached) == samples else None,
-          "time_to_1e-3_per_sample": t3,
-          "peak_control": float(np.max(out["peak_u"][ok])) if finite else None,
-          "peak_control_per_sample": peaks,
-          "within_peak_limit": bool(finite and np.max(out["peak_u"]) <= refs["peak"]),
-          "final_relative_error": float(np.median(out["error"][:, -1])) if finite else None,
-          "finite": finite, "non_finite_samples": int((~ok).sum()),
-          "samples": [first, first + samples], "gains": gains.to_dict()}
+        refs = _own_refs(out, ts, t1, gains, samples, refs, peak_limit)
+    ev = _summary(out, ts, t1, refs, gains, samples=samples, first=first,
+                  effort_weight=effort_weight, peak_weight=peak_weight, loss=loss)
     return ev, refs
+
+
+def evaluate_many(problem, gains: list, *, t1: float, refs: dict, samples: int = 4, key=0,
+                  config: MCConfig | None = None, effort_weight=1e-2, peak_weight=100.0,
+                  loss=None, first: int = HELDOUT_OFFSET, sign: str = "exact",
+                  per_call: int = 8) -> list[dict]:
+    """:func:`evaluate_gains` of every gain set in ``gains`` (a list of :class:`jaxne.Gains`)
+    on the same samples and references, batched: ``per_call`` gain sets times ``samples``
+    samples are one ``vmap``-ed rollout (the gains swept along the batch axis, as
+    ``jaxne montecarlo --sweep`` does), the last call padded with the first gain set so that
+    every call runs one compiled program. ``refs`` must be complete (``effort``, ``tracking``,
+    ``peak``): make them with :func:`evaluate_gains` first. **Returns:** one evaluation per
+    gain set, in order, each as :func:`evaluate_gains` would return it (to rounding: a
+    vmapped rollout may round differently)."""
+    if refs is None or any(refs.get(k) is None for k in ("effort", "peak")):
+        fail("refs", f"evaluate_many needs complete references, got {refs!r}",
+             "make them with evaluate_gains(problem, problem.gains, ...) and pass its refs")
+    if not isinstance(per_call, int) or isinstance(per_call, bool) or per_call < 1:
+        fail("per_call", f"must be a positive integer, got {per_call!r}", "pass per_call=8")
+    gains = list(gains)
+    if not gains:
+        return []
+    sc, loop, y0, xs, ts, dists, mus = _sampled(problem, t1=t1, samples=samples, key=key,
+                                                config=config, first=first, sign=sign)
+    tile = lambda tree: jax.tree.map(lambda a: jnp.concatenate([a] * per_call), tree)
+    dists_k, mus_k = tile(dists), tile(mus)
+    evs = []
+    for lo in range(0, len(gains), per_call):
+        chunk = gains[lo:lo + per_call]
+        chunk = chunk + [gains[0]] * (per_call - len(chunk))
+        stacked = Gains(**{k: np.repeat([float(getattr(g, k)) for g in chunk], samples)
+                           for k in GAIN_NAMES})
+        out = batch_rollout(loop, y0, xs, sc.gains, dists_k, mus_k, ts, t1, sc.options,
+                            settings=(stacked, None))
+        out = jax.tree.map(np.asarray, out)
+        for j, g in enumerate(gains[lo:lo + per_call]):
+            part = jax.tree.map(lambda a, j=j: a[j * samples:(j + 1) * samples], out)
+            evs.append(_summary(part, ts, t1, refs, g, samples=samples, first=first,
+                                effort_weight=effort_weight, peak_weight=peak_weight, loss=loss))
+    return evs

@@ -55,8 +55,10 @@ class TuneOptions(eqx.Module):
     (``None``: the problem's gains' largest held-out peak control plus
     :data:`jaxne.tune.PEAK_SLACK`); ``guard`` accept a step only when the exact-sgn validation
     loss does not rise; ``projection`` with the guard, project steps along the limit once one is
-    rejected for the peak. A bad value raises a :class:`jaxne.errors.ValidationError` naming
-    ``tune.FIELD``, the value and the fix.
+    rejected for the peak; ``global_budget`` with the guard, at most this many candidates for the
+    coarse global phase before the gradient steps (:mod:`jaxne.tune._global`; 0: none). A bad
+    value raises a :class:`jaxne.errors.ValidationError` naming ``tune.FIELD``, the value and
+    the fix.
     """
 
     steps: int = 25
@@ -73,6 +75,7 @@ class TuneOptions(eqx.Module):
     peak_limit: float | None = None
     guard: bool = True
     projection: bool = True
+    global_budget: int = 40
 
     def __check_init__(self):
         check_tune_options(self)
@@ -100,7 +103,7 @@ def _weight(v) -> bool:
 def check_tune_options(o: TuneOptions, prefix: str = "tune") -> None:
     """Raise a :class:`jaxne.errors.ValidationError` naming ``prefix.field`` for a bad value."""
     check_horizon(o.t1, f"{prefix}.t1", "pass t1 > 0 (seconds)")
-    for key, low in (("steps", 0), ("batch", 1), ("heldout", 1)):
+    for key, low in (("steps", 0), ("batch", 1), ("heldout", 1), ("global_budget", 0)):
         if not _count(getattr(o, key), low):
             fail(f"{prefix}.{key}", f"must be an integer of at least {low}, got {getattr(o, key)!r}",
                  f"pass an integer {key} >= {low}")

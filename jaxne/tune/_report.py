@@ -14,7 +14,7 @@ from ..io._provenance import provenance as make_provenance
 from ._options import TuneOptions
 from ._study import TuneStudy, compute
 
-__all__ = ["write", "table", "wrote_line", "sensitivity_table", "tune_and_report"]
+__all__ = ["write", "table", "wrote_line", "sensitivity_table", "stiffness_note", "tune_and_report"]
 
 
 def _fmt(v, none="n/a"):
@@ -35,16 +35,51 @@ def sensitivity_table(sens: dict) -> str:
     return "\n".join(rows)
 
 
-def _gains_table(res) -> list[str]:
-    """The peak limit, the held-out scores of the paper's, Theorem 1's and the tuned gains."""
+def stiffness_note(gains, problem) -> str | None:
+    """Why a gain set that diverges on the fixed step may be too stiff for it, not wrong:
+    the fastest linear rate the gains set (``alpha``; ``beta`` times the largest coalition
+    Laplacian eigenvalue; ``kappa`` times the global digraph's), against Heun's stability
+    limit ``dt < 2 / rate`` on a real eigenvalue. ``None`` when the step is within it."""
+    import numpy as np
+
+    if gains is None or problem is None:
+        return None
+    dt = float(problem.options.dt)
+    radius = lambda G: float(np.max(np.abs(np.linalg.eigvals(G.laplacian()))))  # noqa: E731
+    lam_c = max(radius(G) for G in problem.coalition_graphs)
+    rates = {"alpha": (gains.alpha, gains.alpha), "beta": (gains.beta, gains.beta * lam_c),
+             "kappa": (gains.kappa, gains.kappa * radius(problem.global_graph))}
+    name, (value, rate) = max(rates.items(), key=lambda kv: kv[1][1])
+    limit = 2.0 / rate
+    if dt <= limit:
+        return None
+    step = 10.0 ** np.floor(np.log10(limit / 2))
+    return (f"{name} = {value:.4g} makes its block about {rate:.3g}/s fast: explicit Heun is "
+            f"stable only for dt < 2/{rate:.3g} = {limit:.2g} s, and tuning evaluates every gain "
+            f"set at dt = {dt:g}. The step is the cause, not the gains: these were not run at a "
+            f"step they allow (try them with jaxne run --set simulation.dt={step:g})")
+
+
+def _gains_table(res, study=None) -> list[str]:
+    """The peak limit, the held-out scores of the paper's, Theorem 1's and the tuned gains; a
+    gain set that diverged because the fixed step is too long for it says so."""
     how = "the scenario gains' held-out peak" if res.settings["peak_limit_default"] else "given"
     lines = [f"peak-control limit {res.peak_limit:.4g} ({how})",
              "| gains | held-out loss | time to 1e-3 (s) | peak control |", "|---|---|---|---|"]
+    notes = []
     for k in ("paper", "theory", "tuned"):
         ev = res.evaluation[k]
         none = "diverged" if ev.get("finite") is False else "n/a"
+        if none == "diverged" and study is not None:
+            gains = {"paper": getattr(study.problem, "gains", None), "theory": study.theory_gains,
+                     "tuned": res.gains}[k]
+            stiff = stiffness_note(gains, study.problem)
+            if stiff:
+                none = "diverged (step too long)"
+                notes.append(f"{k} gains diverged: {stiff}")
         lines.append(f"| {k} | {_fmt(ev.get('heldout_loss'), none)} | "
                      f"{_fmt(ev.get('time_to_1e-3'), none)} | {_fmt(ev.get('peak_control'), none)} |")
+    lines += notes
     if res.gains is None:
         lines.append(f"no tuned gains: {res.evaluation['tuned']['note']}")
     else:
@@ -58,7 +93,7 @@ def table(study: TuneStudy) -> str:
     Theorem 1's and the tuned gains (when it holds a tuning result), in markdown."""
     lines = [] if study.sensitivity is None else [sensitivity_table(study.sensitivity)]
     if study.result is not None:
-        lines += _gains_table(study.result)
+        lines += _gains_table(study.result, study)
     return "\n".join(lines)
 
 
@@ -100,7 +135,7 @@ def _write(study: TuneStudy, out, provenance, phases) -> tuple[list[str], dict]:
     doc = {"scenario": name, "gains": None if res.gains is None else res.gains.to_dict(),
            "evaluation": res.evaluation, "peak_limit": res.peak_limit, "sensitivity": study.sensitivity,
            "rollouts_used": res.rollouts_used, "pareto": None if study.pareto is None else "pareto.json",
-           "settings": res.settings, "history": res.history,
+           "settings": res.settings, "history": res.history, "steps": res.steps,
            "provenance": {**provenance, **phases.to_dict()}}
     atomic_write_json(out / "tuned_gains.json", doc)
     figs = tuning_figures(res.history, out, name=name, peak_limit=res.peak_limit) + figs

@@ -3,6 +3,19 @@
 **Method.** Minimise the mean loss (:mod:`jaxne.tune._loss`) over the log-gains subject to
 ``peak control <= U`` on every sample:
 
+0. *A coarse global phase* (with the guard, ``TuneOptions.global_budget`` candidates at most,
+   :mod:`jaxne.tune._global`): a log-spaced design (each gain alone at 3x, 1/3x, 10x, and all
+   at 3x), then a batched pattern search, all scored like the gradient steps' proposals on
+   the validation samples with the exact sgn, each batch of 8 candidates one vmapped
+   rollout. The gradient phase starts from its best point. Why: the gradient phase is a
+   local method with steps of ``learning_rate`` in log-gain space, and where the problem's
+   gains are several times too small it does not get there. On ``examples/coupled-arms.toml``
+   (Theorem 1 asks alpha > 809; the paper's alpha = 3) with a peak limit 1.4x the paper's,
+   alpha = 10 alone or beta = kappa = 60 lowers the held-out loss about 30x, and the gradient
+   phase alone (docs/tuning/coupled-arms.md has the numbers and the diagnosis) ended
+   within a few percent of the paper's gains. Where the start is close to the front the design finds nothing
+   :data:`jaxne.tune._global.MIN_IMPROVEMENT` better and the phase ends after it
+   (``3 d + 1`` candidates, 16 for five gains).
 1. *Training* by a quadratic exterior penalty: the loss's peak part,
    ``w_p relu(peak / U - 1)^2`` with a large weight (each training sample's peak taken
    relative to the problem's gains on the same sample, :class:`jaxne.tune.BatchLoss`), on a
@@ -17,7 +30,10 @@
    validation set (sample indices disjoint from training and held-out) with the exact sgn
    the evaluation uses; the step is accepted only if the validation loss does not rise and
    every validation sample's peak is within its limit, else the gains stay and the next
-   step is half as long (an accepted step doubles it back, up to 1). The smooth sign is
+   step is half as long; an accepted step doubles the next one, up to :data:`MAX_STEP_SCALE`
+   times ``learning_rate`` (a trust region in log-gain space: before, it doubled back only to
+   ``learning_rate``, so 25 steps could move a gain at most e^2.5 even when every step was
+   accepted, and a run that had been halved never made up the lost length). The smooth sign is
    only a model of the exact loop: on sparse-arms the smooth loss kept falling (0.0035 to
    0.0003) along a path (lower alpha, higher beta, gamma, kappa) on which the exact loop's
    validation loss rose from 0.004 to 796 and then diverged; this guard is what keeps the
@@ -72,6 +88,7 @@ from .._options import check_saved_size
 from .._progress import progress_bar
 from ..batch._draws import MCConfig, sample_batch
 from ..dynamics import Gains
+from ._global import MIN_IMPROVEMENT, PER_CALL, global_phase
 from ._loss import (
     HELDOUT_OFFSET,
     VALIDATION_OFFSET,
@@ -83,7 +100,7 @@ from ._loss import (
 from ._options import TuneOptions, options_from
 from ._projection import PEAK_MARGIN, PEAK_PROBE_STEP, peak_model, project_step, secant_update
 
-__all__ = ["PEAK_SLACK", "TuneResult", "tune", "default_optimizer"]
+__all__ = ["PEAK_SLACK", "MAX_STEP_SCALE", "TuneResult", "tune", "default_optimizer"]
 
 #: The default peak limit is the problem's own largest held-out peak times ``1 + PEAK_SLACK``.
 #: A peak is the largest ``||u_a||`` on the save grid (every ``save_every``, 0.5 s on the
@@ -91,6 +108,11 @@ __all__ = ["PEAK_SLACK", "TuneResult", "tune", "default_optimizer"]
 #: a limit of exactly the problem's peak rejected every step of sparse-arms (seed 5) because
 #: sigma = 1.1 moved one validation sample's peak from 16.2442 to 16.2479 (+0.02 %).
 PEAK_SLACK = 1e-3
+#: With the guard, each accepted step doubles the next one's length and each rejected step
+#: halves it, between ``learning_rate / 2**k`` and ``MAX_STEP_SCALE * learning_rate`` (0.8 in
+#: log-gain space at the default 0.1, a factor 2.2 per step): a trust region in log-gain space
+#: (point 2 of the module docstring says why it may grow past ``learning_rate``).
+MAX_STEP_SCALE = 8.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,7 +120,8 @@ class TuneResult:
     """``gains`` (tuned, or ``None`` when no candidate met the peak limit), ``history`` (per
     step: minibatch loss, gains, validation loss and peak, skipped), ``evaluation`` (per gain
     set, on the held-out samples), ``peak_limit``, ``rollouts_used`` (sample-rollouts per
-    phase) and the settings used."""
+    phase), the settings used and ``steps`` (every proposal of the global and the gradient
+    phase: proposed gains, accepted or not, and why)."""
 
     gains: Gains | None
     history: list
@@ -106,6 +129,7 @@ class TuneResult:
     settings: dict
     peak_limit: float = math.nan
     rollouts_used: dict = dataclasses.field(default_factory=dict)
+    steps: list = dataclasses.field(default_factory=list)
 
 
 def default_optimizer(learning_rate: float = 0.1, momentum: float = 0.5):
@@ -267,6 +291,8 @@ class _Walk:
     scale: float = 1.0
     G: np.ndarray | None = None
     history: list = dataclasses.field(default_factory=list)
+    steps: list = dataclasses.field(default_factory=list)
+    global_summary: dict | None = None
 
 
 def _walk(run: _Tuning, opt, progress: bool) -> _Walk:
@@ -279,6 +305,8 @@ def _walk(run: _Tuning, opt, progress: bool) -> _Walk:
               best_val=run.start["heldout_loss"] if good0 else math.inf,
               candidates=[{"step": -1, "gains": run.problem.gains.to_dict(), "validation": run.start,
                            "heldout": run.paper}])
+    if run.options.guard and run.options.global_budget > 0:
+        _global(run, w, opt)
     key = jax.random.PRNGKey(run.score["key"])
     bar = progress_bar(run.options.steps, "tuning", "step", progress)
     for step in range(run.options.steps):
@@ -289,6 +317,33 @@ def _walk(run: _Tuning, opt, progress: bool) -> _Walk:
             bar.set_postfix(loss=f"{rec['loss']:.4g}", validation=f"{w.best_val:.4g}")
     bar.close()
     return w
+
+
+def _global(run: _Tuning, w: _Walk, opt) -> None:
+    """The coarse global phase (:mod:`jaxne.tune._global`); the walk starts at its best point,
+    which becomes a candidate (step ``"global-G"``, G its generation) as every point it moved
+    through does."""
+    gp = global_phase(run, run.options.global_budget, seed=run.score["key"])
+    w.steps.extend(gp.records)
+    run.used["global_phase"] = gp.rollouts  # a part of run.used["validation"], not added twice
+    for mv in gp.moves:  # (a move over the limit, from a start over it, is no candidate)
+        if mv["feasible"]:
+            w.candidates.append({"step": f"global-{mv['generation']}",
+                                 "gains": run.to_gains(mv["theta"]), "validation": mv["ev"]})
+    gens = 1 + max((r["generation"] for r in gp.records), default=-1)
+    w.global_summary = {"budget": run.options.global_budget, "scored": gp.scored,
+                        "rollouts": gp.rollouts, "generations": gens, "moves": len(gp.moves),
+                        "per_call": PER_CALL, "min_improvement": MIN_IMPROVEMENT,
+                        "start_validation_loss": w.current["heldout_loss"],
+                        "best_validation_loss": None if gp.ev is None else gp.ev["heldout_loss"],
+                        "best_within_peak_limit": gp.feasible,
+                        "best_gains": None if gp.theta is None else run.to_gains(gp.theta)}
+    if gp.theta is not None:
+        w.theta = jnp.asarray(gp.theta)
+        w.state = opt.init(w.theta)
+        w.current = gp.ev
+        w.previous = (w.theta, w.state, w.current)
+        w.best_val = gp.ev["heldout_loss"] if gp.feasible else math.inf
 
 
 def _step(run: _Tuning, w: _Walk, opt, key, step: int) -> dict:
@@ -302,15 +357,40 @@ def _step(run: _Tuning, w: _Walk, opt, key, step: int) -> dict:
     val, peak = float(val), float(peak)
     rec = {"step": step, "loss": val, "peak_control": peak, "gains": run.to_gains(w.theta)}
     if not (np.isfinite(val) and np.all(np.isfinite(np.asarray(grad)))):
-        return _skip(w, rec)
+        _skip(w, rec)
+        w.steps.append({"phase": "gradient", "step": step, "proposed": None, "accepted": False,
+                        "verdict": "skipped", "reason": rec["skipped"], "length": None,
+                        "projected": False, "validation_loss": None, "validation_peak": None})
+        return rec
     updates, new_state = opt.update(grad, w.state, w.theta)
     delta = _along_the_limit(run, w, w.scale * np.asarray(updates, dtype=float), rec)
     proposal = w.theta + jnp.asarray(delta)
     new = run.to_gains(proposal)
     ev = _score_proposal(run, new, rec)
     _update_peak_model(run, w, delta, ev, rec)
+    length = float(np.linalg.norm(delta))
     _accept_or_reject(run, w, (proposal, new_state, new), ev, rec)
+    w.steps.append(_step_record(rec, new, length, ev))
     return rec
+
+
+def _step_record(rec: dict, proposed: dict, length: float, ev: dict | None) -> dict:
+    """One gradient step as ``tuned_gains.json``'s ``steps`` lists it: the proposal, whether
+    it was taken and why (``verdict``: accepted, loss_rose, peak_over_limit, non_finite)."""
+    why = rec.get("rejected")
+    if why is None:
+        verdict, reason = "accepted", "validation loss not above the best so far, every peak within its limit"
+    elif why.startswith("non-finite"):
+        verdict, reason = "non_finite", why
+    elif "peak" in why.split(";")[0]:
+        verdict, reason = "peak_over_limit", why
+    else:
+        verdict, reason = "loss_rose", why
+    return {"phase": "gradient", "step": rec["step"], "proposed": proposed, "accepted": why is None,
+            "verdict": verdict, "reason": reason, "length": length,
+            "projected": "projected" in rec,
+            "validation_loss": None if ev is None else ev["heldout_loss"],
+            "validation_peak": None if ev is None else ev["peak_control"]}
 
 
 def _skip(w: _Walk, rec: dict) -> dict:
@@ -324,9 +404,18 @@ def _skip(w: _Walk, rec: dict) -> dict:
 
 
 def _along_the_limit(run: _Tuning, w: _Walk, delta, rec: dict):
-    """``delta`` with the part that raises a peak removed, once the peak model exists."""
+    """``delta`` with the part that raises a peak removed, once the peak model exists. From
+    gains over the limit, the projected step may be as long as the linearised restoration
+    needs (up to :data:`MAX_STEP_SCALE` times ``learning_rate``), not only as long as the
+    optimiser's: on coupled-arms the paper's gains break one validation sample's limit by
+    3.2 %, restoring it takes at least 0.057 in log-gain space, and with the radius halved
+    after every rejection (0.05, 0.025, ...) the projected step never got there (25 of 25
+    steps rejected, docs/tuning/coupled-arms.md)."""
     if w.G is not None:
-        delta, info = project_step(delta, run.log_ratio(w.current), w.G)
+        c = run.log_ratio(w.current)
+        over = np.any(c[np.isfinite(c)] > 0.0)  # over the limit, not only inside the margin
+        radius = MAX_STEP_SCALE * run.options.learning_rate if over else None
+        delta, info = project_step(delta, c, w.G, radius=radius)
         if info["active"] != []:
             rec["projected"] = info
     return delta
@@ -373,7 +462,7 @@ def _accept_or_reject(run: _Tuning, w: _Walk, proposed: tuple, ev: dict | None, 
     w.theta, w.state = proposal, new_state
     w.current = ev if ev is not None else w.current
     if run.options.guard:
-        w.scale = min(1.0, 2.0 * w.scale)
+        w.scale = min(MAX_STEP_SCALE, 2.0 * w.scale)
     if ev is not None and ev["heldout_loss"] is not None:
         w.candidates.append({"step": rec["step"], "gains": new, "validation": ev})
     if good:
@@ -406,7 +495,7 @@ def _result(run: _Tuning, w: _Walk, theory_gains: Gains | None) -> TuneResult:
     used["total"] = used["training"] + used["validation"] + used["heldout"]
     return TuneResult(gains=tuned, history=w.history, evaluation=evaluation,
                       settings=_settings(run, w, chosen, rejected), peak_limit=run.limit,
-                      rollouts_used=used)
+                      rollouts_used=used, steps=w.steps)
 
 
 def _choose(run: _Tuning, candidates: list):
@@ -445,6 +534,8 @@ def _settings(run: _Tuning, w: _Walk, chosen: dict | None, rejected: list) -> di
             "adjoint": "ForwardMode + jax.jacfwd", "training_sign": f"tanh(e/{o.epsilon})",
             "evaluation_sign": "exact",
             "guard": o.guard, "projection": o.guard and o.projection,
+            "global_budget": o.global_budget, "global_phase": w.global_summary,
+            "max_step_scale": MAX_STEP_SCALE if o.guard else 1.0,
             "peak_margin": PEAK_MARGIN,
             "peak_model": None if w.G is None else {"names": list(run.names),
                                                      "d_log_peak_d_log_gain": w.G.tolist()},
