@@ -1,5 +1,10 @@
-"""Writing a generated block into README.md and the docs site: the one helper every
-``--readme`` uses."""
+"""Writing a generated block where it lives: the one helper every ``--readme`` uses.
+
+The benchmark tables live on the docs site's pages (docs/benchmarks.md: ``results.md``, ``gpu``,
+``oracle``, ``sign-solvers``, ``realism-sweep``; docs/architecture.md: ``sign-solvers``;
+docs/explanation/limits.md: ``robustness``), between ``<!-- MARK -->`` and ``<!-- /MARK -->``
+lines. ``update_readme(README, table, mark)`` writes the table into every docs page that holds
+the mark, and into README.md too if it holds it (it holds none of them today)."""
 
 from __future__ import annotations
 
@@ -13,12 +18,13 @@ DOCS = README.parent / "docs"
 
 
 def update_readme(path, table: str, mark: str = "results.md") -> None:
-    """Put ``table`` between the README's ``<!-- MARK -->`` and ``<!-- /MARK -->`` lines (the
+    """Put ``table`` between the ``<!-- MARK -->`` and ``<!-- /MARK -->`` lines of ``path`` (the
     marks stay; what was between them goes).
 
-    For the repository's README the block is also written into every docs page that holds
-    the same marks, and a README without them is left alone when a docs page has them (the
-    tables live on the site's pages). Raises ``ValueError`` when no file has the marks."""
+    For the repository's README (``path`` is :data:`README`) the block is written into every
+    docs page that holds the same marks (where the tables live), and into the README only if
+    it holds them. Any other ``path`` (a test's file) is the only one written. Raises
+    ``ValueError`` when no file has the marks."""
     targets = [pathlib.Path(path)]
     if targets[0].resolve() == README:
         targets += sorted(DOCS.rglob("*.md"))

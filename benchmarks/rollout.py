@@ -14,6 +14,8 @@ steps at the scan's rate) is reported apart.
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -52,15 +54,18 @@ def per_step(t1: float = 20.0, scenario: str = "usv-monotone", repeats: int = 5)
     steps = saves * k
     scan = eqx.filter_jit(scan_heun)
     run_scan = lambda: jax.block_until_ready(scan(loop, y0, sc.gains, dt, k, saves))
-    run_sim = lambda: sc.simulate(t1=t1, progress=False)
+    # per step at one dt: the scenario's step schedule (usv-monotone's longer steps from 10 s)
+    # is left out, so both take the same steps
+    plain = dataclasses.replace(sc.options, dt_after=())
+    run_sim = lambda: sc.simulate(t1=t1, options=plain, progress=False)
     run_scan()
-    sc.simulate(t1=min(t1, 4 * every), progress=False)  # compiles what the full run uses
+    sc.simulate(t1=min(t1, 4 * every), options=plain, progress=False)  # compiles what the full run uses
     t_scan, t_sim = [], []
     for _ in range(repeats):  # interleaved, best of each: the machine is shared and noisy
         t_scan.append(timed(run_scan))
         t_sim.append(timed(run_sim))
     pairs = [a / b for a, b in zip(t_sim, t_scan)]
-    one = min(timed(lambda: sc.simulate(t1=every, progress=False)) for _ in range(repeats))
+    one = min(timed(lambda: sc.simulate(t1=every, options=plain, progress=False)) for _ in range(repeats))
     scan_step = min(t_scan) / steps
     traj = run_sim()
     diff = float(np.abs(np.asarray(traj.x[1:]) - np.asarray(run_scan().x)).max())

@@ -83,8 +83,11 @@ def to_1e3(repeats: int = 3, t_full: float = 600.0, schedule=SCHEDULE) -> dict:
     s_plain = timed(lambda: sim(t_scan, plain))  # before the schedule: the check must fail it
     steps = sum(int(round((min(b, t_jax) - a) / h)) for a, b, h in _phases(sched, t_jax)
                 if min(b, t_jax) > a)
+    defaults = float(sc.options.dt) == dt and tuple(sc.options.dt_after) == tuple(map(tuple, schedule))
     return {"scenario": "usv-monotone", "threshold": THRESHOLD, "dt_scan": dt,
             "dt": dt, "dt_after": [list(p) for p in schedule],
+            # the schedule is usv-monotone.toml's own: what a plain `jaxne run usv-monotone` runs
+            "schedule_is_the_scenarios_default": defaults,
             "time_to_1e-3_s": t_jax, "time_to_1e-3_scan_s": t_scan,
             "error_at_t_full": float(e_jax[-1]), "error_at_t_full_scan": float(e_scan[-1]),
             "t_full": t_full, "error_ratio_at_t_full": float(e_jax[-1] / e_scan[-1]),

@@ -285,9 +285,11 @@ class _Parser(argparse.ArgumentParser):
 _EXAMPLES = {
     "run": "example:\n  jaxne run usv-monotone --t1 60 --set gains.alpha=2.5 --out results",
     "montecarlo": "example:\n  jaxne montecarlo usv-monotone --samples 64 --t1 20 --out results/mc",
-    "tune": "examples:\n  jaxne tune examples/custom_game.toml --steps 10 --t1 10 --out results/tune\n"
+    "tune": "examples:\n  jaxne tune usv-monotone --steps 10 --t1 10 --out results/tune\n"
             "  jaxne tune usv-monotone --sensitivity --steps 0 --t1 10\n"
-            "  jaxne tune examples/sparse-arms.toml --t1 60 --params alpha,sigma --peak-limit 50",
+            "  jaxne tune usv-monotone --t1 20 --params alpha,sigma --pareto 3 --out results/pareto\n"
+            "your own problem: a scenario file of kind = \"python\" whose build names a function\n"
+            "that returns a jaxne.Problem (the documentation's tutorial \"Your game in the loop\")",
     "plot": "examples:\n  jaxne plot results/usv-monotone --out redrawn\n"
             "  jaxne plot results/usv-monotone --style paper --out paper   (PDF, one column)\n"
             "  jaxne plot results/usv-monotone --paper   (the paper's Figs. 2-4, PDF)",

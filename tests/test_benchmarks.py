@@ -28,11 +28,11 @@ def test_timing_helpers_and_the_readme_writer(tmp_path):
 
 
 def test_readme_table_is_the_one_written_from_results_json():
-    """The README's benchmark table is ``results_table`` of the shipped results.json (written by
-    ``python -m benchmarks --readme``, never by hand)."""
+    """The benchmark table (docs/benchmarks.md) is ``results_table`` of the shipped results.json
+    (written by ``python -m benchmarks --readme``, never by hand)."""
     root = pathlib.Path(__file__).resolve().parents[1]
     table = results_table(json.loads((root / "benchmarks" / "results.json").read_text()))
-    text = (root / "README.md").read_text()
+    text = (root / "docs" / "benchmarks.md").read_text()
     start, end = "<!-- results.md -->\n", "<!-- /results.md -->"
     assert text[text.index(start) + len(start):text.index(end)] == table + "\n"
 

@@ -145,10 +145,11 @@ def test_horizons_are_numbers_and_must_fit_in_memory(tmp_path):
         pr.simulate(t1=1e12, progress=False)
     with pytest.raises(ValidationError, match=big):
         run_scenario(pr, t1=1e12, out=tmp_path / "big", progress=False)
-    # the README's example of this refusal, as quoted (the machine's own memory elided there)
+    # the fault table's example of this refusal (docs/faults.md), as quoted (the machine's own
+    # memory elided there)
     import re
 
-    readme = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "faults.md").read_text()
     quoted = re.search(r"`jaxne run usv-monotone --t1 1e12` says `(t1 / save_every: .*? more than 50% of "
                        r"this machine's) \.\.\. GiB", readme).group(1)
     mono = load("usv-monotone")

@@ -191,7 +191,7 @@ def test_affine_tracker_fast_path_equals_autodiff(scenario):
 
 @pytest.mark.slow
 def test_usv_monotone_reaches_the_oracles_ne():
-    """The README's claim: the full loop on usv-monotone (the paper's gains and disturbance,
+    """The claim of docs/tutorials/paper-swarm.md: the full loop on usv-monotone (the paper's gains and disturbance,
     exact sgn) reaches the certified NE, below 1e-3 from 450 s to the end of 500 s."""
     sc = jaxne.scenarios.load("usv-monotone")
     ne = jaxne.solve_ne(sc.game)

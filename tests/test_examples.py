@@ -24,20 +24,21 @@ def test_examples_are_short_and_documented(name):
 
 
 def _readme_number(pattern: str) -> float:
-    """The number a README sentence quotes (``pattern`` has one group)."""
+    """The number a sentence of the example scripts' table (docs/tutorials/index.md) quotes
+    (``pattern`` has one group)."""
     import re
 
-    text = (EXAMPLES.parent / "README.md").read_text()
+    text = (EXAMPLES.parent / "docs" / "tutorials" / "index.md").read_text()
     found = re.findall(pattern, text)
     assert len(found) == 1, (pattern, found)
     return float(found[0])
 
 
-@pytest.mark.slow  # the README's own custom-game snippet runs in test_docs; this checks the quoted number
+@pytest.mark.slow  # the README's own game snippet runs in test_docs; this checks the quoted number
 def test_custom_game_reaches_the_certified_ne(tmp_path):
     err = _load("custom_game").main(tmp_path, 60.0)
     assert err[-1] < 1e-2 and (tmp_path / "error.png").exists()
-    # the README's examples table quotes this run's final error: to 5 % (two digits)
+    # the examples table (docs/tutorials/index.md) quotes this run's final error: to 5 % (two digits)
     quoted = _readme_number(r"relative error ([0-9.e-]+) after 60 s")
     assert abs(err[-1] - quoted) <= 0.05 * quoted, (err[-1], quoted)
     summary = json.loads((tmp_path / "summary.json").read_text())

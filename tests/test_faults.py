@@ -1,7 +1,8 @@
-"""Faults and bad input, one test per row of README's "What you see on bad input and faults".
+"""Faults and bad input, one test per row of the fault table (docs/faults.md, between its
+``<!-- faults -->`` marks).
 
-Rows already covered by a test elsewhere name it in the README table; this file holds the
-rest, and :func:`test_every_readme_row_names_an_existing_test` keeps the table honest.
+Rows already covered by a test elsewhere name it in the table; this file holds the rest, and
+:func:`test_every_readme_row_names_an_existing_test` keeps the table honest.
 """
 
 import json
@@ -155,9 +156,9 @@ def test_interrupted_write_leaves_the_old_file(tmp_path, monkeypatch):
 
 
 def _table_rows():
-    text = (ROOT / "README.md").read_text()
-    start = text.index("## What you see on bad input and faults")
-    block = text[start:text.index("\n## ", start + 5)]
+    text = (ROOT / "docs" / "faults.md").read_text()
+    start = text.index("<!-- faults -->")
+    block = text[start:text.index("<!-- /faults -->", start)]
     return [line for line in block.splitlines() if line.startswith("| ") and "---" not in line][1:]
 
 
@@ -166,7 +167,7 @@ def test_every_readme_row_names_an_existing_test():
     assert len(rows) >= 25
     for row in rows:
         refs = re.findall(r"`(tests/test_\w+\.py)::(\w+)`", row)
-        assert refs, f"README row without a test: {row}"
+        assert refs, f"docs/faults.md row without a test: {row}"
         for file, name in refs:
             assert re.search(rf"^def {name}\(", (ROOT / file).read_text(), re.M), (file, name)
 

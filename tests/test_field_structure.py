@@ -13,7 +13,7 @@ import pytest
 
 import benchmarks.usv12
 import jaxne
-from jaxne.dynamics.coalition_gradients import ColouredGradients, QuadraticRows, affine_rows, colours
+from jaxne.dynamics.coalition_gradients import ColouredGradients, QuadraticRows, affine_rows, buckets, colours
 from jaxne.dynamics.cost_reads import agents_read
 from jaxne.dynamics.neighbours import NeighbourSums
 from jaxne.plants import USV3DOF, ELPlant, TwoLinkArm
@@ -156,18 +156,33 @@ def test_written_out_regressors_equal_the_autodiff_one(plant):
                            ELPlant.acceleration(plant, x, xd, yh, yt), atol=1e-10)
 
 
+def test_buckets_pad_the_fewest_entries():
+    """:func:`buckets` against every way of cutting sorted row lengths into at most 3 ranges."""
+    import itertools
+
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        L = sorted(rng.integers(0, 9, size=int(rng.integers(1, 9))).tolist())
+        padded = lambda cuts, L=L: sum((hi - lo) * max(L[hi - 1], 1) for lo, hi in cuts)
+        best = min(padded(list(zip((0,) + c, c + (len(L),))))
+                   for k in range(3) for c in itertools.combinations(range(1, len(L)), k))
+        got = buckets(L, most=3)
+        assert padded(got) == best and got[0][0] == 0 and got[-1][1] == len(L)
+        assert all(a[1] == b[0] for a, b in zip(got, got[1:]))
+
+
 def test_quadratic_rows_keep_only_the_nonzero_entries(usv):
     """usv-monotone's tracker rows: the kept entries are the Hessian's nonzeros (345 of the
-    7,776 of the dense rows), and the rows, sparse and dense, equal the dense product."""
+    7,776 of the dense rows) and little padding (rows cut into buckets by length), and the
+    rows, sparse and dense, equal the dense product."""
     sc, loop = usv
     idx, mask = np.asarray(loop.member_index), np.asarray(loop.member_mask)
     H, h = affine_rows(sc.game, idx, mask)
     rows = loop.tracker
     assert isinstance(rows, QuadraticRows) and rows.dense is None
     nnz = int((H != 0).sum())
-    assert nnz == 345 and rows.entries < 3 * nnz
-    dense = QuadraticRows(None, None, None, None, jnp.asarray(h.reshape(-1)), None, jnp.asarray(H),
-                          rows.shape)
+    assert nnz == 345 and rows.entries <= 1.1 * nnz and len(rows.bucket) > 1
+    dense = QuadraticRows((), jnp.asarray(h.reshape(-1)), None, jnp.asarray(H), rows.shape)
     rng = np.random.default_rng(1)
     n = sc.game.n
     s, eta = jnp.asarray(rng.normal(size=(n, n, 3)) * 100), jnp.asarray(rng.normal(size=(n, 3)) * 100)

@@ -100,7 +100,7 @@ def test_usv_monotone_ne_matches_the_independent_solver(independent_solver):
     x_ind, lam_ind, _ = independent_solver(game, tol=1e-13, max_iter=400_000)
     assert np.abs(res.x - x_ind).max() <= 1e-6 * np.abs(res.x).max()
     assert np.allclose(res.coupling_multipliers.reshape(-1), lam_ind, rtol=1e-5)
-    assert np.all(lam_ind > 0)  # both supply lines active, as the README says
+    assert np.all(lam_ind > 0)  # both supply lines active, as docs/getting-started.md says
 
 
 def test_non_monotone_game_refused_with_margin():

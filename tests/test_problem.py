@@ -81,7 +81,7 @@ def test_every_verb_runs_on_a_user_problem(tmp_path):
     mc_summary = json.loads((mc / "montecarlo_summary.json").read_text())
     stats, prov = mc_summary["stats"], mc_summary["provenance"]
     assert stats["samples"] == 2 and stats["non_finite"] == 0
-    # the provenance README "Results that last" promises, for every verb
+    # the provenance docs/reference/results.md promises, for every verb
     assert prov["overrides"] == {"gains.alpha": 3.5} and mc_summary["gains"]["alpha"] == 3.5
     assert prov["start_time"] <= prov["end_time"] and "samples" in prov["wall_time_s_per_phase"]
     tu = tmp_path / "tune"

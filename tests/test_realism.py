@@ -294,7 +294,7 @@ def test_usv_monotone_sampled_every_step_is_within_1e3_of_the_ideal_loop_at_20_s
     """Issue 16's acceptance: T_c = T_comm = dt and p = 0 on usv-monotone, 20 s, at dt = 2.5e-4.
 
     At dt = 1e-3 the held command diverges (non-finite at t = 5.5 s with control and
-    communication sampled every step; README, "Beyond the ideal model"):
+    communication sampled every step; docs/tutorials/realism.md, "The four effects in full"):
     the hold removes Heun's second-stage evaluation of the sgn term, the chattering then feeds
     d_hat' = e^T sgn(e) faster, and the larger d_hat chatters more. At dt = 2.5e-4 both loops
     are resolved and agree."""

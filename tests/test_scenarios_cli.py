@@ -135,7 +135,7 @@ def test_cli_run_writes_summary_trajectory_and_figures_and_replots_them(tmp_path
 
 @pytest.mark.slow  # the paper's whole 200-s run (about 25 s)
 def test_paper_run_of_200_s_is_judged_by_its_motion_as_the_readme_says(tmp_path):
-    """README, "What the printed example does": usv-paper's 200-s run has no NE, so its verdict
+    """docs/tutorials/paper-swarm.md, "What the printed example does": usv-paper's 200-s run has no NE, so its verdict
     comes from its motion: the intruders end on the box edges and corners, held there by their
     local multipliers, and keep moving ever more slowly (``converging``)."""
     from jaxne.run import run_scenario
@@ -194,12 +194,14 @@ def test_simulate_flags_non_finite_and_divergence():
     assert tr.status == "non-finite" and tr.t_fault is not None and tr.t_fault < 1.0
     assert len(tr.fault_agents) >= 1 and "non-finite" in tr.message
     assert np.all(np.isfinite(np.asarray(tr.x)))  # nothing after the fault is returned
-    # what the README quotes (faults table, loop section): the time (to the save interval
-    # here, 0.05 s) and the agent
+    # what the docs quote (the fault table, docs/faults.md; the paper's swarm): the time (to the
+    # save interval here, 0.05 s) and the agent
     import re
 
-    readme = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    docs = pathlib.Path(__file__).resolve().parents[1] / "docs"
+    readme = (docs / "faults.md").read_text()
     t, *agents = re.search(r"at cost_scale 0\.03: t = ([0-9.]+) s, agents (\w+) and (\w+)", readme).groups()
+    readme = (docs / "tutorials" / "paper-swarm.md").read_text()
     assert abs(tr.t_fault - float(t)) <= 0.05 and agents == [hot.game.names[a] for a in tr.fault_agents]
     assert f"0.03\nturns non-finite at t = {t} s" in readme or f"0.03 turns non-finite at t = {t} s" in readme
 

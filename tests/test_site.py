@@ -11,9 +11,11 @@ pages agree with the code, and every tutorial runs top to bottom.
   a fresh working directory (a ```` ```py ```` block is shown and not run). The page that
   needs no simulation runs in the default suite; the others compile closed loops and are
   ``slow``;
-- the docs pages that hold a README block (``<!-- MARK -->``) hold the same text as the
-  README, while the README has it;
-- README.new.md: short, its Quick start the README's and CI's, its links resolve.
+- the docs pages that hold a block (``<!-- MARK -->``) hold the same text as every other page
+  (and the README) with that block;
+- ``jaxne VERB --help``'s examples name scenarios a wheel user has;
+- README.md: short, its Quick start CI's, its links resolve, a BibTeX entry for the paper and
+  one for the software (its Python example runs in tests/test_docs.py).
 """
 
 from __future__ import annotations
@@ -246,8 +248,6 @@ def test_the_trajectory_variables_are_documented():
     assert gen.blocks(text)["trajectory-variables"] == "\n" + gen.trajectory_block()
 
 
-@pytest.mark.xfail(strict=True, reason="jaxne tune --help names examples/custom_game.toml and "
-                   "examples/sparse-arms.toml, which the wheel does not ship (report of issue 33)")
 def test_the_examples_the_cli_help_names_exist_for_a_wheel_user(tmp_path, monkeypatch):
     """Each scenario the verbs' --help examples name resolves from a folder outside the
     repository, as for a user who pip-installed the wheel (the package's own files only)."""
@@ -255,16 +255,16 @@ def test_the_examples_the_cli_help_names_exist_for_a_wheel_user(tmp_path, monkey
     import jaxne.errors
     import jaxne.scenarios
 
-    missing = []
+    missing, named = [], 0
     for verb, lines in gen.cli_examples().items():
         for argv in lines:
             if verb in ("run", "montecarlo", "tune") and argv and argv[0] == verb:
-                name = argv[1]
+                name, named = argv[1], named + 1
                 try:
                     jaxne.scenarios.load(name)
                 except jaxne.errors.JaxneError as exc:
                     missing.append(f"jaxne {verb} {name}: {str(exc)[:80]}")
-    assert missing == []
+    assert missing == [] and named >= 5
 
 
 # ----------------------------------------------------------------------------- shared blocks
@@ -283,38 +283,43 @@ def test_docs_blocks_are_the_readmes_while_it_has_them():
     assert differ == [], "run python docs/gen_reference.py --sync"
 
 
-# ----------------------------------------------------------------------------- README.new.md
+def test_pages_that_share_a_block_hold_the_same_text():
+    """A block on several pages (``gallery-numbers`` on the README and two docs pages) is the
+    same on each: the scripts write every page that holds the marks."""
+    seen: dict[str, dict[str, str]] = {}
+    for page in [ROOT / "README.md", *gen.doc_pages()]:
+        for mark, content in gen.blocks(page.read_text()).items():
+            seen.setdefault(mark, {})[str(page.relative_to(ROOT))] = content
+    differ = {mark: sorted(pages) for mark, pages in seen.items() if len(set(pages.values())) > 1}
+    assert differ == {}
+    assert len(seen["gallery-numbers"]) == 3
 
-NEW_README = ROOT / "README.new.md"
+
+# ----------------------------------------------------------------------------- README.md
+
+README = ROOT / "README.md"
+#: The README's two Quick start commands (CI's .ci/run runs the second).
+QUICK_START = ["pip install -e . && jaxne run usv-paper usv-monotone --out results",
+               "pip install -e '.[test]' && python -m pytest"]
 
 
 def _bash_blocks(text: str) -> list[str]:
     return re.findall(r"```bash\n(.*?)\n```", text, re.S)
 
 
-def test_the_new_readme_is_short_with_ci_s_quick_start_and_links_that_resolve():
-    """README.new.md: at most 200 lines; its two Quick start commands are the README's and the
-    second is what CI runs (.ci/run); every relative link names a file of the repository;
-    a BibTeX entry for the paper and one for the software."""
-    text = NEW_README.read_text()
+def test_the_readme_is_short_with_ci_s_quick_start_and_links_that_resolve():
+    """README.md: at most 200 lines; its two Quick start commands are the first release's and
+    the second is what CI runs (.ci/run); every relative link names a file of the repository;
+    a BibTeX entry for the paper and one for the software; nothing about the tests' budget."""
+    text = README.read_text()
     assert len(text.splitlines()) <= 200
     ci = (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1]
-    commands = _bash_blocks(text)[:2]
-    readme = (ROOT / "README.md").read_text()
-    assert commands == _bash_blocks(readme.split("## Quick start", 1)[1])[:2]
+    commands = _bash_blocks(text.split("## Quick start", 1)[1])[:2]
+    assert commands == QUICK_START
     assert commands[1] == ci
+    assert "CI" not in text and "2 cores" not in text
     links = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text)
     broken = [link for link in links if "://" not in link and not (ROOT / link).exists()]
     assert len(links) > 20 and broken == []
     assert "docs/tutorials/your-game.md" in links
     assert re.search(r"@unpublished\{", text) and re.search(r"@software\{", text)
-
-
-@pytest.mark.slow
-def test_the_new_readme_example_runs(tmp_path):
-    """README.new.md's Python example, as written: the loop reaches the NE."""
-    import numpy as np
-
-    scope = run_page(NEW_README, tmp_path)
-    assert scope["ne"].certificate.ok(1e-8, 1e-7)
-    assert scope["traj"].status == "ok" and float(np.asarray(scope["traj"].error_to(scope["ne"].x))[-1]) < 1e-2

@@ -58,7 +58,7 @@ def test_other_dtypes_use_jnp():
 
 
 def test_readme_counts_the_angles_a_monte_carlo_sample_evaluates():
-    """README (Benchmarks, "Sine and cosine"): the angles one Monte Carlo sample of usv-monotone
+    """docs/benchmarks.md ("Sine and cosine"): the angles one Monte Carlo sample of usv-monotone
     passes to jaxne.trig per evaluation of the field, counted in its jaxpr; no jnp.sin/cos left."""
     import pathlib
     import re
@@ -88,6 +88,6 @@ def test_readme_counts_the_angles_a_monte_carlo_sample_evaluates():
                         walk(u.jaxpr if isinstance(u, jc.ClosedJaxpr) else u)
 
     walk(jaxpr.jaxpr)
-    text = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md").read_text()
     quoted = int(re.search(r"evaluates them at (\d+) angles per sample and evaluation", text).group(1))
     assert sum(angles) == quoted and not plain, (angles, plain)

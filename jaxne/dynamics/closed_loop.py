@@ -202,7 +202,7 @@ class ClosedLoop(eqx.Module):
         if not isinstance(self.tracker, QuadraticRows):
             return None
         rows = self.tracker
-        return rows.dense if rows.dense is not None else (rows.s_value, rows.eta_value)
+        return rows.dense if rows.dense is not None else rows.bucket
 
     # ------------------------------------------------------------ variations
     def with_plant_parameters(self, mu: dict) -> ClosedLoop:

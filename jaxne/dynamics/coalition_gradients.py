@@ -73,18 +73,17 @@ class QuadraticRows(eqx.Module):
 
     Only the rows with a nonzero entry or offset are kept (``R`` of the ``n m_max r``), and
     each row's entries are read from the state as it holds the estimates: ``s`` for the other
-    agents' actions (``s_column``, ``s_value``: ``(R, K_s)``, into ``s`` flattened; agent
-    ``a``'s row reads ``s_a``) and ``eta`` for the agent's own (``eta_column``, ``eta_value``:
-    ``(R, K_e)``), so that no select on ``s``'s diagonal and no concatenation is computed; each
-    padded to the longest row with zeros (reading entry 0). ``offset[R + 1]``: the constants
-    (and a 0); ``place``: for each of the ``n m_max r`` rows the kept row it is (``R``: an exact
-    0). Or ``dense`` ``(n, m r, n r)`` when most entries are nonzero.
+    agents' actions (columns into ``s`` flattened; agent ``a``'s row reads ``s_a``) and ``eta``
+    for the agent's own (columns into ``eta`` flattened), so that no select on ``s``'s diagonal
+    and no concatenation is computed. The kept rows are sorted by their number of entries and
+    cut into :func:`buckets`, each padded with zeros (reading entry 0) to its own longest row:
+    ``bucket`` holds per bucket ``(s_column, s_value, eta_column, eta_value)``, each ``(R_b, K)``.
+    ``offset[R + 1]``: the constants in that order (and a 0); ``place``: for each of the
+    ``n m_max r`` rows the kept row it is (``R``: an exact 0). Or ``dense`` ``(n, m r, n r)``
+    when most entries are nonzero.
     """
 
-    s_column: Int[Array, "R Ks"] | None
-    s_value: Float[Array, "R Ks"] | None
-    eta_column: Int[Array, "R Ke"] | None
-    eta_value: Float[Array, "R Ke"] | None
+    bucket: tuple
     offset: Float[Array, " R1"]
     place: Int[Array, " nmr"] | None
     dense: Float[Array, "n mr nr"] | None
@@ -96,7 +95,7 @@ class QuadraticRows(eqx.Module):
         n = H.shape[0]
         flat, offsets = H.reshape(n * m * r, n * r), h.reshape(-1)
         if (flat != 0).mean() > 0.5:
-            return cls(None, None, None, None, jnp.asarray(offsets), None, jnp.asarray(H), (n, m, r))
+            return cls((), jnp.asarray(offsets), None, jnp.asarray(H), (n, m, r))
         kept = np.flatnonzero((flat != 0).any(axis=1) | (offsets != 0))
         own, other = [], []
         for row in kept:
@@ -106,20 +105,25 @@ class QuadraticRows(eqx.Module):
             mine = agent == a
             own.append((a * r + coord[mine], flat[row, cols[mine]]))
             other.append((a * n * r + cols[~mine], flat[row, cols[~mine]]))
+        order = np.argsort([len(c) for c, _ in other], kind="stable")
+        kept, own, other = kept[order], [own[i] for i in order], [other[i] for i in order]
         place = np.full(n * m * r, len(kept), dtype=np.int64)
         place[kept] = np.arange(len(kept))
         as_int = lambda v: jnp.asarray(v, dtype=jnp.uint32)  # unsigned: no wrap of negatives
-        sc, sv = _padded(other)
-        ec, ev = _padded(own)
-        return cls(as_int(sc), jnp.asarray(sv), as_int(ec), jnp.asarray(ev),
-                   jnp.asarray(np.append(offsets[kept], 0.0)), as_int(place), None, (n, m, r))
+        parts = []
+        for lo, hi in buckets([len(c) for c, _ in other]):
+            sc, sv = _padded(other[lo:hi])
+            ec, ev = _padded(own[lo:hi])
+            parts.append((as_int(sc), jnp.asarray(sv), as_int(ec), jnp.asarray(ev)))
+        return cls(tuple(parts), jnp.asarray(np.append(offsets[kept], 0.0)), as_int(place), None,
+                   (n, m, r))
 
     @property
     def entries(self) -> int:
         """The number of stored entries (padded)."""
         if self.dense is not None:
             return int(np.prod(self.dense.shape))
-        return int(np.prod(self.s_value.shape) + np.prod(self.eta_value.shape))
+        return sum(int(np.prod(sv.shape) + np.prod(ev.shape)) for _, sv, _, ev in self.bucket)
 
     def __call__(self, s: Float[Array, "n n r"], eta: Float[Array, "n r"]) -> Float[Array, "n m r"]:
         """``H_a vec(chi_a) + h_a`` on the coalition rows of every agent ``a``, with ``chi_a``
@@ -129,16 +133,42 @@ class QuadraticRows(eqx.Module):
             chi = jnp.where(jnp.eye(n, dtype=bool)[..., None], eta[None], s)
             g = jnp.einsum("akl,al->ak", self.dense, chi.reshape(n, n * r))
             return (g.reshape(-1) + self.offset).reshape(n, m, r)
-        g = self.offset[:-1]
-        for src, column, value in ((s.reshape(-1), self.s_column, self.s_value),
-                                   (eta.reshape(-1), self.eta_column, self.eta_value)):
-            if column.shape[1] > WRITTEN_OUT:
-                g = g + jnp.sum(value * src[column], axis=-1)
-                continue
-            for k in range(column.shape[1]):  # written out: one fused loop of gathers
-                g = g + value[:, k] * src[column[:, k]]
-        g = jnp.concatenate([g, jnp.zeros((1,), g.dtype)])
+        parts = []
+        for s_column, s_value, eta_column, eta_value in self.bucket:
+            g = None
+            for src, column, value in ((s.reshape(-1), s_column, s_value),
+                                       (eta.reshape(-1), eta_column, eta_value)):
+                if column.shape[1] > WRITTEN_OUT:
+                    term = jnp.sum(value * src[column], axis=-1)
+                    g = term if g is None else g + term
+                    continue
+                for k in range(column.shape[1]):  # written out: one fused loop of gathers
+                    term = value[:, k] * src[column[:, k]]
+                    g = term if g is None else g + term
+            parts.append(jnp.zeros(s_value.shape[0], s.dtype) if g is None else g)
+        g = jnp.concatenate(parts + [jnp.zeros((1,), s.dtype)]) + self.offset
         return g[self.place].reshape(n, m, r)
+
+
+def buckets(lengths, most: int = 4) -> list[tuple[int, int]]:
+    """Cut rows of ``lengths`` entries (sorted, increasing) into at most ``most`` contiguous
+    ranges ``[lo, hi)``, each padded to its longest row, with the fewest padded entries in all
+    (dynamic programming over the cut points; every range is one more short loop for XLA to
+    fuse, so a cut must save entries). On ``usv-monotone`` (88 kept rows of 0 to 8 entries of
+    ``s``): 704 padded entries in one range, 282 in four."""
+    L = list(lengths)
+    R = len(L)
+    if R == 0:
+        return []
+    cost = lambda lo, hi: (hi - lo) * max(L[hi - 1], 1)
+    best = {(0, 0): (0, [])}
+    for b in range(1, most + 1):
+        for hi in range(1, R + 1):
+            options = [(best[(b - 1, lo)][0] + cost(lo, hi), best[(b - 1, lo)][1] + [(lo, hi)])
+                       for lo in range(hi) if (b - 1, lo) in best and (lo > 0 or b == 1)]
+            if options:
+                best[(b, hi)] = min(options, key=lambda o: o[0])
+    return min((best[(b, R)] for b in range(1, most + 1) if (b, R) in best), key=lambda o: o[0])[1]
 
 
 def _padded(rows):

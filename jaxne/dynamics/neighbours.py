@@ -43,7 +43,8 @@ class NeighbourSums(eqx.Module):
     **Fields:** ``index`` ``(n, K)`` senders per receiver (padding: the receiver), ``weight``
     ``(n, K)`` (padding: 0), ``arrow`` ``(n, K)`` the arrow of each slot in the graph's order
     (padding: ``E + q``, which reads the receiver's own value), ``dense`` the ``(n, n)``
-    Laplacian or ``None`` (the lists form).
+    Laplacian or ``None`` (the lists form); ``unit``: every arrow's weight is 1, so the lists
+    form multiplies by no weight (a padded slot's ``v_q - v_q`` is an exact 0 without one).
     """
 
     index: Int[Array, "n K"]
@@ -52,6 +53,7 @@ class NeighbourSums(eqx.Module):
     dense: Float[Array, "n n"] | None
     n: int = eqx.field(static=True)
     arrows: int = eqx.field(static=True)
+    unit: bool = eqx.field(static=True, default=False)
 
     @classmethod
     def of(cls, graph, form: str | None = None) -> NeighbourSums:
@@ -77,7 +79,8 @@ class NeighbourSums(eqx.Module):
             dense[np.arange(n), np.arange(n)] += np.bincount(recv, weights=w, minlength=n)
         as_int = lambda a: jnp.asarray(a, dtype=jnp.uint32)  # unsigned: no wrap of negatives
         return cls(as_int(index), jnp.asarray(weight), as_int(arrow),
-                   None if dense is None else jnp.asarray(dense), int(n), int(E))
+                   None if dense is None else jnp.asarray(dense), int(n), int(E),
+                   bool(np.all(w == 1.0)))
 
     @property
     def slots(self) -> int:
@@ -99,7 +102,8 @@ class NeighbourSums(eqx.Module):
             sent = jnp.concatenate([received, v], axis=0)[self.arrow]
         out = None
         for k in range(self.slots):  # the sum written out: fused into the readers' loops
-            w = self.weight[:, k].reshape((-1,) + feature)
-            term = w * (v - sent[:, k])
+            term = v - sent[:, k]
+            if not self.unit:
+                term = self.weight[:, k].reshape((-1,) + feature) * term
             out = term if out is None else out + term
         return out
