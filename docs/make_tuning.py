@@ -13,6 +13,9 @@ The problem whose gains are far too small (docs/tuning/coupled-arms.md):
                                    # 1.4x the paper's held-out peak -> docs/tuning/NAME/
   python -m benchmarks.tune_vs_grid --problem coupled-arms   # tune and a 4^4 grid (results.json)
   python docs/make_tuning.py --coupled-doc       # the tables into docs/tuning/coupled-arms.md
+  python docs/make_tuning.py recheck SEED [--default-draws]
+                                   # sparse-arms with today's tuner -> docs/tuning/recheck/ (or,
+                                   # without its own sampling=, docs/tuning/default-draws/)
 """
 
 import argparse
@@ -26,8 +29,14 @@ README = ROOT / "README.md"
 HERE = ROOT / "docs" / "tuning"
 
 
-def run(seed: int, t1: float = 60.0) -> pathlib.Path:
-    """`jaxne tune examples/sparse-arms.toml --t1 T` (otherwise its defaults) for generator seed."""
+def run(seed: int, t1: float = 60.0, *, out: pathlib.Path | None = None,
+        default_draws: bool = False, argv=None) -> pathlib.Path:
+    """`jaxne tune examples/sparse-arms.toml --t1 T` (otherwise its defaults) for generator seed
+    ``seed``, into ``out`` (default docs/tuning/sparse-arms-SEED/); ``default_draws``: without
+    the example's own ``sampling=`` (the draws jaxne sizes to the arm, issue 32). Writes the
+    wall time, process CPU time and load average beside it (``machine.json``)."""
+    import time
+
     sys.path.insert(0, str(ROOT / "examples"))
     from sparse_arms import build_problem
 
@@ -35,15 +44,32 @@ def run(seed: int, t1: float = 60.0) -> pathlib.Path:
     from jaxne.tune import TuneOptions, compute, table, write
 
     sc = build_problem(seed)
-    out = HERE / f"sparse-arms-{seed}"
-    argv = ["docs/make_tuning.py", "run", str(seed), "--t1", str(t1)]
+    if default_draws:
+        sc = sc.replace(sampling=None)
+    out = HERE / f"sparse-arms-{seed}" if out is None else out
+    argv = argv or ["docs/make_tuning.py", "run", str(seed), "--t1", str(t1)]
     options = TuneOptions(steps=25, batch=4, t1=t1, learning_rate=0.1, heldout=4,
                           params="alpha,beta,gamma,kappa,sigma", peak_limit=None)
+    load0, start, cpu0 = os.getloadavg(), time.perf_counter(), time.process_time()
     study = compute(sc, options, key=0, progress=True)
+    wall, load1, cpu = time.perf_counter() - start, os.getloadavg(), time.process_time() - cpu0
     files = write(study, out, provenance=provenance(sc, argv=argv))
+    (out / "machine.json").write_text(json.dumps(
+        {"wall_s": wall, "cpu_s": cpu, "load_average_before": load0, "load_average_after": load1,
+         "cpu_count": os.cpu_count(), "default_draws": default_draws}, indent=1))
     print(table(study))
     print(f"wrote {out / files[0]}, " + ", ".join(files[1:]))
     return out
+
+
+def recheck(seed: int, t1: float = 60.0, default_draws: bool = False) -> pathlib.Path:
+    """:func:`run` with today's tuner into docs/tuning/recheck/sparse-arms-SEED/ (beside the
+    earlier run of docs/tuning/sparse-arms-SEED/), or, with ``default_draws``, into
+    docs/tuning/default-draws/sparse-arms-SEED/."""
+    where = (HERE / "default-draws") if default_draws else RECHECK
+    argv = ["docs/make_tuning.py", "recheck", str(seed), "--t1", str(t1)] + (
+        ["--default-draws"] if default_draws else [])
+    return run(seed, t1, out=where / f"sparse-arms-{seed}", default_draws=default_draws, argv=argv)
 
 
 #: The coupled-arms runs use this multiple of the paper's gains' held-out peak as the limit.
@@ -327,7 +353,7 @@ RECHECK = HERE / "recheck"
 
 def checks_table() -> str:
     """usv-monotone and sparse-arms with the tuner of issue 31, beside their earlier results
-    (docs/tuning/recheck/: ``python docs/make_tuning.py recheck-usv`` and ``recheck SEED``)."""
+    (docs/tuning/recheck/: ``usv-monotone.json``, and ``python docs/make_tuning.py recheck SEED``)."""
     rows = ["| problem | paper: held-out loss | before issue 31: tuned | now: tuned | now: the measure "
             "| global phase: candidates scored, moves | wall time (CPU), load average |",
             "|---|---|---|---|---|---|---|"]
@@ -340,7 +366,8 @@ def checks_table() -> str:
                     f"{_g(r.get('tuned_loss'), '.5g')} | {_g(u['tuned'], '.5g')} | tuned / grid best "
                     f"{_g(u['ratio_to_grid'], '.4f')}x (grid best {_g(u['grid_best'], '.5g')}) | "
                     f"{g.get('scored')}, {g.get('moves')} | {u['wall_s'] / 60:.0f} min "
-                    f"({_g(u.get('cpu_s', 0) / 60, '.0f')} min), {u['load'][0][0]:.0f}-{u['load'][1][0]:.0f} |")
+                    f"({_g(u.get('cpu_s', 0) / 60, '.0f')} min), "
+                    f"{u['load'][0][0]:.0f}-{u['load'][1][0]:.0f} |")
     for path in sorted(RECHECK.glob("sparse-arms-*/tuned_gains.json")):
         d = json.loads(path.read_text())
         seed = path.parent.name.split("-")[-1]
@@ -353,7 +380,8 @@ def checks_table() -> str:
                     f"{_g(before)} ({_g(p['heldout_loss'] / before if before else None, '.2f')}x) | "
                     f"{_g(t['heldout_loss'])} | paper / tuned "
                     f"{_g(p['heldout_loss'] / t['heldout_loss'] if t['heldout_loss'] else None, '.2f')}x, "
-                    f"peak {_g(t['peak_control'] / p['peak_control'] if t['peak_control'] else None, '.3f')}x "
+                    f"peak {_g(t['peak_control'] / p['peak_control'] if t['peak_control'] else None, '.3f')}"
+                    "x "
                     f"the paper's | {g.get('scored')}, {g.get('moves')} | {m['wall_s'] / 60:.0f} min "
                     f"({_g(m.get('cpu_s', 0) / 60, '.0f')} min), {m['load_average_before'][0]:.0f}-"
                     f"{m['load_average_after'][0]:.0f} |")
@@ -372,17 +400,21 @@ def write_coupled_doc(path: pathlib.Path = COUPLED_DOC) -> None:
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="?", choices=["run", "coupled"])
+    ap.add_argument("what", nargs="?", choices=["run", "coupled", "recheck"])
     ap.add_argument("seed", nargs="?", type=int)
     ap.add_argument("--t1", type=float, default=60.0)
     ap.add_argument("--readme", action="store_true")
     ap.add_argument("--global-budget", type=int, default=None)
     ap.add_argument("--name", default="coupled-arms")
     ap.add_argument("--coupled-doc", action="store_true")
+    ap.add_argument("--default-draws", action="store_true",
+                    help="recheck: without the example's own sampling (the draws sized to the arm)")
     ap.add_argument("--only", nargs="*", default=None, help="blocks to rewrite (default all)")
     a = ap.parse_args()
     if a.what == "run":
         print(run(a.seed, a.t1))
+    if a.what == "recheck":
+        print(recheck(a.seed, a.t1, a.default_draws))
     if a.what == "coupled":
         print(run_coupled(a.t1, a.global_budget, a.name))
     if a.coupled_doc:

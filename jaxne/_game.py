@@ -16,6 +16,7 @@ Everything here is a pure function of ``x`` and jit-compiled; float64 is enabled
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import cast
 
 import equinox as eqx
 import jax
@@ -166,7 +167,7 @@ class CoalitionGame(eqx.Module):
         if not callable(cost):
             fail("cost", f"must be callable J(x: (n, r)) -> (n,), got {type(cost).__name__}",
                  "pass a JAX function of the (n, r) action array")
-        self.cost = cost
+        self.cost = cast(CostFn, cost)  # its output shape is checked just below
         try:
             out = jax.eval_shape(cost, jax.ShapeDtypeStruct((n, self.r), jnp.float64))
         except Exception as exc:  # noqa: BLE001 - report any tracing failure as bad input

@@ -30,9 +30,10 @@ solution. :func:`jaxne.simulate` uses it with ``k`` = steps per save interval.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
-from typing import ClassVar
+from typing import Any, ClassVar, cast
 
 import diffrax
 import equinox as eqx
@@ -143,7 +144,8 @@ def _with_jump(loop: ClosedLoop, solver, dt, with_cost: bool):
     else:
         jump = loop.sample
     if isinstance(solver, Substepped):
-        return eqx.tree_at(lambda s: s.jump, solver, jump, is_leaf=lambda v: v is None), dt
+        with_jump = eqx.tree_at(lambda s: s.jump, solver, jump, is_leaf=lambda v: v is None)
+        return cast(Substepped, with_jump), dt  # tree_at returns its input's type (unannotated)
     if isinstance(solver, _FIXED):
         return Substepped(solver, 1, jump), dt
     fail("simulation.solver", f"sampled effects (control, communication, sensing) need a "
@@ -192,7 +194,7 @@ def rollout(loop: ClosedLoop, y0: LoopState, gains: Gains, *, t1, dt=1e-3, t0=0.
         span, step = _concrete(t1), _concrete(dt)
         start = _concrete(t0)
         fixed = isinstance(stepsize_controller, diffrax.ConstantStepSize)
-        if fixed and None not in (span, step, start) and step > 0:
+        if fixed and span is not None and step is not None and start is not None and step > 0:
             max_steps = int(math.ceil((span - start) / step * (1 + 1e-12))) + 16
         else:
             max_steps = 1_000_000
@@ -209,10 +211,19 @@ def rollout(loop: ClosedLoop, y0: LoopState, gains: Gains, *, t1, dt=1e-3, t0=0.
         state0 = (y0, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), dt_sample))
     if loop.realism.sampled:
         solver, dt = _with_jump(loop, solver, dt, running_cost is not None)
-    kw = {} if progress_meter is None else {"progress_meter": progress_meter}
+    kw: dict[str, Any] = {} if progress_meter is None else {"progress_meter": progress_meter}
     return diffrax.diffeqsolve(term, solver, t0, t1, dt, state0, args=gains, saveat=saveat,
                                stepsize_controller=stepsize_controller, adjoint=adjoint,
                                max_steps=max_steps, throw=throw, **kw)
+
+
+def batch_stepping(o: SimulationOptions) -> SimulationOptions:
+    """The options a batched rollout (Monte Carlo, sweeps, tuning) steps with: ``o`` without its
+    step schedule (``dt_after``), so at ``dt`` throughout. A schedule is :func:`jaxne.simulate`'s
+    (its chunks end at the schedule's times; one vmapped solve has no chunks), and the
+    schedules a scenario ships (``usv-monotone``'s) are for ``jaxne run``: the batched verbs'
+    results are the ones they had before the scenario shipped it."""
+    return dataclasses.replace(o, dt_after=()) if o.dt_after else o
 
 
 def stepping(o: SimulationOptions, span: float, *, schedule: bool = False):

@@ -18,8 +18,10 @@ from __future__ import annotations
 
 import hashlib
 import weakref
+from typing import cast
 
 import jax
+import jax.core
 import jax.numpy as jnp
 import numpy as np
 
@@ -73,7 +75,8 @@ def content_key(tree):
         if isinstance(a, (jax.Array, np.ndarray, np.generic)):
             weak = bool(getattr(a, "weak_type", False))
             if jnp.issubdtype(a.dtype, jax.dtypes.prng_key):  # typed keys: their bits
-                a, kind = jax.random.key_data(a), f"key<{jax.random.key_impl(a)}>"
+                typed = cast(jax.Array, a)  # a typed key is a JAX array, never numpy
+                a, kind = jax.random.key_data(typed), f"key<{jax.random.key_impl(typed)}>"
             else:
                 kind = str(a.dtype)
             arr = np.ascontiguousarray(np.asarray(a))

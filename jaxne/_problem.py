@@ -17,16 +17,22 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import numpy as np
 
-from ._graphs import validate_graphs
+from ._graphs import Graph, validate_graphs
 from ._options import SimulationOptions, as_gains, as_options, check_horizon, default_options
 from ._simulate import simulate_loop
 from ._trajectory import Trajectory
 from .dynamics import ClosedLoop, Gains, LoopOptions, LoopState, Realism
 from .errors import fail
+from .plants.base import ELPlant
+
+if TYPE_CHECKING:
+    from ._game import CoalitionGame
 
 __all__ = ["Problem", "Scene", "simulate"]
 
@@ -74,15 +80,16 @@ class Problem(eqx.Module):
     Checked when built: types, ``x0``'s shape, ``t1 > 0``, the graphs (Assumption 4).
     """
 
-    game: object
-    plants: object
-    coalition_graphs: list
-    global_graph: object
+    game: CoalitionGame
+    plants: ELPlant | Sequence[ELPlant]
+    coalition_graphs: list[Graph]
+    global_graph: Graph
     x0: np.ndarray
     gains: Gains = eqx.field(default_factory=Gains)
     loop: LoopOptions = eqx.field(default_factory=LoopOptions)
-    options: SimulationOptions | None = None
-    disturbance: object = None
+    # None or a dict of some fields when given: __post_init__ makes it a SimulationOptions
+    options: SimulationOptions = eqx.field(default=None)
+    disturbance: Callable | None = None
     name: str = "problem"
     description: str = ""
     t1: float = 60.0
@@ -236,7 +243,8 @@ def simulate(game, plants=None, coalition_graphs=None, global_graph=None, x0=Non
         pr = game.replace(**loop_options) if loop_options else game
         if loop is not None:
             pr = pr.replace(loop=loop)
-        t1 = pr.t1 if (t1 is None and plants is None) else (t1 if t1 is not None else plants)
+        if t1 is None:  # simulate(problem, 10.0): the horizon is the second positional argument
+            t1 = pr.t1 if plants is None else plants
         opts = as_options(options, default_options(pr.loop, pr.options) if "sign" in loop_options
                           else pr.options)
         if saveat is not None:
@@ -247,6 +255,10 @@ def simulate(game, plants=None, coalition_graphs=None, global_graph=None, x0=Non
         return simulate_loop(lp, y, as_gains(gains, pr.gains), t1, options=opts,
                              x_star=x_star, progress=progress)
     t1 = check_horizon(t1)
+    if coalition_graphs is None or global_graph is None:
+        fail("coalition_graphs" if coalition_graphs is None else "global_graph", "missing",
+             "pass a jaxne.Problem, or every part: simulate(game, plants, coalition_graphs, "
+             "global_graph, x0, t1)")
     lo = dataclasses.replace(loop or LoopOptions(), **loop_options)
     opts = as_options(options, default_options(lo))
     if saveat is not None:

@@ -25,6 +25,8 @@ loaded again does not pay the proof and the Jacobians again.
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -93,7 +95,7 @@ def declared_form(game) -> tuple[np.ndarray, np.ndarray] | None:
     of the wrong shape or not finite.
     """
     form = getattr(game.cost, "quadratic_form", None)
-    form = form() if callable(form) else None
+    form: Any = form() if callable(form) else None  # a pair (P, p), checked below
     if form is None:
         return None
     nr = game.n * game.r

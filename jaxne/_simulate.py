@@ -60,6 +60,7 @@ def _solve_chunk(loop, gains, y0, t0, t1, ts, ref, steps):
     sol = rollout(loop, y0, gains, t1=t1, t0=t0, dt=dt0, solver=solver,
                   stepsize_controller=controller, max_steps=max_steps,
                   saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]))
+    assert sol.ys is not None  # saveat asks for saved states
     ys, y_end = sol.ys
     leaves = jax.tree.leaves(ys)
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a.reshape(a.shape[0], -1)), axis=1)

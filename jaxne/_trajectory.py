@@ -39,6 +39,7 @@ import json
 import math
 import pathlib
 import re
+from typing import Any, NoReturn, cast
 
 import equinox as eqx
 import jax
@@ -321,7 +322,7 @@ def _check_dataset(ds, path) -> tuple:
     trajectory as jaxne writes it (now or before issue 32: files without the dimension labels,
     with ``t_fault = ""``, still load); return ``(t_fault, fault_agents, gains)`` parsed."""
 
-    def bad(problem):
+    def bad(problem) -> NoReturn:
         fail("trajectory", f"{path}: {problem}", _FIX)
 
     missing = [k for k in ("time", *_FIELDS, "u", "e") if k not in ds.variables
@@ -408,9 +409,12 @@ def _read(path):
         fail("trajectory", f"{path} is not a readable jaxne trajectory ({type(exc).__name__}: "
              f"{_one_line(exc)})", _FIX)
     t_fault, agents, gains, wall = _check_dataset(ds, path)
-    states = LoopState(**{name: _field(ds, name) for name in _FIELDS})
-    saved = LoopOutputs(u=np.asarray(ds["u"].values), e=np.asarray(ds["e"].values),
-                        tau=np.asarray(ds["tau"].values) if "tau" in ds else None)
+    # a loaded trajectory holds numpy arrays in the fields a live one fills with JAX arrays
+    host = lambda a: cast(Array, np.asarray(a))
+    fields: dict[str, Any] = {name: _field(ds, name) for name in _FIELDS}
+    states = LoopState(**fields)
+    saved = LoopOutputs(u=host(ds["u"].values), e=host(ds["e"].values),
+                        tau=host(ds["tau"].values) if "tau" in ds else None)
     traj = Trajectory(ts=np.asarray(ds["time"].values), states=states, status=str(ds.attrs["status"]),
                       message=str(ds.attrs.get("message", "")), t_fault=t_fault, fault_agents=agents,
                       wall_time=wall, loop=None, gains=gains, saved_outputs=saved)

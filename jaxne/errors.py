@@ -8,6 +8,8 @@ caller would expect (``ValueError`` for bad values, ``RuntimeError`` for solver 
 
 from __future__ import annotations
 
+from typing import NoReturn
+
 
 class JaxneError(Exception):
     """Base class of every error raised by jaxne on purpose."""
@@ -41,7 +43,7 @@ class AccuracyWarning(UserWarning):
     """A solver reported an inaccurate solution; the message carries the certificate's numbers."""
 
 
-def fail(argument: str, problem: str, fix: str, cls: type[JaxneError] = ValidationError):
+def fail(argument: str, problem: str, fix: str, cls: type[JaxneError] = ValidationError) -> NoReturn:
     """Raise ``cls`` with the project's message layout: ``argument: problem. Fix: fix.``"""
     raise cls(f"{argument}: {problem}. Fix: {fix}.")
 

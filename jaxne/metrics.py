@@ -26,7 +26,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 __all__ = ["effort_rate", "peak_control", "relative_error", "time_to"]
 
@@ -84,7 +84,7 @@ def _relative_error(x, x_star, x0):
     return err / jnp.where(at_ne, 1.0, base)  # at the NE: absolute (see the conventions)
 
 
-def time_to(ts: Float[Array, " T"], err: Float[Array, "*S T"], threshold: float) -> np.ndarray:
+def time_to(ts: Float[ArrayLike, " T"], err: Float[ArrayLike, "*S T"], threshold: float) -> np.ndarray:
     """First time in ``ts`` after which ``err`` stays below ``threshold`` (over the last axis).
 
     **Returns:** a float array of the leading shape (a 0-d array for one curve), ``NaN`` where
@@ -106,7 +106,7 @@ def effort_rate(t, y, outputs, gains) -> Float[Array, ""]:
     return jnp.sum(outputs.u ** 2)
 
 
-def peak_control(u: Float[Array, "*T n r"]) -> Float[Array, ""]:
+def peak_control(u: Float[ArrayLike, "*T n r"]) -> Float[Array, ""]:
     """``max ||u_a||`` over agents and any leading (time) axes; NaN if any entry is NaN."""
     return _peak_control(_array(u))
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import time
 import warnings
+from typing import TYPE_CHECKING, cast
 
 import jax
 import numpy as np
@@ -44,6 +45,9 @@ from .errors import JaxneError, fail
 from .io._files import atomic_path, atomic_write_json, output_folder
 from .io._lock import folder_lock
 from .io._provenance import Phases, provenance
+
+if TYPE_CHECKING:
+    from ._game import CoalitionGame
 
 __all__ = ["MCConfig", "MCResult", "StudyOptions", "montecarlo", "write"]
 
@@ -139,7 +143,8 @@ def _with_record(result: MCResult, study: Study, meta: dict) -> MCResult:
     units (the figures' peak-control axis) and the pre-study check of the draws."""
     cfg = sized_config(study.problem, study.cfg)
     sizes = plant_draws(study.problem) if cfg.plant_sized else None
-    record = {"scenario": study.problem.name, "names": study.problem.game.names, **meta,
+    game = cast("CoalitionGame", study.problem.game)  # Problem.game is annotated object
+    record = {"scenario": study.problem.name, "names": game.names, **meta,
               "mc_config": {**dataclasses.asdict(cfg), "plant_sized": list(cfg.plant_sized)},
               "gains": study.gains.to_dict(),
               "draws_sized_to_plant": sizes, "force_units": list(_force_units(study.problem)),
@@ -195,7 +200,7 @@ def _expect(meta: dict, k: int) -> dict:
 def _shapes(study: Study, k: int) -> dict:
     """The shapes of chunk ``k``'s arrays in this run: its samples, save times and agents."""
     lo, hi = study.span(k)
-    return chunk_shapes(hi - lo, len(study.ts), study.problem.game.n)
+    return chunk_shapes(hi - lo, len(study.ts), cast("CoalitionGame", study.problem.game).n)
 
 
 def _chunk_folder(out, resume: bool, peers):

@@ -10,8 +10,10 @@ returns a :class:`RunResult`, and :func:`write` puts its trajectory, figures and
 from __future__ import annotations
 
 import dataclasses
+import os
 import pathlib
 import time
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
@@ -27,6 +29,10 @@ from .errors import JaxneError
 from .io._files import RUN_MARKER, atomic_write_json, check_replaceable, output_folder, staged_folder
 from .io._provenance import Phases, provenance
 from .plants import ELPlant
+
+if TYPE_CHECKING:
+    from ._problem import Problem
+    from ._trajectory import Trajectory
 
 __all__ = ["RunResult", "compute", "write"]
 
@@ -272,9 +278,9 @@ class RunResult:
     (a :class:`jaxne.Trajectory`), the JSON-ready ``summary`` (with its provenance) and the
     wall-time ``phases``. :func:`write` puts it on disk."""
 
-    problem: object
+    problem: Problem
     analysis: Analysis
-    trajectory: object
+    trajectory: Trajectory
     summary: dict
     phases: Phases
 
@@ -373,7 +379,7 @@ def report(result: RunResult, out) -> list[str]:
     return lines
 
 
-def run_scenario(problem, *, t1: float | None = None, out="results", gains=None,
+def run_scenario(problem, *, t1: float | None = None, out: str | os.PathLike = "results", gains=None,
                  progress: bool = True, echo=print, overrides=None, argv=None) -> dict:
     """Run one problem end to end: :func:`compute`, :func:`write` into ``out``, and ``echo`` the
     report (what ``jaxne run`` does). A final state that cannot be certified is recorded

@@ -429,3 +429,41 @@ def test_animate_draws_finite_limits_around_non_finite_positions(at_the_ne, tmp_
             assert rc == 2
             _one_line(capsys, r"trajectory\.nc: no saved position is finite")
             assert not list(folder.glob("*.gif"))
+
+
+def test_the_tuning_curves_have_whole_step_ticks(tmp_path, monkeypatch):
+    """A short tuning run (three steps) labels its step axis 0, 1, 2, not 0.25, 0.5, ...
+    (issue 30, item 8)."""
+    import jaxne.figures._tuning as tuning
+
+    ticks, finish = [], tuning.finish
+
+    def spy(fig, ax, *args, **kwargs):
+        lo, hi = ax.get_xlim()
+        ticks.append([t for t in ax.get_xticks() if lo <= t <= hi])
+        return finish(fig, ax, *args, **kwargs)
+
+    monkeypatch.setattr(tuning, "finish", spy)
+    history = [{"step": i, "loss": 1.0 / (i + 1), "gains": {"alpha": 3.0 + i}} for i in range(3)]
+    tuning.tuning_figures(history, tmp_path, name="three steps")
+    assert len(ticks) == 2 and all(ts and all(float(t).is_integer() for t in ts) for ts in ticks), ticks
+
+
+def test_batched_verbs_step_at_dt_on_a_scenario_that_ships_a_step_schedule():
+    """usv-monotone ships a step schedule for `jaxne run` (issue 29); Monte Carlo, sweeps and
+    tuning step at dt throughout (one vmapped solve has no chunks to end at the schedule's
+    times): a study of a problem with a schedule runs (before: ``options.dt_after: a step
+    schedule is used by simulate only``), gives the results of the same problem without one bit
+    for bit, and hashes the same, so that chunks written before the scenario shipped its
+    schedule still resume."""
+    from jaxne.batch._chunks import config_hash
+    from jaxne.montecarlo import MCConfig, montecarlo
+
+    assert load("usv-monotone").options.dt_after  # the shipped schedule this test is about
+    plain = load(TINY)
+    ruled = load(TINY, {"simulation.dt_after": [[0.1, 2.0 * float(plain.options.dt)]]})
+    assert ruled.options.dt_after and "dt_after" in ruled.raw["simulation"]
+    a, b = (montecarlo(p, 2, 0, t1=0.3, chunk=2, progress=False) for p in (plain, ruled))
+    assert np.array_equal(a.error, b.error) and np.array_equal(a.peak_u, b.peak_u)
+    hashes = {config_hash(p, 2, [0, 0], 0.3, 2, MCConfig(), p.gains) for p in (plain, ruled)}
+    assert len(hashes) == 1

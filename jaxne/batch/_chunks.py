@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._integrate import batch_stepping
 from ..dynamics import stack_plants
 from ..errors import fail
 from ..io._files import atomic_path
@@ -101,11 +102,17 @@ def problem_fingerprint(problem) -> list:
 def config_hash(problem, n_samples, key_words, t1, chunk, cfg, gains, sweep=None) -> str:
     """The hash every chunk file records: a resumed run must match it in everything that changes
     the results (problem, gains, loop and solver options, sampling bounds, key, samples, chunk,
-    horizon)."""
-    data = {"raw": problem.raw, "source": problem.source, "n": n_samples, "key": key_words,
+    horizon). Not the step schedule, which batched rollouts do not use
+    (:func:`jaxne._integrate.batch_stepping`): a study of a scenario that ships one resumes
+    the chunks written before it did."""
+    raw = problem.raw
+    if "dt_after" in raw.get("simulation", {}):
+        sim = {k: v for k, v in raw["simulation"].items() if k != "dt_after"}
+        raw = {k: v for k, v in raw.items() if k != "simulation"} | ({"simulation": sim} if sim else {})
+    data = {"raw": raw, "source": problem.source, "n": n_samples, "key": key_words,
             "t1": t1, "chunk": chunk, "cfg": dataclasses.asdict(cfg),
             "gains": gains.to_dict(), "loop": problem.loop.to_dict(),
-            "options": dataclasses.asdict(problem.options),
+            "options": dataclasses.asdict(batch_stepping(problem.options)),
             "problem": problem_fingerprint(problem)}
     if not problem.realism.ideal:  # absent for the ideal loop: earlier runs' hashes stay valid
         data["realism"] = problem.realism.to_dict()

@@ -48,9 +48,10 @@ def open_executor(spec: str):
             yield pool
     elif kind == "dask-local":
         distributed = _dask()
-        with distributed.LocalCluster(n_workers=_workers(spec, rest), threads_per_worker=1,
-                                      processes=True, dashboard_address=None) as cluster, \
-                distributed.Client(cluster) as client:
+        with distributed.LocalCluster(
+                n_workers=_workers(spec, rest), threads_per_worker=1, processes=True,
+                dashboard_address=None,  # pyright: ignore[reportArgumentType] - None: no dashboard
+        ) as cluster, distributed.Client(cluster) as client:
             yield client
     elif kind in ("dask", "tcp") and rest.startswith("//"):
         distributed = _dask()

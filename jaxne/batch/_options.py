@@ -8,12 +8,18 @@ are checked here, once, naming the field, the value and the fix.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
 import equinox as eqx
 import numpy as np
 
 from .._options import check_horizon
 from ..errors import fail
 from ._draws import MCConfig
+
+if TYPE_CHECKING:
+    from ..dynamics import Gains
 
 __all__ = ["StudyOptions", "count"]
 
@@ -52,8 +58,8 @@ class StudyOptions(eqx.Module):
     chunk: int = 64
     t1: float | None = eqx.field(default=None, converter=_horizon)
     config: MCConfig | None = None
-    gains: object = None
-    devices: object = None
+    gains: Gains | None = None
+    devices: Iterable | None = None  # of jax devices
     progress: bool = True
     process_index: int | None = None
     process_count: int | None = None

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh
 
-from .._integrate import rollout, stepping
+from .._integrate import batch_stepping, rollout, stepping
 from ..metrics import effort_rate, norm, peak_control, relative_error
 from ._draws import MCConfig, nominal_mu, sample_inputs
 
@@ -51,11 +51,12 @@ def sample_rollout(loop, y0, x_star, gains, dist, mu, ts, t1: float, options, *,
         y, eff = z
         return relative_error(y.x, x_star, y0.x), eff, peak_control(lp.outputs(t, y, args).u)
 
-    solver, controller, dt0, max_steps = stepping(options, t1)
+    solver, controller, dt0, max_steps = stepping(batch_stepping(options), t1)
     sol = rollout(lp, y0, gains, t1=t1, dt=dt0, solver=solver, stepsize_controller=controller,
                   saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=save),
                                               diffrax.SubSaveAt(t1=True)]),
                   adjoint=adjoint, max_steps=max_steps, running_cost=effort_rate)
+    assert sol.ys is not None  # saveat asks for saved values
     (err, eff, peak), (yT, _) = sol.ys
     yT = jax.tree.map(lambda a: a[-1], yT)
     mu_true = jax.vmap(lambda p: p.mu_vector())(lp.plant)

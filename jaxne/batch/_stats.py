@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from typing import Any
 
 import numpy as np
 
@@ -67,7 +68,7 @@ def statistics(ts, error, effort, peak_u, d_hat, mu_error, finite) -> dict:
 def aggregate(results: dict, n_chunks: int, ts) -> MCResult:
     """The :class:`MCResult` of chunks ``0 .. n_chunks - 1`` (``results[k]``: chunk ``k``'s
     per-sample arrays), joined in order, with their statistics."""
-    arrays = {f: np.concatenate([results[k][f] for k in range(n_chunks)]) for f in FIELDS}
+    arrays: dict[str, Any] = {f: np.concatenate([results[k][f] for k in range(n_chunks)]) for f in FIELDS}
     tsn = np.asarray(ts)
     arrays["finite"] = arrays["finite"].astype(bool)
     stats = statistics(tsn, arrays["error"], arrays["effort"], arrays["peak_u"].reshape(-1),

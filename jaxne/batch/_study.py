@@ -11,6 +11,7 @@ sharding or the number of processes) and refuses non-physical sampled plants.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -25,6 +26,10 @@ from ._draws import MCConfig, check_sampled_plants, sample_batch
 from ._options import StudyOptions, count
 from ._rollout import batch_rollout, sample_mesh, setup
 
+if TYPE_CHECKING:
+    from .._problem import Problem
+    from ..dynamics import ClosedLoop, Gains, LoopState
+
 __all__ = ["Study", "prepare"]
 
 
@@ -36,21 +41,21 @@ class Study:
     and ``x_star`` from :func:`jaxne.batch.setup`. ``seed`` and ``key_words`` are the key as
     the chunk files record it."""
 
-    problem: object
-    key: object
-    seed: object
+    problem: Problem
+    key: jax.Array
+    seed: int | None
     key_words: list
     n_samples: int
     chunk: int
     width: int
     t1: float
-    ts: object
+    ts: jax.Array
     cfg: MCConfig
-    gains: object
+    gains: Gains
     devices: list
-    loop: object
-    y0: object
-    x_star: object
+    loop: ClosedLoop
+    y0: LoopState
+    x_star: jax.Array
 
     @property
     def n_chunks(self) -> int:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+from typing import Any
 
 from ..errors import fail
 from ._chunks import save_chunk
@@ -25,7 +26,7 @@ __all__ = ["ChunkTask", "SweepTask", "chunk_path", "run_sweep_task", "run_task",
            "tasks_for"]
 
 #: studies already set up in this worker process, by configuration hash (one compilation each)
-_STUDIES: dict[str, Study] = {}
+_STUDIES: dict[str, tuple[Study, Any]] = {}  # (study, what build made beside it)
 
 
 def chunk_path(folder, k: int) -> pathlib.Path:

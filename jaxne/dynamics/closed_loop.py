@@ -16,7 +16,7 @@ gives one (:meth:`jaxne.plants.ELPlant.regressor`); the small contractions of (A
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import equinox as eqx
 import jax
@@ -30,7 +30,7 @@ from ..errors import fail
 from ..plants.base import ELPlant, inertia_defects, stacked_inertias
 from .action_estimation import estimate_actions
 from .auxiliary import ne_seeking_auxiliary, own_block
-from .coalition_gradients import QuadraticRows, full_autodiff, tracker_model
+from .coalition_gradients import ColouredGradients, QuadraticRows, full_autodiff, tracker_model
 from .controller import adaptive_el_controller
 from .gradient_tracking import track_coalition_gradient
 from .kernels import once
@@ -120,7 +120,7 @@ class ClosedLoop(eqx.Module):
     plant: ELPlant
     coalition_graph: Graph
     global_graph: Graph
-    disturbance: object
+    disturbance: Callable  # d(t) -> (n, r), its shape checked by tracing it once
     B: jax.Array
     b: jax.Array
     G: jax.Array
@@ -128,7 +128,7 @@ class ClosedLoop(eqx.Module):
     member_index: jax.Array
     member_mask: jax.Array
     own_slot: jax.Array
-    tracker: object
+    tracker: QuadraticRows | ColouredGradients | None
     coalition_sums: NeighbourSums
     global_sums: NeighbourSums
     options: LoopOptions = eqx.field(static=True)
@@ -316,6 +316,7 @@ class ClosedLoop(eqx.Module):
         chi = jnp.where(np.eye(self.game.n, dtype=bool)[..., None], eta[None], s)
         if exact_autodiff or model is None:
             return c * full_autodiff(self.game.cost, chi, self.member_index, self.member_mask)
+        assert isinstance(model, ColouredGradients)  # QuadraticRows returned above either way
         return c * model(self.game.cost, chi)
 
     def field_and_outputs(self, t, y: LoopState, gains: Gains) -> tuple[LoopState, LoopOutputs]:
@@ -325,7 +326,11 @@ class ClosedLoop(eqx.Module):
         communication (:class:`jaxne.Communication`) the ones their receivers hold
         (``y.held.received``)."""
         R = self.realism
-        received = None if R.ideal or R.communication is None else y.held.received
+        if R.ideal or R.communication is None:
+            received = None
+        else:
+            assert y.held is not None  # initial_state holds a Held for every sampled loop
+            received = y.held.received
         return self._field(t, y, gains, received)
 
     def _field(self, t, y: LoopState, gains: Gains, received: dict | None):
@@ -395,6 +400,8 @@ class ClosedLoop(eqx.Module):
         h, R = y.held, self.realism
         x, xd = y.x, y.xdot
         if R.sensing is not None:
+            # initial_state holds a Held with the noise for every loop with sensing
+            assert h is not None and h.noise_x is not None and h.noise_xd is not None
             x, xd = x + h.noise_x, xd + h.noise_xd
         sign, adaptation = self._sign_and_adaptation(gains)
 
@@ -418,6 +425,7 @@ class ClosedLoop(eqx.Module):
         R, h = self.realism, y.held
         tau, dmu, dd, e = self._command(y, dtheta, gains)
         if R.control is not None:  # zero-order hold of the sampled controller
+            assert h is not None and h.tau is not None  # held by every loop with sampled control
             tau, dmu, dd = h.tau, h.dmu, h.dd
         if R.actuators is not None:
             tau = saturate(tau, R.actuators)

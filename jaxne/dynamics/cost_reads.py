@@ -29,7 +29,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.extend.core import Literal
+from jax.extend.core import Literal, Primitive
 
 from .._polynomial import call_jaxpr
 
@@ -225,8 +225,8 @@ def _indicators(eqn, args, n) -> list:
     """The primitive applied to 0/1 indicators of the operands' sets, one agent at a time
     (``vmap`` over the sets' last axis); known operands at index positions keep their values,
     known data operands contribute no agent."""
-    name = _AS_UNION.get(eqn.primitive.name, eqn.primitive.name)
-    prim = eqn.primitive
+    prim: Primitive = eqn.primitive
+    name = _AS_UNION.get(prim.name, prim.name)
     params = dict(eqn.params)
     if name != eqn.primitive.name:
         prim = getattr(jax.lax, name + "_p")

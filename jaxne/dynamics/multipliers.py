@@ -21,7 +21,7 @@ def local_multiplier_flow(eta: Float[Array, "n r"], theta: Float[Array, "n r"],
 
 def coupling_multiplier_consensus(eta: Float[Array, "n r"], lam: Float[Array, "n p"],
                                   rho: Float[Array, "n p"], G: Float[Array, "n p r"],
-                                  g: Float[Array, "n p"], coalition_graph, sigma=1.0,
+                                  g: Float[Array, "n p"], coalition_graph, sigma: float | Array = 1.0,
                                   received=None):
     """(LagMulti) second and third lines, over each coalition's graph ``G_i``:
 

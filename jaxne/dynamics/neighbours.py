@@ -106,4 +106,5 @@ class NeighbourSums(eqx.Module):
             if not self.unit:
                 term = self.weight[:, k].reshape((-1,) + feature) * term
             out = term if out is None else out + term
+        assert out is not None  # slots >= 1: NeighbourSums.of pads every receiver to K >= 1
         return out

@@ -45,8 +45,11 @@ switched on, the saturation's form, anti-windup and the delay are static.
 
 from __future__ import annotations
 
+from typing import Any
+
 import equinox as eqx
 import jax
+import jax.core
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -62,9 +65,9 @@ def _number(v, name: str, *, lo: float = 0.0, strict: bool = True, hi: float | N
     if isinstance(v, jax.core.Tracer):
         return v
     arr = np.asarray(v, dtype=float) if not isinstance(v, (str, bytes, bool)) else None
-    ok = arr is not None and arr.dtype != object and np.all(np.isfinite(arr))
-    ok = ok and (np.all(arr > lo) if strict else np.all(arr >= lo))
-    ok = ok and (hi is None or np.all(arr < hi))
+    ok = (arr is not None and arr.dtype != object and np.all(np.isfinite(arr))
+          and (np.all(arr > lo) if strict else np.all(arr >= lo))
+          and (hi is None or np.all(arr < hi)))
     if not ok:
         want = f"> {lo:g}" if strict else f">= {lo:g}"
         want += "" if hi is None else f" and < {hi:g}"
@@ -221,7 +224,7 @@ SETTINGS = {
 }
 
 
-def with_setting(realism: Realism, key: str, value, *, r: int, dt: float) -> Realism:
+def with_setting(realism: Realism, key: str, value: Any, *, r: int, dt: float) -> Realism:
     """``realism`` with ``TABLE.FIELD`` (a key of :data:`SETTINGS`, as in the TOML tables)
     set to ``value``; an effect that is off is switched on with its other fields at their
     defaults (``communication.period = dt``, no noise). A number for a per-coordinate field
@@ -233,6 +236,7 @@ def with_setting(realism: Realism, key: str, value, *, r: int, dt: float) -> Rea
     if field in ("limit", "noise", "noise_rate") and np.ndim(value) == 0:
         value = [float(value)] * r
     old = getattr(realism, table)
+    kw: dict[str, Any]  # the new effect's arguments
     if table == "actuators":
         kw = {} if old is None else {"limit": old.limit, "mode": old.mode, "anti_windup": old.anti_windup}
         if old is None and field != "limit":

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ..errors import fail
 from .realism import Communication, Held, Realism, Sensing, draw_key, sample_index
 from .state import Gains, LoopState
 
@@ -50,6 +51,9 @@ def sample_effects(loop, t: Float[Array, ""], y: LoopState, gains: Gains,
     if not R.sampled:
         return y
     held = y.held
+    if held is None:  # a state built for a loop without sampled effects
+        fail("y.held", "the state holds no sampled values, but the loop has sampled effects",
+             "build the state with this loop's initial_state(x0)")
     if R.sensing is not None:
         held = _due(t, h, "sensing", _sensing_period(R, h),
                     lambda hd, k: _sense(R.sensing, R.stream, hd, k), held)
@@ -74,6 +78,7 @@ def _sensing_period(R: Realism, h):
     """The sensing period: its own, else the control period when control is sampled, else
     every step ``h``."""
     sn = R.sensing
+    assert sn is not None  # called only when sensing is on
     if sn.period is not None:
         return sn.period
     return R.control.period if R.control is not None else h
@@ -82,6 +87,7 @@ def _sensing_period(R: Realism, h):
 def _sense(sn: Sensing, stream, held: Held, k) -> Held:
     """Sample ``k`` of the sensing noise: fresh Gaussian draws on ``x`` and ``x'``."""
     k1, k2 = jax.random.split(draw_key(sn.seed, stream, k))
+    assert held.noise_x is not None  # ClosedLoop.initial_held sets it when sensing is on
     shape = held.noise_x.shape
     return eqx.tree_at(lambda a: (a.noise_x, a.noise_xd, a.clock), held,
                        (jax.random.normal(k1, shape) * sn.noise,
@@ -96,6 +102,7 @@ def _communicate(loop, y: LoopState, held: Held, k) -> Held:
     buf, sent = _delayed(cm, held.buffer, msg, k)
     arrive = _arrivals(loop, cm, k)
     rec = {}
+    assert held.received is not None  # ClosedLoop.initial_held sets it when communication is on
     for n_, v in sent.items():
         ok = arrive["s" if n_ == "s" else "coalition"]
         new = v[loop._arrows(n_).senders]

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import equinox as eqx
 import jax
+import jax.core
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
 from ..errors import fail
+from .realism import Held
 
 __all__ = ["GAIN_NAMES", "PAPER_GAIN_NAMES", "LOOP_FACTOR_NAMES", "Gains", "FactoredGains", "LoopState"]
 
@@ -20,7 +24,7 @@ PAPER_GAIN_NAMES = GAIN_NAMES[:4]
 LOOP_FACTOR_NAMES = ("cost_scale", "epsilon", "adaptation_gain")
 
 
-def _as_gain(v):
+def _as_gain(v) -> Any:  # an array, or the bad input itself (rejected by __check_init__)
     """A gain as a float64 array; non-numeric input is kept for __check_init__ to report."""
     if isinstance(v, jax.core.Tracer):
         return v
@@ -149,7 +153,7 @@ class LoopState(eqx.Module):
     xi: Float[Array, "n m r"]
     zeta: Float[Array, "n m r"]
     s: Float[Array, "n n r"]
-    held: object = None
+    held: Held | None = None
 
     def estimates(self) -> Float[Array, "... n n r"]:
         """``s`` with its diagonal set to ``eta`` (``chi_p`` of (TrackGrad) is row ``p``)."""

@@ -36,10 +36,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from typing import cast
 
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import ArrayLike, Float
 
 from .. import _quadratic as quadratic
 from .._game import CoalitionGame
@@ -366,6 +367,7 @@ def _exploitabilities(game, pt: _Point, conv, conv_tol, evidence, scales, Jc):
         val, why = _convex_gap(game, i, pt, tol, conv[i], conv_tol)
         ev = None if evidence is None else evidence[i]
         if ev is not None and ev.scope == "global" and val is not None:
+            assert evidence is not None  # ev is evidence[i]
             ev = evidence[i] = _undercut(ev, val, float(Jc[i]))
         if ev is not None and ev.scope == "local":  # only a proven gap (a cheaper point) is kept
             val, why, scales[i] = _local_bound(i, ev, val, scales[i], Jc[i])
@@ -417,10 +419,10 @@ def _local_bound(i, ev, val, scale, Jc_i):
 
 def certify(
     game: CoalitionGame,
-    x: Float[Array, "n r"],
+    x: Float[ArrayLike, "n r"],
     *,
-    local_multipliers: Float[Array, "n q"] | None = None,
-    coupling_multipliers: Float[Array, "N p"] | None = None,
+    local_multipliers: Float[ArrayLike, "n q"] | None = None,
+    coupling_multipliers: Float[ArrayLike, "N p"] | None = None,
     exploitability: bool = True,
     seed: int = 0,
     samples: int = 16,
@@ -460,11 +462,11 @@ def certify(
     if exploitability and not quad:
         evidence = sample_coalitions(game, pt.xv, pt.A, pt.c, [1e-9 * s for s in scales], 1e2 * conv_tol,
                                      samples=samples, radius=sample_radius, seed=seed)
-    per = [None] * game.num_coalitions
+    per: list[float | None] = [None] * game.num_coalitions
     reasons = ["not computed (exploitability=False)"] * game.num_coalitions
     if exploitability:
         per, reasons, scales = _exploitabilities(game, pt, conv, conv_tol, evidence, scales, Jc)
-    total = None if any(v is None for v in per) else float(sum(per))
+    total = None if any(v is None for v in per) else float(sum(cast(list[float], per)))
     rel = None if total is None else total / max(sum(scales), _TINY)
     scope = _scope(game, quad, conv, conv_tol, evidence, exploitability)
     loc, cpl = split_multipliers(game, y)

@@ -276,5 +276,5 @@ def _josephy_newton(game, A, c, x0, tol, max_iter, statuses):
         f"solve_ne: Josephy-Newton did not converge in {max_iter} QPs (natural residual "
         f"{res:.3e}, tolerance {tol * scale:.3e}). Fix: raise max_iter, start nearer with x0, "
         "or check that the game is strongly monotone (jaxne.certify)")
-    exc.last_iterate = x
+    exc.last_iterate = x  # pyright: ignore[reportAttributeAccessIssue] - read back by getattr
     raise exc

@@ -12,6 +12,7 @@ constraints ``A z <= c`` of :meth:`jaxne.CoalitionGame.stacked_constraints`.
 from __future__ import annotations
 
 import warnings
+from typing import Any, cast
 
 import numpy as np
 
@@ -48,7 +49,7 @@ def solve(problem, what: str, *, allow_inaccurate: bool = True) -> str:
         with warnings.catch_warnings():  # cvxpy's generic "may be inaccurate": we report our own
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
             problem.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
-    except cp.error.SolverError as exc:
+    except cp.SolverError as exc:  # cvxpy.error.SolverError
         raise SolverError(f"{what}: clarabel failed ({exc}). Fix: check the problem data for "
                           "huge or tiny numbers; rescale lengths or costs") from exc
     status = problem.status
@@ -67,6 +68,8 @@ def linprog(cost: np.ndarray, A: np.ndarray, b: np.ndarray, what: str):
     otherwise, naming ``what``."""
     import clarabel
     from scipy import sparse
+
+    clarabel = cast(Any, clarabel)  # a compiled module without stubs: pyright sees none of its names
 
     nv = A.shape[1]
     settings = clarabel.DefaultSettings()
@@ -267,7 +270,7 @@ def kkt_error(Fz, A, c, z, y) -> float:
     """Unscaled KKT error: max of stationarity, infeasibility and complementarity norms."""
     st = np.linalg.norm(Fz + A.T @ y) if len(y) else np.linalg.norm(Fz)
     s = c - A @ z
-    return max(st, np.linalg.norm(np.clip(-s, 0, None)), float(np.abs(y * s).sum()))
+    return cast(float, max(st, np.linalg.norm(np.clip(-s, 0, None)), float(np.abs(y * s).sum())))
 
 
 class Projector:

@@ -38,6 +38,7 @@ with ``l = l_F`` alone (the reading of NOTES.md erratum 9: alpha > 709, beta > 8
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -162,7 +163,7 @@ def _lyapunov_c_p(coalition_graphs: Sequence[Graph]) -> list[float]:
 
 def _bounds(hbar, ell, norm_B, n, lam_L, hurwitz, c_p, lamQ):
     reasons = {}
-    out = {"gamma": 0.25}
+    out: dict[str, Any] = {"gamma": 0.25}  # each bound a float or None; gain_bounds adds dicts
     if hbar <= 0:
         why = (f"the game is not strongly monotone (hbar = {hbar:+.6g} <= 0): Theorem 1 does "
                "not apply and no gains are known to suffice")

@@ -24,10 +24,12 @@ from __future__ import annotations
 import json
 import pathlib
 import tomllib
+from typing import cast
 
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.lines import Line2D
+from matplotlib.patches import Circle
 
 from ..errors import fail
 from ..io._files import atomic_savefig, output_folder
@@ -60,7 +62,7 @@ def _graphs(folder: pathlib.Path) -> dict:
 
 
 def _node(ax, xy, text, colour, st, r=0.32):
-    ax.add_patch(plt.Circle(xy, r, color=colour, zorder=3))
+    ax.add_patch(Circle(xy, r, color=colour, zorder=3))
     ax.text(*xy, text, ha="center", va="center", color="white", fontsize=st.font,
             fontweight="bold", zorder=4)
 
@@ -142,7 +144,7 @@ def _fig_graphs(graphs, path, st) -> None:
     """Fig. 2: the two swarms' graphs over the digraph of all."""
     red, blue, green = st.colour(0), st.colour(1), st.colour(2)
     fig = plt.figure(figsize=(st.width, 2.5), layout="constrained")
-    top, bottom = fig.subfigures(2, 1, height_ratios=[1.0, 1.05])
+    top, bottom = cast(np.ndarray, fig.subfigures(2, 1, height_ratios=[1.0, 1.05]))  # an array of two
     axa, axb = top.subplots(1, 2)
     _swarm_graph(axa, graphs["red"], red, st, "(a)")
     _swarm_graph(axb, graphs["blue"], blue, st, "(b)")

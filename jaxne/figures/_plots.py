@@ -18,10 +18,12 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 import re
+from typing import Any, cast
 
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.lines import Line2D
+from matplotlib.patches import Rectangle
 from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
 from ..io._files import atomic_savefig
@@ -235,7 +237,7 @@ def place_labels(fig, ax, annotations, points, *, pad: float = 1.5) -> None:
                     break
             if best_cost == 0:
                 break
-        off, ha, va, box = best
+        off, ha, va, box = cast(tuple, best)  # set by the first finite cost
         ann.xyann = off
         ann.set_ha(ha)
         ann.set_va(va)
@@ -286,8 +288,8 @@ def draw_plane(ax, pos, game, st: Style, *, x_star=None, scene=None, one_coordin
     short = st.name == "paper" if short is None else short
     if box is not None and not one_coordinate:
         x0, x1, y0, y1 = box
-        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="-", lw=st.line,
-                                   ec="0.4"))
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="-", lw=st.line,
+                               ec="0.4"))
     marker = {"intruder": "^", "defender": "s"}
     ms = st.marker
     for a in range(game.n):
@@ -436,7 +438,7 @@ def _active(v, peak_share: float = 1e-2, last_share: float = 5e-2):
 
 
 def _palette(st: Style, k: int):
-    cycle = st.colours if st.name == "paper" else plt.get_cmap("tab10").colors
+    cycle = st.colours if st.name == "paper" else cast(Any, plt.get_cmap("tab10")).colors  # a ListedColormap
     styles = ("-", "--", "-.", ":")
     return cycle[k % len(cycle)], styles[(k // len(cycle)) % len(styles)]
 
@@ -533,7 +535,8 @@ def error_plot(ts, err, path, *, title, ylabel, levels=(1e-2, 1e-3), style=None)
 
 # ------------------------------------------------------------------ a run's figures
 def plot_all(traj, game, out, *, x_star=None, scene=None, name="", cost_scale: float = 1.0,
-             labels=None, style="screen", format: str | None = None, dpi: float | None = None) -> list[str]:
+             labels=None, style: str | Style = "screen", format: str | None = None,
+             dpi: float | None = None) -> list[str]:
     """Write every figure of a run to ``out`` and return their file names.
 
     ``scene`` (:class:`jaxne.Scene`) adds the box, centres, lines, roles and coalition names;

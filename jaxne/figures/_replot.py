@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import pathlib
+from typing import Any
 
 import numpy as np
 
@@ -104,7 +105,7 @@ def _scene(raw, path, fix):
     return Scene(**{k: _tuples(v) for k, v in raw.items()})
 
 
-def _tuples(v):
+def _tuples(v) -> Any:
     return tuple(_tuples(u) for u in v) if isinstance(v, list) else v
 
 
@@ -210,8 +211,8 @@ def animate(folder, out=None, *, frames: int = 60, fps: int = 12, style="screen"
 def _still(ax, pts, game, x_star, scene, st, planar) -> list:
     """What every frame shares with the still plot: limits, the box, the command centres, the
     supply lines and mean-x limits, the NE; returns the legend handles beyond the coalitions'."""
-    import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
+    from matplotlib.patches import Rectangle
 
     flat = pts.reshape(-1, 2)
     flat = flat[np.isfinite(flat).all(axis=1)]  # NaN/inf points (animate refuses all-NaN): not limits
@@ -219,7 +220,7 @@ def _still(ax, pts, game, x_star, scene, st, planar) -> list:
     extra = []
     if scene is not None and scene.box is not None and planar:
         x0, x1, y0, y1 = scene.box
-        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="0.4"))
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="0.4"))
         lo, hi = np.minimum(lo, [x0, y0]), np.maximum(hi, [x1, y1])
     pad = np.maximum(0.05 * hi - 0.05 * lo, 1e-9)  # no overflow to inf from hi - lo
     lo, hi = np.clip(lo - pad, -1e300, 1e300), np.clip(hi + pad, -1e300, 1e300)

@@ -6,6 +6,7 @@ import pathlib
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from ..dynamics import GAIN_NAMES
 from ._plots import COALITION_COLOURS, finish
@@ -37,6 +38,7 @@ def tuning_figures(history, out, *, name="", peak_limit=None) -> list[str]:
     if skipped:
         ax.plot([], [], color="#be1e2d", ls=":", label="skipped (non-finite)")
     ax.set_yscale("log")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # steps are whole numbers
     finish(fig, ax, out / "tune_loss.png", xlabel="optimiser step", ylabel="loss (unitless)",
            title=f"{name}: tuning loss")
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -44,6 +46,7 @@ def tuning_figures(history, out, *, name="", peak_limit=None) -> list[str]:
     for k, c, style in zip(GAIN_NAMES, COALITION_COLOURS, styles):
         ax.plot(steps, [h["gains"].get(k, 1.0) for h in history], style, ms=3, color=c, label=k)
     ax.set_yscale("log")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     finish(fig, ax, out / "tune_gains.png", xlabel="optimiser step", ylabel="gain value",
            title=f"{name}: gains during tuning (before each step)")
     return ["tune_loss.png", "tune_gains.png"]

@@ -12,6 +12,7 @@ import pathlib
 import shutil
 import tempfile
 import time
+from typing import Any
 
 from ..errors import fail
 
@@ -64,7 +65,7 @@ def atomic_write_json(path, obj) -> None:
     atomic_write_text(path, json.dumps(json_ready(obj), indent=2) + "\n")
 
 
-def json_ready(obj):
+def json_ready(obj) -> Any:
     """``obj`` with arrays and numpy scalars as lists and floats, non-finite floats as ``None``."""
     if isinstance(obj, float):
         return obj if obj == obj and abs(obj) != float("inf") else None

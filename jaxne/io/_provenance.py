@@ -35,9 +35,9 @@ def _listen() -> None:
         return
     import jax.monitoring
 
-    def on_event(event: str, duration: float, **kwargs) -> None:
+    def on_event(event: str, duration_secs: float, **kwargs) -> None:
         if event.startswith("/jax/core/compile/"):
-            _COMPILE_SECONDS[0] += duration
+            _COMPILE_SECONDS[0] += duration_secs
 
     jax.monitoring.register_event_duration_secs_listener(on_event)
     _LISTENING.append(True)

@@ -25,10 +25,11 @@ from typing import ClassVar
 
 import equinox as eqx
 import jax
+import jax.core
 import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 __all__ = ["ELPlant", "PlantLabels", "inertia_defects", "small_solve", "stacked_inertias"]
 
@@ -269,7 +270,7 @@ def _check_fields(plant: ELPlant) -> None:
 
 
 # ---------------------------------------------------------------------- the inertia rule
-def inertia_defects(E: Float[Array, "*batch r r"]) -> tuple[np.ndarray, np.ndarray]:
+def inertia_defects(E: Float[ArrayLike, "*batch r r"]) -> tuple[np.ndarray, np.ndarray]:
     """``(defective, margin)`` for inertia matrices ``E`` (any leading axes; host numpy): the
     smallest eigenvalue of each one's symmetric part ``(E + E^T) / 2``, and where it is ``<= 0``.
 

@@ -29,7 +29,7 @@ sine and cosine come from :func:`jaxne.trig.sincos` (vectorised in float64).
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -326,7 +326,7 @@ class USV3DOF(ELPlant):
         r2 = t2 + d[2] - (-cpi * n0 - a * n1 - mu["N_delta"] * n1 - mu["N_theta"] * n2)
         i11, i22, i23, i32, i33 = self.inverse_mass_entries(mu)
         q0, q1, q2 = i11 * r0 - n2 * n1, i22 * r1 + i23 * r2 + n2 * n0, i32 * r1 + i33 * r2
-        return jnp.stack(_inertial(c, s, (q0, q1, q2)))
+        return jnp.stack(cast(tuple, _inertial(c, s, (q0, q1, q2))))  # no None in, none out
 
     def body_acceleration(self, nu, tau, d, mu=None):
         """``nu' = M^{-1} (-Pi(nu) nu - Phi nu + tau + d)`` (the body-frame model, for checks)."""

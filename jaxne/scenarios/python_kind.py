@@ -38,6 +38,9 @@ def build_python(spec: str, folder: pathlib.Path):
     module = sys.modules.get(mod_name)
     if module is None:
         module_spec = importlib.util.spec_from_file_location(mod_name, path)
+        if module_spec is None or module_spec.loader is None:  # a link to a file not named .py
+            fail("scenario.build", f"{path} is not a Python source file (no loader for it)",
+                 "point build at a .py file")
         module = importlib.util.module_from_spec(module_spec)
         sys.modules[mod_name] = module  # dataclasses (eqx.Module plants) look their module up
         sys.path.insert(0, str(path.parent))

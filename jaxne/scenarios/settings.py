@@ -24,6 +24,7 @@ import dataclasses
 import math
 import re
 import types
+from typing import cast
 
 import equinox as eqx
 import numpy as np
@@ -177,7 +178,7 @@ def read_simulation(top: Table, *, options: SimulationOptions | None, loop: Loop
     values = {k: sim.get(k, kind, getattr(options, k)) for k, kind in _NUMERIC.items()}
     after = sim.get("dt_after", ("array", (None, 2)), None)
     values["dt_after"] = options.dt_after if after is None else tuple(map(tuple, after.tolist()))
-    t1 = sim.get("t1", float, dataclasses.MISSING if t1 is None else t1)
+    t1 = cast(float, sim.get("t1", float, dataclasses.MISSING if t1 is None else t1))  # given or base
     sim.done()
     check_options(types.SimpleNamespace(**values), "simulation")
     if not t1 > 0:

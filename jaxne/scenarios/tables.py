@@ -13,6 +13,7 @@ import importlib.resources
 import math
 import pathlib
 import tomllib
+from typing import Any
 
 import numpy as np
 
@@ -40,7 +41,7 @@ class Table:
         """The dotted name of ``key`` in this table (``simulation.dt``)."""
         return f"{self.path}.{key}" if self.path else key
 
-    def get(self, key, kind, default=dataclasses.MISSING):
+    def get(self, key, kind, default=dataclasses.MISSING) -> Any:  # of the type kind names
         """The value of ``key`` converted to ``kind`` (float, int, str, ("array", shape))."""
         self.asked.add(key)
         if key not in self.data:
@@ -69,7 +70,7 @@ class Table:
                  f"{sorted(self.asked)}")
 
 
-def convert(value, kind, name):
+def convert(value, kind, name) -> Any:
     """``value`` as ``kind`` or a :class:`ValidationError` naming ``name``."""
     if kind is bool:
         if not isinstance(value, bool):
@@ -171,6 +172,7 @@ def extend(data: dict, folder: pathlib.Path, seen=()) -> dict:
         return data
     if not isinstance(parent, str) or not parent or parent in seen:
         fail("scenario.extends", f"bad or circular parent {parent!r}", "name another scenario")
+    assert isinstance(meta, dict)  # parent came from it
     sibling = folder / f"{parent}.toml"
     base, base_path = read_tables(sibling if sibling.exists() else parent, seen + (parent,))
     data = dict(data, scenario={k: v for k, v in meta.items() if k != "extends"})
@@ -188,6 +190,7 @@ def _anchored_build(data: dict, folder: pathlib.Path) -> dict:
     file, _, func = build.rpartition(":")
     if pathlib.Path(file).is_absolute():
         return data
+    assert isinstance(meta, dict)  # build came from it
     return dict(data, scenario=dict(meta, build=f"{pathlib.Path(folder) / file}:{func}"))
 
 

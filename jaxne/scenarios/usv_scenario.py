@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
+from jaxtyping import Array
 
 from .._graphs import Graph
 from .._problem import Scene
@@ -191,8 +194,9 @@ def _read_disturbance(dt, n: int):
         amp = dt.get("amplitude", ("array", (3,)))
         freq = dt.get("frequency", ("array", (3,)))
         A, W = np.broadcast_to(amp, (n, 3)), np.broadcast_to(freq, (n, 3))
-        dist = (Sinusoids(A[..., None], W[..., None], np.zeros((n, 3, 1))) if kind == "sinusoid"
-                else SquareWaves(A, W, np.zeros((n, 3))))
+        host = lambda a: cast(Array, a)  # numpy arrays in the fields typed jax.Array
+        dist = (Sinusoids(host(A[..., None]), host(W[..., None]), host(np.zeros((n, 3, 1))))
+                if kind == "sinusoid" else SquareWaves(host(A), host(W), host(np.zeros((n, 3)))))
     else:
         fail("disturbance.kind", f"unknown kind {kind!r}", "use 'paper', 'none', 'sinusoid' or 'square'")
     dt.done()
