@@ -37,9 +37,6 @@ def _pyright() -> list[str] | None:
     return None
 
 
-@pytest.mark.xfail(strict=False, reason="issue 33 item 4: cli.py, the __init__.py files, dynamics/, "
-                   "tune/, batch/_rollout.py, _simulate.py, _problem.py and random_games.py still "
-                   "have pyright errors")
 def test_pyright_reports_no_error_on_the_package():
     cmd = _pyright()
     if cmd is None:

@@ -186,7 +186,7 @@ def _score(run, thetas, res: GlobalPhase) -> list[dict]:
     res.scored += len(thetas)
     res.rollouts += calls * PER_CALL * run.validation
     run.used["validation"] += calls * PER_CALL * run.validation
-    out = [None] * len(thetas)
+    out: list[dict | None] = [None] * len(thetas)
     for i, ev in zip(ok, evs):
         ev["within_peak_limit"] = run.within(ev)
         out[i] = ev

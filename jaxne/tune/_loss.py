@@ -26,6 +26,8 @@ with ``E = int sum_a ||u_a||^2 dt`` the integrated control effort and ``peak`` t
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+from typing import Any, cast
 
 import diffrax
 import equinox as eqx
@@ -34,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._memo import shared
-from .._options import save_grid
+from .._options import SimulationOptions, save_grid
 from ..batch._draws import MCConfig, sample_batch
 from ..batch._rollout import batch_rollout, setup
 from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES, FactoredGains, Gains
@@ -90,7 +92,7 @@ class DefaultLoss(eqx.Module):
     peak_ref: jax.Array
     effort_weight: jax.Array
     peak_weight: jax.Array
-    tracking_ref: jax.Array = 1.0
+    tracking_ref: jax.Array | float = 1.0
     output: str = eqx.field(static=True, default="loss")
 
     def __check_init__(self):
@@ -162,8 +164,8 @@ class BatchLoss(eqx.Module):
     x_star: jax.Array
     ts: jax.Array
     t1: float = eqx.field(static=True)
-    options: object = eqx.field(static=True)
-    loss: object
+    options: SimulationOptions = eqx.field(static=True)
+    loss: Callable[[dict, jax.Array], jax.Array]
     base: Gains
     names: tuple = eqx.field(static=True)
     peak_unit: jax.Array | None = None
@@ -276,7 +278,7 @@ def _summary(out, ts, t1, refs, gains, *, samples, first, effort_weight, peak_we
             "samples": [first, first + samples], "gains": gains.to_dict()}
 
 
-def evaluate_gains(problem, gains: Gains, *, t1: float, samples: int = 4, key=0,
+def evaluate_gains(problem, gains: Gains, *, t1: float, samples: int = 4, key: int | jax.Array = 0,
                    config: MCConfig | None = None, refs=None, effort_weight=1e-2,
                    peak_weight=100.0, loss=None, peak_limit: float | None = None,
                    first: int = HELDOUT_OFFSET, sign: str = "exact"):
@@ -301,9 +303,9 @@ def evaluate_gains(problem, gains: Gains, *, t1: float, samples: int = 4, key=0,
     return ev, refs
 
 
-def evaluate_many(problem, gains: list, *, t1: float, refs: dict, samples: int = 4, key=0,
-                  config: MCConfig | None = None, effort_weight=1e-2, peak_weight=100.0,
-                  loss=None, first: int = HELDOUT_OFFSET, sign: str = "exact",
+def evaluate_many(problem, gains: list, *, t1: float, refs: dict, samples: int = 4,
+                  key: int | jax.Array = 0, config: MCConfig | None = None, effort_weight=1e-2,
+                  peak_weight=100.0, loss=None, first: int = HELDOUT_OFFSET, sign: str = "exact",
                   per_call: int = 8) -> list[dict]:
     """:func:`evaluate_gains` of every gain set in ``gains`` (a list of :class:`jaxne.Gains`)
     on the same samples and references, batched: ``per_call`` gain sets times ``samples``
@@ -329,7 +331,9 @@ def evaluate_many(problem, gains: list, *, t1: float, refs: dict, samples: int =
     for lo in range(0, len(gains), per_call):
         chunk = gains[lo:lo + per_call]
         chunk = chunk + [gains[0]] * (per_call - len(chunk))
-        stacked = Gains(**{k: np.repeat([float(getattr(g, k)) for g in chunk], samples)
+        # one entry per rollout of the call (Gains takes arrays to vmap over; its __init__'s
+        # float defaults make pyright read its parameters as float)
+        stacked = Gains(**{k: cast(Any, np.repeat([float(getattr(g, k)) for g in chunk], samples))
                            for k in GAIN_NAMES})
         out = batch_rollout(loop, y0, xs, sc.gains, dists_k, mus_k, ts, t1, sc.options,
                             settings=(stacked, None))

@@ -13,6 +13,7 @@ import dataclasses
 import math
 import numbers
 import warnings
+from typing import Any
 
 import equinox as eqx
 import numpy as np
@@ -24,7 +25,9 @@ from ..errors import ValidationError, fail
 __all__ = ["TuneOptions", "FIELDS", "options_from", "as_names", "check_tune_options"]
 
 
-def as_names(names) -> tuple | object:
+# Any, not ``tuple | object``: it converts ``TuneOptions.params`` (a tuple once checked), and a
+# converter's return type must be the field's
+def as_names(names) -> Any:
     """``"alpha, sigma"`` or a list of names as a tuple of names (anything else as given, for
     the check to refuse)."""
     if isinstance(names, str):
@@ -87,17 +90,17 @@ class TuneOptions(eqx.Module):
 
 
 def _count(v, low: int) -> bool:
-    return not isinstance(v, (bool, np.bool_)) and isinstance(v, (int, np.integer)) and v >= low
+    return bool(not isinstance(v, (bool, np.bool_)) and isinstance(v, (int, np.integer)) and v >= low)
 
 
 def _positive(v) -> bool:
     return (not isinstance(v, (bool, np.bool_)) and isinstance(v, numbers.Real)
-            and math.isfinite(v) and v > 0)
+            and math.isfinite(v) and float(v) > 0)
 
 
 def _weight(v) -> bool:
     return (not isinstance(v, (bool, np.bool_)) and isinstance(v, numbers.Real)
-            and math.isfinite(v) and v >= 0)
+            and math.isfinite(v) and float(v) >= 0)
 
 
 def check_tune_options(o: TuneOptions, prefix: str = "tune") -> None:

@@ -51,11 +51,11 @@ def pareto(problem, k: int = 5, *, options: TuneOptions | None = None, factors=N
     factors = np.geomspace(0.5, 3.0, k) if factors is None else np.asarray(factors, float)
     fields = {key: tune_kwargs.pop(key) for key in list(tune_kwargs) if key in FIELDS + ("gains",)}
     opts = options_from(options, fields)
-    score = dict(t1=float(opts.t1), effort_weight=opts.effort_weight)
-    if "config" in tune_kwargs:
-        score["config"] = tune_kwargs["config"]
+    # how both reference sets are scored (no config given: evaluate_gains' default, None)
+    t1, effort_weight, config = float(opts.t1), opts.effort_weight, tune_kwargs.get("config")
     heldout, seed = opts.heldout, int(tune_kwargs.get("key", 0))
-    paper, refs = evaluate_gains(problem, problem.gains, samples=heldout, key=seed, **score)
+    paper, refs = evaluate_gains(problem, problem.gains, samples=heldout, key=seed, t1=t1,
+                                 effort_weight=effort_weight, config=config)
     u0 = refs["peak"]
     points = []
     for f in factors:
@@ -67,7 +67,8 @@ def pareto(problem, k: int = 5, *, options: TuneOptions | None = None, factors=N
                      "time_to_1e-3": paper["time_to_1e-3"], "gains": problem.gains.to_dict()},
            "loss": "held-out tracking + effort parts (the peak part is zero within each limit)"}
     if theory_gains is not None:
-        th, _ = evaluate_gains(problem, theory_gains, samples=heldout, key=seed, refs=refs, **score)
+        th, _ = evaluate_gains(problem, theory_gains, samples=heldout, key=seed, refs=refs, t1=t1,
+                               effort_weight=effort_weight, config=config)
         out["theory"] = {"heldout_loss": front_loss(th), "peak_control": th["peak_control"],
                          "gains": theory_gains.to_dict(),
                          "note": None if th["finite"] else

@@ -118,6 +118,9 @@ def _write(study: TuneStudy, out, provenance, phases) -> tuple[list[str], dict]:
     if study.result is None:
         fail("study.result", "this study holds no tuning result, so there is no tuned_gains.json "
              "to write", "write a study from jaxne.tune.compute")
+    if study.problem is None:
+        fail("study.problem", "this study holds no problem, so tuned_gains.json has no name or "
+             "provenance to write", "write a study from jaxne.tune.compute")
     res, name = study.result, study.problem.name
     phases = (study.phases or Phases()) if phases is None else phases
     provenance = make_provenance(study.problem) if provenance is None else provenance

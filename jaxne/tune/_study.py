@@ -5,6 +5,7 @@ line prints)."""
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 from ..dynamics import Gains
 from ..equilibrium import _theory as theory
@@ -13,6 +14,9 @@ from ._options import TuneOptions, options_from
 from ._pareto import check_count, pareto
 from ._sensitivity import sensitivity
 from ._train import TuneResult, tune
+
+if TYPE_CHECKING:
+    from .._problem import Problem
 
 __all__ = ["TuneStudy", "compute"]
 
@@ -28,7 +32,7 @@ class TuneStudy:
     ``sensitivity.json`` alone (``TuneStudy(sensitivity=...)``) is what :func:`jaxne.tune.table`
     needs to print that table."""
 
-    problem: object = None
+    problem: Problem | None = None
     result: TuneResult | None = None
     sensitivity: dict | None = None
     pareto: dict | None = None

@@ -78,6 +78,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING, cast
 
 import jax
 import jax.numpy as jnp
@@ -92,6 +93,7 @@ from ._global import MIN_IMPROVEMENT, PER_CALL, global_phase
 from ._loss import (
     HELDOUT_OFFSET,
     VALIDATION_OFFSET,
+    BatchLoss,
     evaluate_gains,
     fixed_step,
     loss_and_gradient,
@@ -99,6 +101,9 @@ from ._loss import (
 )
 from ._options import TuneOptions, options_from
 from ._projection import PEAK_MARGIN, PEAK_PROBE_STEP, peak_model, project_step, secant_update
+
+if TYPE_CHECKING:
+    from .._problem import Problem
 
 __all__ = ["PEAK_SLACK", "MAX_STEP_SCALE", "TuneResult", "tune", "default_optimizer"]
 
@@ -181,7 +186,7 @@ class _Tuning:
     (``score``: every :func:`evaluate_gains` call's), the held-out and validation references
     and limits, the training program; and ``used``, the sample-rollouts spent so far."""
 
-    problem: object
+    problem: Problem
     options: TuneOptions
     score: dict
     refs: dict
@@ -191,8 +196,8 @@ class _Tuning:
     sample_limits: np.ndarray
     u0: float
     used: dict
-    smooth: object = None  # the problem on the smooth sign, fixed steps: what training rolls out
-    batch_loss: object = None
+    smooth: Problem | None = None  # the problem on the smooth sign, fixed steps: what training rolls out
+    batch_loss: BatchLoss | None = None
 
     @property
     def names(self) -> tuple:
@@ -299,10 +304,11 @@ def _walk(run: _Tuning, opt, progress: bool) -> _Walk:
     """``steps`` optimiser steps from the problem's own gains (the first candidate)."""
     theta = jnp.log(jnp.array([float(getattr(run.problem.gains, k)) for k in run.names]))
     state = opt.init(theta)
-    good0 = run.start["heldout_loss"] is not None and run.start["within_peak_limit"]
+    start_loss = run.start["heldout_loss"]
     # the start is the problem's own gains, exactly (exp(log(3.0)) is not 3.0)
     w = _Walk(theta, state, run.start, (theta, state, run.start),
-              best_val=run.start["heldout_loss"] if good0 else math.inf,
+              best_val=(start_loss if start_loss is not None and run.start["within_peak_limit"]
+                        else math.inf),
               candidates=[{"step": -1, "gains": run.problem.gains.to_dict(), "validation": run.start,
                            "heldout": run.paper}])
     if run.options.guard and run.options.global_budget > 0:
@@ -339,6 +345,7 @@ def _global(run: _Tuning, w: _Walk, opt) -> None:
                         "best_within_peak_limit": gp.feasible,
                         "best_gains": None if gp.theta is None else run.to_gains(gp.theta)}
     if gp.theta is not None:
+        assert gp.ev is not None  # global_phase sets theta and ev together
         w.theta = jnp.asarray(gp.theta)
         w.state = opt.init(w.theta)
         w.current = gp.ev
@@ -352,7 +359,9 @@ def _step(run: _Tuning, w: _Walk, opt, key, step: int) -> dict:
     **Returns:** the step's history record."""
     b, t1, cfg = run.options.batch, run.score["t1"], run.score["config"]
     dists, mus = sample_batch(run.smooth, key, range(step * b, (step + 1) * b), t1, cfg)
-    grad, (val, peak) = loss_and_gradient(run.batch_loss, w.theta, dists, mus)
+    # set by _prepare (a cast, not an assert: tests that replace loss_and_gradient leave it None)
+    batch_loss = cast(BatchLoss, run.batch_loss)
+    grad, (val, peak) = loss_and_gradient(batch_loss, w.theta, dists, mus)
     run.used["training"] += b
     val, peak = float(val), float(peak)
     rec = {"step": step, "loss": val, "peak_control": peak, "gains": run.to_gains(w.theta)}
@@ -452,8 +461,9 @@ def _accept_or_reject(run: _Tuning, w: _Walk, proposed: tuple, ev: dict | None, 
     """The guard's verdict on ``proposed`` (``(theta, optimiser state, gains)``): a step the
     exact loop disagrees with is rejected (gains kept, next step half as long); else taken."""
     proposal, new_state, new = proposed
-    good = ev is not None and ev["heldout_loss"] is not None and ev["within_peak_limit"]
-    if run.options.guard and not (good and ev["heldout_loss"] <= w.best_val):
+    # the validation loss of a finite proposal within its limits; None for any other
+    good_loss = ev["heldout_loss"] if ev is not None and ev["within_peak_limit"] else None
+    if run.options.guard and not (good_loss is not None and good_loss <= w.best_val):
         w.scale *= 0.5  # the exact loop disagrees with the smooth model's step: a shorter one
         why = _why_rejected(run, w, ev)
         rec["rejected"] = f"{why}; step rejected, gains kept, step length now x{w.scale:g}"
@@ -465,8 +475,8 @@ def _accept_or_reject(run: _Tuning, w: _Walk, proposed: tuple, ev: dict | None, 
         w.scale = min(MAX_STEP_SCALE, 2.0 * w.scale)
     if ev is not None and ev["heldout_loss"] is not None:
         w.candidates.append({"step": rec["step"], "gains": new, "validation": ev})
-    if good:
-        w.best_val = min(w.best_val, ev["heldout_loss"])
+    if good_loss is not None:
+        w.best_val = min(w.best_val, good_loss)
 
 
 def _why_rejected(run: _Tuning, w: _Walk, ev: dict | None) -> str:
@@ -486,7 +496,8 @@ def _result(run: _Tuning, w: _Walk, theory_gains: Gains | None) -> TuneResult:
         evaluation["theory"] = evaluate_gains(run.problem, theory_gains, samples=run.options.heldout,
                                               refs=run.refs, **run.score)[0]
         run.used["heldout"] += run.options.heldout
-    evaluation["tuned"] = tuned_eval if tuned is not None else {
+    # (_choose returns tuned_eval None exactly when tuned is None)
+    evaluation["tuned"] = tuned_eval if tuned_eval is not None else {
         "heldout_loss": None, "time_to_1e-3": None, "peak_control": None,
         "note": f"no candidate kept the peak control within {run.limit:.6g} on the validation and "
                 f"held-out samples (rejected on held-out: {rejected}); raise the peak limit or "
