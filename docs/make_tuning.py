@@ -271,7 +271,8 @@ def coupled_runs_table() -> str:
                              for ph, c in _verdicts(d).items())
         g = d["gains"] or {}
         used = d["rollouts_used"]
-        rows.append(f"| {what} | {_g(t.get('heldout_loss'))} | {_g(ratio, '.1f')}x | "
+        rows.append(f"| {what} | {_g(t.get('heldout_loss'))} | "
+                    f"{'n/a' if ratio is None else _g(ratio, '.1f') + 'x'} | "
                     f"{_g(t.get('peak_control'), '.4g')} ({d['peak_limit']:.4g}) | {wall} | "
                     f"{used['total']} ({used.get('global_phase', 0)}) | {verdicts} | "
                     + (", ".join(_g(g.get(k)) for k in ("alpha", "beta", "gamma", "kappa", "sigma"))

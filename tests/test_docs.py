@@ -165,6 +165,10 @@ def test_readme_tuning_tables_are_the_saved_runs():
     for name in ("tuning-arms", "tuning-grid", "tuning-sensitivity"):
         block = text.split(f"<!-- {name} -->", 1)[1].split(f"<!-- /{name} -->", 1)[0]
         assert block.strip() == mk.BLOCKS[name]().strip(), name
+    text = _docs("tuning/coupled-arms.md")  # issue 31's page: every table from its saved runs
+    for name, make in mk.COUPLED_BLOCKS.items():
+        block = text.split(f"<!-- {name} -->", 1)[1].split(f"<!-- /{name} -->", 1)[0]
+        assert block.strip() == make().strip(), name
 
 
 def test_readme_robustness_and_sweep_tables_are_the_saved_runs():
