@@ -369,17 +369,22 @@ def checks_table() -> str:
                     f"{g.get('scored')}, {g.get('moves')} | {u['wall_s'] / 60:.0f} min "
                     f"({_g(u.get('cpu_s', 0) / 60, '.0f')} min), "
                     f"{u['load'][0][0]:.0f}-{u['load'][1][0]:.0f} |")
-    for path in sorted(RECHECK.glob("sparse-arms-*/tuned_gains.json")):
+    runs = [(p, "") for p in sorted(RECHECK.glob("sparse-arms-*/tuned_gains.json"))] + [
+        (p, ", its `sampling=` removed: the draws sized to the arm (issue 32)")
+        for p in sorted((HERE / "default-draws").glob("sparse-arms-*/tuned_gains.json"))]
+    for path, how in runs:
         d = json.loads(path.read_text())
         seed = path.parent.name.split("-")[-1]
         old = HERE / f"sparse-arms-{seed}" / "tuned_gains.json"
-        before = json.loads(old.read_text())["evaluation"]["tuned"]["heldout_loss"] if old.exists() else None
+        # the earlier run drew the example's own samples: no "before" for the default draws
+        before = (json.loads(old.read_text())["evaluation"]["tuned"]["heldout_loss"]
+                  if old.exists() and not how else None)
         p, t = d["evaluation"]["paper"], d["evaluation"]["tuned"]
         m = json.loads((path.parent / "machine.json").read_text())
         g = d["settings"]["global_phase"] or {}
-        rows.append(f"| sparse-arms seed {seed} (60 s, default limit) | {_g(p['heldout_loss'])} | "
-                    f"{_g(before)} ({_g(p['heldout_loss'] / before if before else None, '.2f')}x) | "
-                    f"{_g(t['heldout_loss'])} | paper / tuned "
+        rows.append(f"| sparse-arms seed {seed} (60 s, default limit{how}) | {_g(p['heldout_loss'])} | "
+                    + (f"{_g(before)} ({_g(p['heldout_loss'] / before, '.2f')}x) | " if before else "- | ")
+                    + f"{_g(t['heldout_loss'])} | paper / tuned "
                     f"{_g(p['heldout_loss'] / t['heldout_loss'] if t['heldout_loss'] else None, '.2f')}x, "
                     f"peak {_g(t['peak_control'] / p['peak_control'] if t['peak_control'] else None, '.3f')}"
                     "x "

@@ -628,6 +628,7 @@ def montecarlo_figures(result, out, *, name="", style=None, force_units=None) ->
             ax.plot(ts, q[2], color=blue, lw=st.line * 1.4, label="median")
         else:
             ax.text(0.5, 0.5, "no finite sample", transform=ax.transAxes, ha="center", va="center")
+            ax.set_ylim(1e-4, 1.0)  # an empty log axis: limits around the marked levels
         ax.set_yscale("log")
         for y in (1e-2, 1e-3):
             ax.axhline(y, color="0.5", ls=":", lw=st.line)
