@@ -30,7 +30,7 @@ def sentence(summary: dict) -> str:
     return (f"relative error 1e-2 at t = {summary['time_to_1e-2']:.0f} s, 1e-3 at t = "
             f"{summary['time_to_1e-3']:.0f} s (and below it to the end), "
             f"{_short(summary['final_relative_error'])} at t = {summary['simulated_time_s']:.0f} s, in "
-            f"{summary['wall_time_s']:.0f} s of wall time")
+            f"{summary['wall_time_s']:.0f} s of compilation and simulation")
 
 
 def pages(readme: pathlib.Path = README) -> list[pathlib.Path]:
