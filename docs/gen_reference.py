@@ -91,7 +91,7 @@ def homes(api) -> dict[int, str]:
         home = getattr(obj, "__module__", "") or ""
         own = getattr(obj, "__name__", None)
 
-        def rank(place):
+        def rank(place, own=own, home=home):
             mod, attr, _ = place
             return (attr == own, home == mod or home.startswith(mod + "."), len(mod))
         mod, attr, _ = max(places, key=rank)
