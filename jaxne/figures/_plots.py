@@ -333,8 +333,8 @@ def _battlefield(traj, game, path, x_star, scene, title, lab, st):
     pos, one_coordinate = plane_positions(traj)
     if st.name == "paper":
         size = (st.width, st.width * (1.04 if not one_coordinate else 0.85))
-    else:
-        size = (9.0, 6.5)
+    else:  # wide enough for a square plane, its labels and the legend beside it (at 9 in,
+        size = (10.0, 6.5)  # constrained layout pushed the y label and the legend off the page)
     fig, ax = plt.subplots(figsize=size, layout="constrained")
     extra = draw_plane(ax, pos, game, st, x_star=x_star, scene=scene, one_coordinate=one_coordinate)
     if one_coordinate:
