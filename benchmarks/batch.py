@@ -1,6 +1,6 @@
 """Per-sample cost of one batched Monte Carlo chunk against the same rollouts one at a time.
 
-Both sides run the same compiled rollout (`jaxne.montecarlo.batch_rollout`), on the same samples,
+Both sides run the same compiled rollout (`jaxne.batch.Batch.rollout`), on the same samples,
 in one process: the batch as one vmapped call of width B, the sequential side as B calls of
 width 1. Compilation is excluded from both (each is called once before timing).
 """
@@ -15,8 +15,7 @@ import numpy as np
 from jax.sharding import AxisType, Mesh, NamedSharding, PartitionSpec
 
 from jaxne import solve_ne
-from jaxne.batch import MCConfig, batch_rollout, sample_batch
-from jaxne.batch import setup as mc_setup
+from jaxne.batch import Batch, MCConfig, sample_batch
 from jaxne.scenarios import load
 
 
@@ -24,11 +23,9 @@ def setup(scenario: str, t1: float):
     """The problem, sampling bounds, Monte Carlo loop, initial state and a timed batch runner."""
     sc = load(scenario)
     cfg = MCConfig()
-    loop, y0, xs = mc_setup(sc, t1, cfg, solve_ne(sc.game).x)
-    ts = jnp.linspace(0.0, t1, round(t1 / float(sc.options.save_every)) + 1)  # the save grid
-    run = lambda d, m: jax.block_until_ready(batch_rollout(loop, y0, xs, sc.gains, d, m, ts, t1,
-                                                           sc.options))
-    return sc, cfg, loop, y0, run
+    batch = Batch.of(sc, t1, cfg, solve_ne(sc.game).x)  # saved on the problem's grid
+    run = lambda d, m: jax.block_until_ready(batch.rollout(sc.gains, d, m))
+    return sc, cfg, batch.loop, batch.y0, run
 
 
 def sharded(inputs, width: int):

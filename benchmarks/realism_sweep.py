@@ -5,7 +5,7 @@ samples each, for three settings: the dropout probability, the thrust limit and 
 noise. Both sides run compiled rollouts of the same loop on the same samples, in one process,
 compilation excluded (each program is called once before timing):
 
-- **one by one**: for each value, one call of width S (``jaxne.montecarlo.batch_rollout``
+- **one by one**: for each value, one call of width S (``jaxne.batch.Batch.rollout``
   with the loop's ``Realism`` at that value: the values are pytree leaves, so every value
   reuses one compiled program), as a competent user sweeping with the API would;
 - **batched**: one call of width V x S with the setting vmapped alongside the samples (what
@@ -28,6 +28,7 @@ Writes ``results.json`` ``realism_sweep`` (``setting``/``rows``: the dropout swe
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pathlib
 import time
@@ -39,9 +40,7 @@ from jax.sharding import NamedSharding, PartitionSpec
 
 import jaxne  # noqa: F401  (float64)
 from jaxne import solve_ne
-from jaxne._options import save_grid
-from jaxne.batch import MCConfig, batch_rollout, sample_batch
-from jaxne.batch import setup as mc_setup
+from jaxne.batch import Batch, MCConfig, sample_batch
 from jaxne.batch._rollout import sample_mesh
 from jaxne.batch._sweep import swept_stack
 from jaxne.io import atomic_write_json
@@ -63,8 +62,7 @@ def compare(setting: str, samples: int, t1: float = 2.0, repeats: int = 3) -> di
     base = load("usv-monotone", {setting: values[0]})
     variants = [base.with_setting(setting, v) for v in values]
     cfg = MCConfig()
-    loop, y0, xs = mc_setup(base, t1, cfg, solve_ne(base.game).x)
-    ts = jnp.asarray(save_grid(t1, float(base.options.save_every)))
+    batch = Batch.of(base, t1, cfg, solve_ne(base.game).x)  # saved on the problem's grid
     dists, mus = sample_batch(base, jax.random.PRNGKey(0), range(samples), t1, cfg)
     streams = jnp.arange(samples, dtype=jnp.uint32)
     V = len(values)
@@ -79,9 +77,8 @@ def compare(setting: str, samples: int, t1: float = 2.0, repeats: int = 3) -> di
     dists, mus, streams = shard((dists, mus, streams), samples)
 
     def one(i):
-        lp = loop.with_realism(variants[i].realism)
-        return jax.block_until_ready(batch_rollout(lp, y0, xs, base.gains, dists, mus, ts, t1,
-                                                   base.options, streams=streams))
+        b = dataclasses.replace(batch, loop=batch.loop.with_realism(variants[i].realism))
+        return jax.block_until_ready(b.rollout(base.gains, dists, mus, streams=streams))
 
     tile = lambda a: jnp.concatenate([a] * V)  # noqa: E731
     big = shard((jax.tree.map(tile, dists), jax.tree.map(tile, mus), tile(streams),
@@ -89,8 +86,7 @@ def compare(setting: str, samples: int, t1: float = 2.0, repeats: int = 3) -> di
 
     def batched():
         d, m, s, g = big
-        return jax.block_until_ready(batch_rollout(loop, y0, xs, base.gains, d, m, ts, t1,
-                                                   base.options, streams=s, settings=g))
+        return jax.block_until_ready(batch.rollout(base.gains, d, m, streams=s, settings=g))
 
     one(0), batched()  # compile both
     seq_runs, bat_runs = [], []

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxne
-from jaxne.disturbances import paper_disturbance
+from jaxne.disturbances import Sinusoids
 from jaxne.dynamics import Gains
 from jaxne.plants import USV3DOF
 from jaxne.random_games import random_connected_graph, random_sparse_game, random_strong_digraph
@@ -55,7 +55,7 @@ def problem(n: int, seed: int = 0):
 def measure(n: int, sim_seconds: float, evals: int) -> dict:
     """Every number of one size (see the module docstring)."""
     game, cg, gg, x0 = problem(n)
-    pr = jaxne.Problem(game, USV3DOF(), cg, gg, x0, disturbance=paper_disturbance(n),
+    pr = jaxne.Problem(game, USV3DOF(), cg, gg, x0, disturbance=Sinusoids.paper(n),
                        loop=jaxne.LoopOptions(eta0="x0", estimates0="eta0"),
                        options=jaxne.SimulationOptions(solver="heun", dt=1e-3, save_every=sim_seconds,
                                                        chunks=1))

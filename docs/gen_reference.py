@@ -640,7 +640,7 @@ SCHEMA: dict[str, tuple] = {
     "simulation.max_steps": ("-", "an adaptive solve's step limit, per chunk", {"default": _sim_default("max_steps")}),
     "simulation.divergence_factor": ("-", "stop (`diverged`) when the distance to the NE (or `x`) exceeds this times its start, plus the box scale",
                                      {"default": _sim_default("divergence_factor")}),
-    "simulation.dt_after": ("[s, s]", "a step schedule for the exact sgn: `[[t_1, dt_1], ...]`, Heun at `dt_k` from `t_k`",
+    "simulation.dt_after": ("[s, s]", "a step schedule for the exact sgn: `[[t_1, dt_1], ...]`, Heun at `dt_k` from `t_k`; a `--set` of `simulation.dt`, `simulation.solver` or a sampled effect drops the file's schedule for that run (set `simulation.dt_after` too to keep one)",
                             {"type": "array of `[t, dt]` pairs", "default": "none"}),
     "simulation.sign": ("", '`"exact"` (sgn, the paper) or `"tanh"` (a boundary layer of width epsilon)', {"default": _loop_default("sign")}),
     "simulation.epsilon": ("units of x per s", "boundary-layer width of `sign = \"tanh\"` (`tanh(e / epsilon)`, e a velocity error)", {"default": _loop_default("epsilon")}),

@@ -41,7 +41,7 @@ def run(seed: int, t1: float = 60.0, *, out: pathlib.Path | None = None,
     from sparse_arms import build_problem
 
     from jaxne.io import provenance
-    from jaxne.tune import TuneOptions, compute, table, write
+    from jaxne.tune import TuneOptions, compute, write
 
     sc = build_problem(seed)
     if default_draws:
@@ -57,7 +57,7 @@ def run(seed: int, t1: float = 60.0, *, out: pathlib.Path | None = None,
     (out / "machine.json").write_text(json.dumps(
         {"wall_s": wall, "cpu_s": cpu, "load_average_before": load0, "load_average_after": load1,
          "cpu_count": os.cpu_count(), "default_draws": default_draws}, indent=1))
-    print(table(study))
+    print(study.table())
     print(f"wrote {out / files[0]}, " + ", ".join(files[1:]))
     return out
 
@@ -84,7 +84,7 @@ def run_coupled(t1: float = 60.0, global_budget: int | None = None, name: str = 
 
     from jaxne.io import provenance
     from jaxne.scenarios import load
-    from jaxne.tune import TuneOptions, compute, evaluate_gains, table, write
+    from jaxne.tune import TuneOptions, compute, evaluate_gains, write
 
     sc = load(ROOT / "examples" / "coupled-arms.toml")
     paper, _ = evaluate_gains(sc, sc.gains, t1=t1, samples=4, key=0)
@@ -101,7 +101,7 @@ def run_coupled(t1: float = 60.0, global_budget: int | None = None, name: str = 
     (out / "machine.json").write_text(json.dumps(
         {"wall_s": wall, "cpu_s": cpu, "load_average_before": load0, "load_average_after": load1,
          "cpu_count": os.cpu_count(), "peak_limit": limit}, indent=1))
-    print(table(study))
+    print(study.table())
     print(f"wrote {out / files[0]}, " + ", ".join(files[1:]))
     return out
 
@@ -130,9 +130,10 @@ def arms_table() -> str:
 
 
 def grid_table() -> str:
-    from jaxne.tune import PEAK_SLACK
+    from jaxne.tune import TuneOptions
 
     r = json.loads((ROOT / "benchmarks" / "results.json").read_text()).get("tune_vs_grid")
+    slack = TuneOptions().peak_slack  # the default limit's slack over the paper's peak
     if not r:
         return "(no tune_vs_grid entry in benchmarks/results.json yet: run python -m benchmarks.tune_vs_grid)"
     tg, gg = r["tuned_gains"] or {}, r["grid_best_gains"] or {}
@@ -142,7 +143,7 @@ def grid_table() -> str:
         "| | held-out loss | peak control | sample-rollouts | wall time (s) "
         "| gains (alpha, beta, gamma, kappa, sigma) |",
         "|---|---|---|---|---|---|",
-        f"| paper | {_g(r['paper_loss'])} | {_g(r['peak_limit'] / (1 + PEAK_SLACK), '.4g')} | - | - "
+        f"| paper | {_g(r['paper_loss'])} | {_g(r['peak_limit'] / (1 + slack), '.4g')} | - | - "
         "| 3, 13, 3, 19, 1 |",
         f"| best of the 3^4 grid (selected on the held-out samples; {r['grid_feasible_points']} of 81 "
         f"within the limit, {r['grid_non_finite_points']} non-finite) | {_g(r['grid_best_loss'])} | "
@@ -181,12 +182,12 @@ def sensitivity_block() -> str:
     path = HERE / "sparse-arms-3" / "sensitivity.json"
     if not path.exists():
         return "(no docs/tuning/sparse-arms-3/sensitivity.json yet)"
-    from jaxne.tune import TuneStudy, table
+    from jaxne.tune import TuneStudy
 
     s = json.loads(path.read_text())
     return (f"`jaxne tune examples/sparse-arms.toml --t1 {s['settings']['t1']:g} --sensitivity` "
             f"({s['settings']['samples']} held-out samples; d / d log p at the paper's gains):\n\n"
-            + table(TuneStudy(sensitivity=s)))
+            + TuneStudy(sensitivity=s).table())
 
 
 def alpha_table(t1: float = 30.0) -> str:

@@ -64,7 +64,7 @@ __all__ = [
     # the closed loop and its rollout
     "Problem", "Scene", "ClosedLoop", "LoopState", "Gains", "LoopOptions", "Realism",
     "Actuators", "Communication", "Control", "Sensing", "SimulationOptions", "Substepped",
-    "rollout", "simulate", "Trajectory", "load_trajectory", "JaxneError",
+    "rollout", "simulate", "Trajectory", "JaxneError",
     # subpackages
     "disturbances", "dynamics", "equilibrium", "errors", "metrics", "plants", "scenarios", "trig",
     *_LAZY,

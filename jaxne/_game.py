@@ -132,7 +132,7 @@ class CoalitionGame(eqx.Module):
     The constructor checks shapes, the partition, and that ``cost`` returns shape ``(n,)``;
     each failure raises :class:`jaxne.errors.ValidationError` naming the argument and the fix.
     Feasibility and Slater's condition (Assumption 3) are checked by
-    :func:`jaxne.equilibrium.slater_margins`.
+    :func:`jaxne.equilibrium._assumptions.slater_margins`.
     """
 
     coalitions: tuple[tuple[int, ...], ...] = eqx.field(static=True)

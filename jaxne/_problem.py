@@ -209,28 +209,54 @@ _LOOP_KEYS = tuple(f.name for f in dataclasses.fields(LoopOptions))
 
 
 
-def simulate(game, plants=None, coalition_graphs=None, global_graph=None, x0=None, t1=None, *,
-             gains: Gains | None = None, disturbance=None, loop: LoopOptions | None = None,
-             options: SimulationOptions | None = None, saveat: float | None = None, xdot0=None,
-             x_star=None, progress: bool = True, **loop_options) -> Trajectory:
+#: The keywords of :func:`simulate` besides its own: what a run may change.
+_CHANGES = ("disturbance", "loop", "saveat", "xdot0")
+#: The first release's positional parts, in order (:func:`simulate`'s second form).
+_PARTS = ("plants", "coalition_graphs", "global_graph", "x0", "t1")
+
+
+def simulate(problem, *parts, t1: float | None = None, gains: Gains | None = None,
+             options: SimulationOptions | None = None, x_star=None, progress: bool = True,
+             **changes) -> Trajectory:
     """Simulate the paper's distributed algorithm.
 
-    Either ``simulate(problem, t1=None, ...)`` with a :class:`jaxne.Problem`, or the parts:
-    ``simulate(game, plants, coalition_graphs, global_graph, x0, t1, ...)``.
+    Either ``simulate(problem, t1=None, ...)`` with a :class:`jaxne.Problem` (``t1`` may be
+    the second positional argument), or the first release's parts:
+    ``simulate(game, plants, coalition_graphs, global_graph, x0, t1, ...)`` (each may also be
+    given by name).
 
-    **Arguments:** ``game``; ``plants`` (one ELPlant or one per agent); ``coalition_graphs``;
-    ``global_graph``; ``x0`` ``(n, r)`` initial configurations; ``t1`` horizon (s);
-    ``gains`` (:class:`jaxne.Gains`, or a dict of some gains replacing the problem's or the
-    paper's); ``disturbance`` (``d(t) -> (n, r)``, default none; its shape is checked);
-    ``loop`` (:class:`jaxne.LoopOptions`); ``options`` (:class:`SimulationOptions`, or a dict
-    of some of its fields replacing the defaults); ``saveat``
-    seconds between saved states (overrides ``options.save_every``); ``xdot0``; ``x_star``
-    (``(n, r)``, checked; enables the divergence test on the error); ``progress`` (a tqdm bar
-    over chunks). ``loop_options``: :class:`LoopOptions` fields as keywords (``sign="tanh"``,
-    ``eta0="x0"``, ...; the first release's way, still accepted).
+    **Arguments:** ``t1`` horizon (s; default the problem's); ``gains`` (:class:`jaxne.Gains`,
+    or a dict of some gains replacing the problem's or the paper's); ``options``
+    (:class:`SimulationOptions`, or a dict of some of its fields replacing the defaults);
+    ``x_star`` (``(n, r)``, checked; enables the divergence test on the error); ``progress`` (a
+    tqdm bar over chunks). ``changes``, for this run only: ``disturbance`` (``d(t) -> (n, r)``,
+    default the problem's, none for the parts; its shape is checked); ``loop``
+    (:class:`jaxne.LoopOptions`); ``saveat`` (seconds between saved states, overrides
+    ``options.save_every``); ``xdot0``; and :class:`LoopOptions` fields as keywords
+    (``sign="tanh"``, ``eta0="x0"``, ...; the first release's way, still accepted).
 
     **Returns:** a :class:`Trajectory`.
     """
+    named = {k: changes.pop(k) for k in _PARTS if k in changes}
+    form = ("t1",) if isinstance(problem, Problem) else _PARTS
+    if len(parts) > len(form):
+        fail("simulate", f"takes a problem and t1, or a game and {len(_PARTS)} parts, got "
+             f"{1 + len(parts)} positional arguments", "simulate(problem, t1) or simulate(game, "
+             "plants, coalition_graphs, global_graph, x0, t1)")
+    named.update(zip(form, parts))
+    if "t1" in named:
+        if t1 is not None:
+            fail("t1", "given twice (by position and by name)", "pass t1 once")
+        t1 = named.pop("t1")
+    run = {"gains": gains, "options": options, "x_star": x_star, "progress": progress,
+           **{k: changes.pop(k, None) for k in _CHANGES}}
+    _check_changes(run["saveat"], changes)
+    if isinstance(problem, Problem):
+        return _simulate_problem(problem, t1, run, changes)
+    return _simulate_parts(problem, named, t1, run, changes)
+
+
+def _check_changes(saveat, loop_options: dict) -> None:
     unknown = sorted(set(loop_options) - set(_LOOP_KEYS))
     if unknown:
         fail(unknown[0], "unknown keyword argument",
@@ -239,31 +265,37 @@ def simulate(game, plants=None, coalition_graphs=None, global_graph=None, x0=Non
                                or not (math.isfinite(saveat) and saveat > 0)):
         fail("saveat", f"must be a finite positive number of seconds, got {saveat!r}",
              "pass saveat > 0")
-    if isinstance(game, Problem):
-        pr = game.replace(**loop_options) if loop_options else game
-        if loop is not None:
-            pr = pr.replace(loop=loop)
-        if t1 is None:  # simulate(problem, 10.0): the horizon is the second positional argument
-            t1 = pr.t1 if plants is None else plants
-        opts = as_options(options, default_options(pr.loop, pr.options) if "sign" in loop_options
-                          else pr.options)
-        if saveat is not None:
-            opts = dataclasses.replace(opts, save_every=float(saveat))
-        lp, y = pr.build(disturbance=disturbance)
-        if xdot0 is not None:
-            y = lp.initial_state(pr.x0, xdot0)
-        return simulate_loop(lp, y, as_gains(gains, pr.gains), t1, options=opts,
-                             x_star=x_star, progress=progress)
+
+
+def _simulate_problem(problem: Problem, t1, run: dict, loop_options: dict) -> Trajectory:
+    """:func:`simulate` of a problem with the changes ``run`` and ``loop_options``."""
+    pr = problem.replace(**loop_options) if loop_options else problem
+    if run["loop"] is not None:
+        pr = pr.replace(loop=run["loop"])
+    opts = as_options(run["options"], default_options(pr.loop, pr.options) if "sign" in loop_options
+                      else pr.options)
+    if run["saveat"] is not None:
+        opts = dataclasses.replace(opts, save_every=float(run["saveat"]))
+    lp, y = pr.build(disturbance=run["disturbance"])
+    if run["xdot0"] is not None:
+        y = lp.initial_state(pr.x0, run["xdot0"])
+    return simulate_loop(lp, y, as_gains(run["gains"], pr.gains), pr.t1 if t1 is None else t1,
+                         options=opts, x_star=run["x_star"], progress=run["progress"])
+
+
+def _simulate_parts(game, parts: dict, t1, run: dict, loop_options: dict) -> Trajectory:
+    """:func:`simulate` of the first release's parts (by name in ``parts``)."""
     t1 = check_horizon(t1)
+    coalition_graphs, global_graph = parts.get("coalition_graphs"), parts.get("global_graph")
     if coalition_graphs is None or global_graph is None:
         fail("coalition_graphs" if coalition_graphs is None else "global_graph", "missing",
              "pass a jaxne.Problem, or every part: simulate(game, plants, coalition_graphs, "
              "global_graph, x0, t1)")
-    lo = dataclasses.replace(loop or LoopOptions(), **loop_options)
-    opts = as_options(options, default_options(lo))
-    if saveat is not None:
-        opts = dataclasses.replace(opts, save_every=float(saveat))
-    lp = ClosedLoop(game, plants, coalition_graphs, global_graph, disturbance, lo)
-    y = lp.initial_state(x0, xdot0)
-    return simulate_loop(lp, y, as_gains(gains), t1, options=opts, x_star=x_star,
-                         progress=progress)
+    lo = dataclasses.replace(run["loop"] or LoopOptions(), **loop_options)
+    opts = as_options(run["options"], default_options(lo))
+    if run["saveat"] is not None:
+        opts = dataclasses.replace(opts, save_every=float(run["saveat"]))
+    lp = ClosedLoop(game, parts.get("plants"), coalition_graphs, global_graph, run["disturbance"], lo)
+    y = lp.initial_state(parts.get("x0"), run["xdot0"])
+    return simulate_loop(lp, y, as_gains(run["gains"]), t1, options=opts, x_star=run["x_star"],
+                         progress=run["progress"])

@@ -495,7 +495,7 @@ class Trajectory(eqx.Module):
 
     def controls(self) -> tuple[Float[Array, "T n r"], Float[Array, "T n r"]]:
         """``(u(t), e(t))`` re-evaluated at the saved states (EL coordinates); a trajectory read
-        from a file (:func:`jaxne.load_trajectory`) returns the saved ones."""
+        from a file (:meth:`jaxne.Trajectory.load`) returns the saved ones."""
         if self.saved_outputs is not None:
             return self.saved_outputs.u, self.saved_outputs.e
         out = _outputs(self.loop, jnp.asarray(self.ts), self.states, self.gains)
@@ -514,6 +514,16 @@ class Trajectory(eqx.Module):
             fail("trajectory", "this trajectory has no loop and no saved inputs",
                  "re-run it with this jaxne (its files store the inputs as 'tau')")
         return _inputs(self.loop, jnp.asarray(self.ts), self.states, self.gains)
+
+    @staticmethod
+    def load(path) -> Trajectory:
+        """Read a trajectory file (``trajectory.nc``, written by :meth:`save` or ``jaxne run``)
+        back as a :class:`jaxne.Trajectory`, with the checks of
+        :func:`jaxne._trajectory.load_trajectory` (``jaxne.load_trajectory``, the first
+        release's name, still works): one :class:`jaxne.errors.ValidationError` line naming the
+        file, what is wrong and the fix for a missing, damaged or foreign file. The loop is not
+        stored (``loop`` is ``None``): :meth:`controls` returns the saved ``u`` and ``e``."""
+        return load_trajectory(path)
 
     def save(self, path, game, *, x_star=None, attrs: dict | None = None, coalition_names=None):
         """Write this trajectory of ``game`` to a netCDF file (:func:`jaxne._trajectory.save_trajectory`;

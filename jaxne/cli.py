@@ -214,7 +214,7 @@ def _tune(args) -> int:
     from .io._provenance import Phases, provenance
     from .scenarios import load
     from .scenarios.tables import parse_overrides
-    from .tune import TuneOptions, compute, table, write
+    from .tune import TuneOptions, compute, write
     from .tune._pareto import check_count
     from .tune._report import wrote_line
 
@@ -234,7 +234,7 @@ def _tune(args) -> int:
     study = compute(sc, options, key=args.seed, with_sensitivity=args.sensitivity,
                     pareto_k=args.pareto, progress=not args.quiet, phases=phases)
     files = write(study, args.out, provenance=prov, phases=phases)
-    print(table(study))
+    print(study.table())
     print(wrote_line(args.out, files))
     return 0
 

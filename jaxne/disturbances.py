@@ -14,7 +14,7 @@ from jaxtyping import Array, Float
 
 from .trig import sin
 
-__all__ = ["NoDisturbance", "Sinusoids", "SquareWaves", "paper_disturbance"]
+__all__ = ["NoDisturbance", "Sinusoids", "SquareWaves"]
 
 
 class Sinusoids(eqx.Module):
@@ -30,6 +30,15 @@ class Sinusoids(eqx.Module):
     def bound(self) -> Float[Array, "n r"]:
         """A bound on ``|d|`` per channel (the sum of amplitudes)."""
         return jnp.sum(jnp.abs(self.amplitude), axis=-1)
+
+    @classmethod
+    def paper(cls, n: int) -> Sinusoids:
+        """Section VI's disturbance of ``n`` USVs (three channels: surge, sway, yaw):
+        ``d_ij = col(2 sin(0.5 t), 3 sin(0.3 t), 0.1 sin(0.1 t))`` for every agent.
+        (``jaxne.disturbances.paper_disturbance(n)``, the earlier spelling, still works.)"""
+        amp = np.tile(np.array([2.0, 3.0, 0.1])[:, None], (n, 1, 1))
+        freq = np.tile(np.array([0.5, 0.3, 0.1])[:, None], (n, 1, 1))
+        return cls(*jax.device_put((amp, freq, np.zeros((n, 3, 1)))))
 
 
 class SquareWaves(eqx.Module):
@@ -54,10 +63,8 @@ class NoDisturbance(eqx.Module):
 
 
 def paper_disturbance(n: int) -> Sinusoids:
-    """Section VI: ``d_ij = col(2 sin(0.5 t), 3 sin(0.3 t), 0.1 sin(0.1 t))`` for every agent."""
-    amp = np.tile(np.array([2.0, 3.0, 0.1])[:, None], (n, 1, 1))
-    freq = np.tile(np.array([0.5, 0.3, 0.1])[:, None], (n, 1, 1))
-    return Sinusoids(*jax.device_put((amp, freq, np.zeros((n, 3, 1)))))
+    """:meth:`Sinusoids.paper` (the first release's name)."""
+    return Sinusoids.paper(n)
 
 
 def random_sinusoids(key, n: int, r: int, *, amplitude: float = 3.0, max_frequency: float = 1.0,

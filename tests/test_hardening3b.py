@@ -467,3 +467,25 @@ def test_batched_verbs_step_at_dt_on_a_scenario_that_ships_a_step_schedule():
     assert np.array_equal(a.error, b.error) and np.array_equal(a.peak_u, b.peak_u)
     hashes = {config_hash(p, 2, [0, 0], 0.3, 2, MCConfig(), p.gains) for p in (plain, ruled)}
     assert len(hashes) == 1
+
+
+def test_a_shipped_step_schedule_yields_to_overrides_of_what_it_was_chosen_for():
+    """usv-monotone's schedule was measured for its own dt, its solver and the ideal loop:
+    ``--set simulation.dt=...`` (or the solver) means that step throughout, and a sampled
+    effect turned on by ``--set`` runs (before: ``options.dt_after: a step schedule with
+    sampled effects ... is not supported`` for ``--set control.period=...``). A schedule the
+    overrides set is kept, and a file that writes a schedule and a sampled effect is refused."""
+    shipped = load("usv-monotone").options.dt_after
+    assert shipped
+    assert load("usv-monotone", {"gains.alpha": 2.5}).options.dt_after == shipped
+    finer = load("usv-monotone", {"simulation.dt": 2.5e-4})
+    assert finer.options.dt_after == () and "dt_after" not in finer.raw["simulation"]
+    sampled = load("usv-monotone", {"control.period": 2e-3})
+    assert sampled.options.dt_after == () and sampled.realism.sampled
+    traj = sampled.simulate(t1=0.02, progress=False)
+    assert traj.status == "ok"
+    kept = load("usv-monotone", {"simulation.dt": 5e-4, "simulation.dt_after": [[10.0, 1e-3]]})
+    assert kept.options.dt_after == ((10.0, 1e-3),)
+    both = load("usv-monotone", {"control.period": 2e-3, "simulation.dt_after": [[10.0, 2e-3]]})
+    with pytest.raises(ValidationError, match="dt_after"):
+        both.simulate(t1=0.02, progress=False)

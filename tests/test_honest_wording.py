@@ -8,7 +8,7 @@ import types
 from jaxne.equilibrium import _theory as theory
 from jaxne.run import _assumption_lines, analyse
 from jaxne.scenarios import load
-from jaxne.tune._report import _gains_table, stiffness_note
+from jaxne.tune._table import _gains_table, stiffness_note
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TINY = ROOT / "tests" / "data" / "tiny.toml"

@@ -168,7 +168,7 @@ def _distinct(api) -> dict[int, str]:
 
 def test_public_list_is_short_and_documented():
     names = _distinct(API)
-    assert len(names) <= 94, sorted(names.values())  # 305 before the layout of issue 28
+    assert len(names) <= 87, sorted(names.values())  # 305 before the layout of issue 28, 94 before round 3b
     undocumented = []
     for mod, members in API.items():
         assert importlib.import_module(mod).__doc__, f"{mod} has no docstring"
@@ -267,6 +267,45 @@ def test_no_function_in_the_package_is_longer_than_80_lines():
             for p in PACKAGE for n in ast.walk(ast.parse(p.read_text()))
             if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.end_lineno - n.lineno + 1 > 80]
     assert long == []
+
+
+#: The functions of jaxne/ that take more than nine parameters, each with its reason (the rule
+#: is "about 8": options go in a validated module, as TuneOptions, StudyOptions and the
+#: scoring keywords do).
+LONG_SIGNATURES = {
+    "jaxne/_integrate.py rollout": "diffrax.diffeqsolve's own parameters (17 there), named as "
+                                   "diffrax names them, with the loop, its state and gains",
+    "jaxne/dynamics/controller.py adaptive_el_controller": "(EL_controller) as printed: one "
+                                                           "parameter per symbol of the equation",
+    "jaxne/dynamics/closed_loop.py agent": "the per-agent closure jax.vmap maps (EL_controller) "
+                                           "and (EL_Sys) over: one argument per vmapped array",
+    "jaxne/figures/_plots.py plot_all": "the figures' independent inputs, the same set replot "
+                                        "reads from a saved run, plus its style, format, dpi",
+    "jaxne/random_games.py random_quadratic_game": "a generator's knobs (sizes, margin, "
+                                                   "coupling, box), every one with a default",
+}
+
+
+def _parameter_counts() -> dict[str, int]:
+    counts = {}
+    for p in PACKAGE:
+        for n in ast.walk(ast.parse(p.read_text())):
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                a = n.args
+                k = (len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs) + (a.vararg is not None)
+                     + (a.kwarg is not None) - bool(a.args and a.args[0].arg in ("self", "cls")))
+                key = f"{p.relative_to(ROOT)} {n.name}"
+                counts[key] = max(k, counts.get(key, 0))
+    return counts
+
+
+def test_no_function_takes_more_than_about_eight_parameters():
+    """At most nine (``*args`` and ``**fields`` count one each), except the named few."""
+    counts = _parameter_counts()
+    long = {k: v for k, v in counts.items() if v > 9}
+    assert sorted(set(long) - set(LONG_SIGNATURES)) == [], long
+    assert all(counts.get(k, 0) > 9 for k in LONG_SIGNATURES)  # no stale exemption
+    assert max(counts.values()) <= 14  # rollout's
 
 
 def test_the_walk_of_one_gain_in_the_architecture_notes():

@@ -407,9 +407,9 @@ def test_chunk_wider_than_the_samples_is_cut(tmp_path, monkeypatch):
 
     widths, real = [], mc.batch_rollout
 
-    def counted(loop, y0, xs, gains, dists, *args, **kw):
+    def counted(batch, gains, dists, *args, **kw):
         widths.append(jax.tree.leaves(dists)[0].shape[0])
-        return real(loop, y0, xs, gains, dists, *args, **kw)
+        return real(batch, gains, dists, *args, **kw)
 
     monkeypatch.setattr(mc, "batch_rollout", counted)
     res = montecarlo(load(TINY), 2, 0, chunk=64, t1=0.3, out=tmp_path, progress=False)

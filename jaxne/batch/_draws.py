@@ -135,10 +135,12 @@ def _draws(key, index, n: int, r: int, K: int, parameters: int, cfg: MCConfig):
 
 
 
-def sample_batch(problem, key, indices, t1: float, cfg: MCConfig):
-    """:func:`sample_inputs` for every index, stacked on a leading sample axis, with ``cfg``'s
-    plant-sized fields sized to ``problem``'s plant first (:func:`sized_config`)."""
-    cfg = sized_config(problem, cfg)
+def sample_batch(problem, key, indices, t1: float, cfg: MCConfig | None = None):
+    """``(dists, mus)``: :func:`sample_inputs` for every sample index in ``indices`` (drawn
+    from the PRNG ``key`` over ``[0, t1]``), stacked on a leading sample axis, with ``cfg``'s
+    plant-sized fields sized to ``problem``'s plant first (:func:`sized_config`; default
+    ``cfg``: the problem's own ``sampling``, else :class:`MCConfig`'s defaults)."""
+    cfg = sized_config(problem, cfg or problem.sampling or MCConfig())
     mu = nominal_mu(problem)
     valid = stack_plants(problem.plants, problem.game.n).parameters_valid
     pairs = [sample_inputs(key, int(i), problem.game.n, problem.game.r, mu, t1, cfg, valid)

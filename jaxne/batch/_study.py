@@ -19,12 +19,12 @@ import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
 from .._memory import check_fits
-from .._options import check_horizon, save_grid
+from .._options import check_horizon
 from ..errors import fail
 from ._chunks import FIELDS, as_key, config_hash
 from ._draws import MCConfig, check_sampled_plants, sample_batch
 from ._options import StudyOptions, count
-from ._rollout import batch_rollout, sample_mesh, setup
+from ._rollout import Batch, batch_rollout, sample_mesh
 
 if TYPE_CHECKING:
     from .._problem import Problem
@@ -37,9 +37,9 @@ __all__ = ["Study", "prepare"]
 class Study:
     """A checked, set-up batched study of ``problem``: ``n_samples`` in chunks of ``chunk``
     (``width`` with the padding that makes a chunk divisible by the ``devices``), drawn from
-    ``key`` within ``cfg`` over ``[0, t1]`` saved at ``ts``, with ``gains``; ``loop``, ``y0``
-    and ``x_star`` from :func:`jaxne.batch.setup`. ``seed`` and ``key_words`` are the key as
-    the chunk files record it."""
+    ``key`` within ``cfg``, with ``gains``, on ``batch`` (a :class:`jaxne.batch.Batch`: the
+    loop, ``y0``, ``x_star`` and the save times ``ts`` over ``[0, t1]``). ``seed`` and
+    ``key_words`` are the key as the chunk files record it."""
 
     problem: Problem
     key: jax.Array
@@ -48,14 +48,30 @@ class Study:
     n_samples: int
     chunk: int
     width: int
-    t1: float
-    ts: jax.Array
     cfg: MCConfig
     gains: Gains
     devices: list
-    loop: ClosedLoop
-    y0: LoopState
-    x_star: jax.Array
+    batch: Batch
+
+    @property
+    def t1(self) -> float:
+        """The horizon."""
+        return self.batch.t1
+
+    @property
+    def ts(self) -> jax.Array:
+        """The save times."""
+        return self.batch.ts
+
+    @property
+    def loop(self) -> ClosedLoop:
+        """The batch's closed loop (with the template disturbance)."""
+        return self.batch.loop
+
+    @property
+    def y0(self) -> LoopState:
+        """The batch's initial state."""
+        return self.batch.y0
 
     @property
     def n_chunks(self) -> int:
@@ -86,8 +102,7 @@ class Study:
         idx = list(range(lo, hi)) + [hi - 1] * (self.width - (hi - lo))
         sharding = NamedSharding(sample_mesh(self.devices), PartitionSpec("samples"))
         dists, mus, streams = jax.device_put(self.inputs(idx), sharding)
-        res = batch_rollout(self.loop, self.y0, self.x_star, self.gains, dists, mus, self.ts,
-                            self.t1, self.problem.options, streams=streams)
+        res = batch_rollout(self.batch, self.gains, dists, mus, streams=streams)
         return {f: np.asarray(res[f])[: hi - lo] for f in FIELDS}
 
 
@@ -117,10 +132,9 @@ def prepare(problem, n_samples: int, key, options: StudyOptions, *, values: int 
     check_memory(problem, values * n_samples, values * width, t1, every, cfg)
     if check is not None:
         check()
-    loop, y0, x_star = setup(problem, t1, cfg, solve_ne(problem.game).x)
-    return Study(problem, key, seed, key_words, n_samples, chunk, width, t1,
-                 jnp.asarray(save_grid(t1, every)), cfg, options.gains or problem.gains, devices, loop, y0,
-                 x_star)
+    batch = Batch.of(problem, t1, cfg, solve_ne(problem.game).x)
+    return Study(problem, key, seed, key_words, n_samples, chunk, width, cfg,
+                 options.gains or problem.gains, devices, batch)
 
 
 def check_memory(problem, n_samples, width, t1, every, cfg) -> None:

@@ -22,7 +22,7 @@ __all__ = ["sweep_chunk", "swept_stack", "variants"]
 
 def swept_stack(pairs):
     """``(gains, realism)`` pairs, one per value, stacked on a leading axis; a half that is the
-    same at every value is ``None`` instead (:func:`jaxne.batch.batch_rollout` then keeps it
+    same at every value is ``None`` instead (:func:`jaxne.batch._rollout.batch_rollout` then keeps it
     unbatched, one computation for the whole batch)."""
     def stack(parts):
         leaves = [jax.tree.leaves(p) for p in parts]
@@ -63,6 +63,5 @@ def sweep_chunk(study, k: int, stacked, V: int) -> list[dict]:
         spec = NamedSharding(sample_mesh(devices), PartitionSpec("samples"))
         dists_t, mus_t, streams, settings = jax.device_put((dists_t, mus_t, streams, settings), spec)
     base = study.problem
-    res = batch_rollout(study.loop, study.y0, study.x_star, base.gains, dists_t, mus_t, study.ts,
-                        study.t1, base.options, streams=streams, settings=settings)
+    res = batch_rollout(study.batch, base.gains, dists_t, mus_t, streams=streams, settings=settings)
     return [{f: np.asarray(res[f])[v * W:(v + 1) * W] for f in FIELDS} for v in range(V)]

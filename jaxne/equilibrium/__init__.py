@@ -18,5 +18,4 @@ from ._oracle import solve_ne as solve_ne
 from ._qp import CLARABEL_SETTINGS as CLARABEL_SETTINGS
 from ._theory import gain_bounds as gain_bounds
 
-__all__ = ["CLARABEL_SETTINGS", "Certificate", "NEResult", "check_assumptions", "certify",
-           "gain_bounds", "slater_margins", "solve_ne"]
+__all__ = ["Certificate", "NEResult", "check_assumptions", "certify", "gain_bounds", "solve_ne"]

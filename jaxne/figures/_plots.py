@@ -372,24 +372,6 @@ def _end(fig, ax, path, st: Style, *, xlabel, ylabel, title, handles=None):
     _save(fig, path, st)
 
 
-def _time_series(ts, values, game, path, *, ylabel, title, log=False, hlines=(), names=None,
-                 style=None):
-    st = _style(style)
-    with using(st):
-        fig, ax = _figure(st)
-        v = np.asarray(values).reshape(len(ts), game.n, -1)
-        for a in range(game.n):
-            for k in range(v.shape[2]):
-                ax.plot(ts, v[:, a, k], color=_colour(game, a, st), lw=st.line * 0.9, alpha=0.85)
-        for y, lab in hlines:
-            ax.axhline(y, color="0.4", ls=":", lw=st.line)
-            ax.annotate(lab, (ts[0], y), fontsize=st.small, xytext=(2, 2), textcoords="offset points")
-        if log:
-            ax.set_yscale("log")
-        _end(fig, ax, path, st, xlabel="time (s)", ylabel=ylabel, title=title,
-             handles=_team_handles(game, names, st))
-
-
 def wrap_degrees(rad) -> np.ndarray:
     """Angles (radians) in degrees wrapped to ``(-180, 180]``, with ``NaN`` between two saved
     times where the wrapped angle jumps (so a line never crosses the plot at the wrap)."""

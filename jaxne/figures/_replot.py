@@ -57,7 +57,7 @@ def load_result(folder):
 
     Raises :class:`jaxne.errors.ValidationError` (one line: the file, what is wrong, the fix)
     for a missing or damaged folder, ``summary.json`` or ``trajectory.nc``
-    (:func:`jaxne.load_trajectory`'s checks)."""
+    (:meth:`jaxne.Trajectory.load`'s checks)."""
     folder = pathlib.Path(folder)
     how = "pass a folder written by jaxne run (jaxne run SCENARIO --out DIR writes DIR/NAME/)"
     if not folder.exists():

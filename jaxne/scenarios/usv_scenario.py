@@ -9,7 +9,7 @@ from jaxtyping import Array
 
 from .._graphs import Graph
 from .._problem import Scene
-from ..disturbances import NoDisturbance, Sinusoids, SquareWaves, paper_disturbance
+from ..disturbances import NoDisturbance, Sinusoids, SquareWaves
 from ..errors import InfeasibleError, fail
 from ..plants import USV3DOF
 from ..plants.usv import TABLE_I, TABLE_I_PRINTED, USV_PARAM_NAMES, check_usv_parameters
@@ -187,7 +187,7 @@ def _read_disturbance(dt, n: int):
     frequency per coordinate."""
     kind = dt.get("kind", str)
     if kind == "paper":
-        dist = paper_disturbance(n)
+        dist = Sinusoids.paper(n)
     elif kind == "none":
         dist = NoDisturbance(n, 3)
     elif kind in ("sinusoid", "square"):

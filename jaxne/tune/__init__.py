@@ -9,7 +9,7 @@
 - :mod:`jaxne.tune._sensitivity`: :func:`sensitivity`, which parameter sets the pace;
 - :mod:`jaxne.tune._pareto`: :func:`pareto`, tuned loss against peak-control limits;
 - the verb ``jaxne tune``: :func:`compute` (a :class:`TuneStudy`, nothing written),
-  :func:`write` (its files) and :func:`table` (what the command line prints).
+  :func:`write` (its files) and :meth:`TuneStudy.table` (what the command line prints).
 
 Rollouts for training use the smooth sign ``tanh(e/epsilon)`` (``jnp.sign`` has zero
 derivative and a jump's effect on a trajectory is missing from autodiff, diffrax issue 363);
@@ -19,16 +19,15 @@ every evaluation uses the exact sgn, on samples never trained on.
 from ._loss import evaluate_gains as evaluate_gains
 from ._options import TuneOptions as TuneOptions
 from ._pareto import pareto as pareto
-from ._report import sensitivity_table as sensitivity_table
-from ._report import table as table
-from ._report import tune_and_report as tune_and_report
 from ._report import write as write
 from ._sensitivity import sensitivity as sensitivity
 from ._study import TuneStudy as TuneStudy
 from ._study import compute as compute
+from ._table import sensitivity_table as sensitivity_table
+from ._table import table as table
 from ._train import PEAK_SLACK as PEAK_SLACK
 from ._train import TuneResult as TuneResult
 from ._train import tune as tune
 
-__all__ = ["PEAK_SLACK", "TuneOptions", "TuneResult", "TuneStudy", "compute", "evaluate_gains", "pareto",
-           "sensitivity", "table", "tune", "write"]
+__all__ = ["TuneOptions", "TuneResult", "TuneStudy", "compute", "evaluate_gains", "pareto",
+           "sensitivity", "tune", "write"]

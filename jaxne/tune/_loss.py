@@ -36,13 +36,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._memo import shared
-from .._options import SimulationOptions, save_grid
 from ..batch._draws import MCConfig, sample_batch
-from ..batch._rollout import batch_rollout, setup
+from ..batch._rollout import Batch, batch_rollout
 from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES, FactoredGains, Gains
 from ..equilibrium._oracle import solve_ne
 from ..errors import fail
 from ..metrics import time_to
+from ._options import HELDOUT_OFFSET, VALIDATION_OFFSET, Scoring, scoring_from
 
 __all__ = ["PART_NAMES", "HELDOUT_OFFSET", "VALIDATION_OFFSET", "loss_parts", "default_loss",
            "DefaultLoss", "LOSS_OUTPUTS", "BatchLoss", "loss_and_gradient", "training_loss", "evaluate_gains",
@@ -50,10 +50,6 @@ __all__ = ["PART_NAMES", "HELDOUT_OFFSET", "VALIDATION_OFFSET", "loss_parts", "d
 
 #: The three parts of the default loss, in the order :func:`loss_parts` returns them.
 PART_NAMES = ("tracking", "effort", "peak")
-#: Held-out sample indices start here, validation indices at ``VALIDATION_OFFSET``; training
-#: indices count from 0 and never reach either.
-HELDOUT_OFFSET = 1_000_000
-VALIDATION_OFFSET = 2_000_000
 
 
 def reference_ne(game):
@@ -159,12 +155,7 @@ class BatchLoss(eqx.Module):
     the base gains on every sample that peaks above the held-out ones. It costs one more
     forward rollout of the minibatch per step."""
 
-    loop: eqx.Module
-    y0: eqx.Module
-    x_star: jax.Array
-    ts: jax.Array
-    t1: float = eqx.field(static=True)
-    options: SimulationOptions = eqx.field(static=True)
+    batch: Batch
     loss: Callable[[dict, jax.Array], jax.Array]
     base: Gains
     names: tuple = eqx.field(static=True)
@@ -172,14 +163,12 @@ class BatchLoss(eqx.Module):
 
     def __call__(self, theta, dists, mus):
         g = with_parameters(self.base, self.names, theta)
-        out = batch_rollout(self.loop, self.y0, self.x_star, g, dists, mus, self.ts, self.t1,
-                            self.options, adjoint=diffrax.ForwardMode())
+        out = batch_rollout(self.batch, g, dists, mus, adjoint=diffrax.ForwardMode())
         if self.peak_unit is not None:
             # each sample's peak against the base gains' peak on the same sample (no tangent)
-            ref = batch_rollout(self.loop, self.y0, self.x_star, self.base, dists, mus, self.ts,
-                                self.t1, self.options)["peak_u"]
+            ref = batch_rollout(self.batch, self.base, dists, mus)["peak_u"]
             out = dict(out, peak_u=out["peak_u"] * self.peak_unit / jax.lax.stop_gradient(ref))
-        val = jnp.mean(jax.vmap(lambda o: self.loss(o, self.ts))(out), axis=0)
+        val = jnp.mean(jax.vmap(lambda o: self.loss(o, self.batch.ts))(out), axis=0)
         return val, (val, jnp.max(out["peak_u"]))
 
 
@@ -196,36 +185,35 @@ def fixed_step(problem, **loop_changes):
     return problem.replace(options=opts, **loop_changes)
 
 
-def training_loss(problem, *, t1: float, config: MCConfig, refs: dict, loss=None,
-                  effort_weight: float = 1e-2, peak_weight: float = 100.0,
-                  names: tuple = GAIN_NAMES, peak_unit: float | None = None) -> BatchLoss:
+def training_loss(problem, scoring: Scoring | None = None, *, refs: dict, loss=None,
+                  names: tuple = GAIN_NAMES, peak_unit: float | None = None, **fields) -> BatchLoss:
     """The :class:`BatchLoss` of ``problem`` on its own sign, fixed Heun steps at its ``dt``,
-    over the parameters ``names`` (default the five gains; loop factors allowed).
+    over ``[0, scoring.t1]`` with draws within ``scoring.config``, over the parameters
+    ``names`` (default the five gains; loop factors allowed). ``fields``: the scoring's as
+    keywords instead (``t1=0.2, config=..., effort_weight=...``).
 
     ``loss(out, ts)`` is the per-sample loss (default :class:`DefaultLoss` with ``refs`` and the
-    weights; ``DefaultLoss.from_refs(..., output="parts")`` returns the three parts).
+    scoring's weights; ``DefaultLoss.from_refs(..., output="parts")`` returns the three parts).
     Differentiate with :func:`loss_and_gradient`.
     """
-    problem = fixed_step(problem)
+    scoring = scoring_from(fields) if scoring is None else scoring
+    problem, t1 = fixed_step(problem), scoring.t1
     x_star = reference_ne(problem.game)
-    loop, y0, xs = setup(problem, t1, config, x_star)
-    ts = jnp.asarray(save_grid(t1, float(problem.options.save_every)))
-    lf = loss or DefaultLoss.from_refs(t1, refs, effort_weight, peak_weight)
-    return BatchLoss(loop, y0, xs, ts, float(t1), problem.options, lf, problem.gains,
-                     check_names(names), None if peak_unit is None else jnp.asarray(float(peak_unit)))
+    lf = loss or DefaultLoss.from_refs(t1, refs, scoring.effort_weight, scoring.peak_weight)
+    return BatchLoss(Batch.of(problem, t1, scoring.config, x_star), lf, problem.gains, check_names(names),
+                     None if peak_unit is None else jnp.asarray(float(peak_unit)))
 
 
-def _sampled(problem, *, t1: float, samples: int, key, config, first: int, sign: str):
-    """``(problem on fixed steps with sign, loop, y0, x_star, ts, dists, mus)``: what scoring on
-    the samples ``first, ..., first + samples - 1`` rolls out."""
-    sc = fixed_step(problem, sign=sign)
-    cfg = config or problem.sampling or MCConfig()
+def _sampled(problem, s: Scoring):
+    """``(problem on fixed steps with the scoring's sign, its Batch, dists, mus)``: what
+    scoring on the samples ``s.first, ..., s.first + s.samples - 1`` rolls out."""
+    sc = fixed_step(problem, sign=s.sign)
+    cfg = s.config or problem.sampling or MCConfig()
     x_star = reference_ne(sc.game)
-    loop, y0, xs = setup(sc, t1, cfg, x_star)
-    ts = jnp.asarray(save_grid(t1, float(sc.options.save_every)))
-    k = key if isinstance(key, jax.Array) else jax.random.PRNGKey(int(key))
-    dists, mus = sample_batch(sc, k, range(first, first + samples), t1, cfg)
-    return sc, loop, y0, xs, ts, dists, mus
+    batch = Batch.of(sc, s.t1, cfg, x_star)
+    k = s.key if isinstance(s.key, jax.Array) else jax.random.PRNGKey(int(s.key))
+    dists, mus = sample_batch(sc, k, range(s.first, s.first + s.samples), s.t1, cfg)
+    return sc, batch, dists, mus
 
 
 def _finite_mask(out) -> np.ndarray:
@@ -248,8 +236,11 @@ def _own_refs(out, ts, t1, gains, samples, refs, peak_limit) -> dict:
     return new | {k: v for k, v in given.items() if v is not None}
 
 
-def _summary(out, ts, t1, refs, gains, *, samples, first, effort_weight, peak_weight, loss) -> dict:
-    """The evaluation dict of :func:`evaluate_gains` from one gain set's rollouts ``out``."""
+def _summary(out, ts, s: Scoring, refs, gains, loss) -> dict:
+    """The evaluation dict of :func:`evaluate_gains` from one gain set's rollouts ``out`` at
+    the save times ``ts``."""
+    t1, samples, first = s.t1, s.samples, s.first
+    effort_weight, peak_weight = s.effort_weight, s.peak_weight
     ok = _finite_mask(out)
     one = lambda i: jax.tree.map(lambda a: a[i], out)
     if loss is None:
@@ -278,13 +269,18 @@ def _summary(out, ts, t1, refs, gains, *, samples, first, effort_weight, peak_we
             "samples": [first, first + samples], "gains": gains.to_dict()}
 
 
-def evaluate_gains(problem, gains: Gains, *, t1: float, samples: int = 4, key: int | jax.Array = 0,
-                   config: MCConfig | None = None, refs=None, effort_weight=1e-2,
-                   peak_weight=100.0, loss=None, peak_limit: float | None = None,
-                   first: int = HELDOUT_OFFSET, sign: str = "exact"):
-    """Score ``gains`` on ``samples`` held-out samples (indices ``first, first + 1, ...``) with
-    the **exact** sgn on fixed Heun steps: mean loss and its parts, median time to 1e-3, peak
-    control, per-sample values.
+def evaluate_gains(problem, gains: Gains, *, refs: dict | None = None, loss=None,
+                   **scoring) -> tuple[dict, dict]:
+    """Score ``gains`` on held-out samples with the **exact** sgn on fixed Heun steps: mean
+    loss and its parts, median time to 1e-3, peak control, per-sample values.
+
+    ``scoring`` (keywords, checked together): ``t1`` the horizon in seconds (required);
+    ``samples`` (default 4) with indices ``first, first + 1, ...`` (default the held-out ones)
+    drawn from ``key`` (an int seed or a PRNG key, default 0) within ``config`` (an
+    :class:`jaxne.batch.MCConfig`, default the problem's own ``sampling``); ``sign``
+    (``"exact"``, or ``"tanh"``); the loss weights ``effort_weight`` (1e-2) and
+    ``peak_weight`` (100); ``peak_limit`` (default: the gains' own largest peak). ``loss``
+    (``loss(out, ts)`` per sample) replaces the default loss.
 
     ``refs`` (``{"effort": E_ref, "tracking": T_ref, "peak": U}``): when ``None`` (or an entry
     is ``None``) they are made from these gains on these samples (mean effort, mean tracking
@@ -292,39 +288,35 @@ def evaluate_gains(problem, gains: Gains, *, t1: float, samples: int = 4, key: i
     references; pass the returned ``refs`` to score other gains on the same footing.
     **Returns:** ``(evaluation, refs)``.
     """
-    sc, loop, y0, xs, ts, dists, mus = _sampled(problem, t1=t1, samples=samples, key=key,
-                                                config=config, first=first, sign=sign)
-    out = batch_rollout(loop, y0, xs, gains, dists, mus, ts, t1, sc.options)
+    s = scoring_from(scoring)
+    _, batch, dists, mus = _sampled(problem, s)
+    out = batch_rollout(batch, gains, dists, mus)
     out = jax.tree.map(np.asarray, out)
     if refs is None or refs.get("effort") is None or refs.get("peak") is None:
-        refs = _own_refs(out, ts, t1, gains, samples, refs, peak_limit)
-    ev = _summary(out, ts, t1, refs, gains, samples=samples, first=first,
-                  effort_weight=effort_weight, peak_weight=peak_weight, loss=loss)
-    return ev, refs
+        refs = _own_refs(out, batch.ts, s.t1, gains, s.samples, refs, s.peak_limit)
+    return _summary(out, batch.ts, s, refs, gains, loss), refs
 
 
-def evaluate_many(problem, gains: list, *, t1: float, refs: dict, samples: int = 4,
-                  key: int | jax.Array = 0, config: MCConfig | None = None, effort_weight=1e-2,
-                  peak_weight=100.0, loss=None, first: int = HELDOUT_OFFSET, sign: str = "exact",
-                  per_call: int = 8) -> list[dict]:
+def evaluate_many(problem, gains: list, *, refs: dict, loss=None, per_call: int = 8,
+                  **scoring) -> list[dict]:
     """:func:`evaluate_gains` of every gain set in ``gains`` (a list of :class:`jaxne.Gains`)
-    on the same samples and references, batched: ``per_call`` gain sets times ``samples``
-    samples are one ``vmap``-ed rollout (the gains swept along the batch axis, as
-    ``jaxne montecarlo --sweep`` does), the last call padded with the first gain set so that
-    every call runs one compiled program. ``refs`` must be complete (``effort``, ``tracking``,
-    ``peak``): make them with :func:`evaluate_gains` first. **Returns:** one evaluation per
-    gain set, in order, each as :func:`evaluate_gains` would return it (to rounding: a
-    vmapped rollout may round differently)."""
+    on the same samples (``scoring``: the keywords of :func:`evaluate_gains`) and references,
+    batched: ``per_call`` gain sets times ``samples`` samples are one ``vmap``-ed rollout (the
+    gains swept along the batch axis, as ``jaxne montecarlo --sweep`` does), the last call
+    padded with the first gain set so that every call runs one compiled program. ``refs`` must
+    be complete (``effort``, ``tracking``, ``peak``): make them with :func:`evaluate_gains`
+    first. **Returns:** one evaluation per gain set, in order, each as :func:`evaluate_gains`
+    would return it (to rounding: a vmapped rollout may round differently)."""
     if refs is None or any(refs.get(k) is None for k in ("effort", "peak")):
         fail("refs", f"evaluate_many needs complete references, got {refs!r}",
              "make them with evaluate_gains(problem, problem.gains, ...) and pass its refs")
     if not isinstance(per_call, int) or isinstance(per_call, bool) or per_call < 1:
         fail("per_call", f"must be a positive integer, got {per_call!r}", "pass per_call=8")
+    s = scoring_from(scoring)
     gains = list(gains)
     if not gains:
         return []
-    sc, loop, y0, xs, ts, dists, mus = _sampled(problem, t1=t1, samples=samples, key=key,
-                                                config=config, first=first, sign=sign)
+    sc, batch, dists, mus = _sampled(problem, s)
     tile = lambda tree: jax.tree.map(lambda a: jnp.concatenate([a] * per_call), tree)
     dists_k, mus_k = tile(dists), tile(mus)
     evs = []
@@ -333,13 +325,11 @@ def evaluate_many(problem, gains: list, *, t1: float, refs: dict, samples: int =
         chunk = chunk + [gains[0]] * (per_call - len(chunk))
         # one entry per rollout of the call (Gains takes arrays to vmap over; its __init__'s
         # float defaults make pyright read its parameters as float)
-        stacked = Gains(**{k: cast(Any, np.repeat([float(getattr(g, k)) for g in chunk], samples))
+        stacked = Gains(**{k: cast(Any, np.repeat([float(getattr(g, k)) for g in chunk], s.samples))
                            for k in GAIN_NAMES})
-        out = batch_rollout(loop, y0, xs, sc.gains, dists_k, mus_k, ts, t1, sc.options,
-                            settings=(stacked, None))
+        out = batch_rollout(batch, sc.gains, dists_k, mus_k, settings=(stacked, None))
         out = jax.tree.map(np.asarray, out)
         for j, g in enumerate(gains[lo:lo + per_call]):
-            part = jax.tree.map(lambda a, j=j: a[j * samples:(j + 1) * samples], out)
-            evs.append(_summary(part, ts, t1, refs, g, samples=samples, first=first,
-                                effort_weight=effort_weight, peak_weight=peak_weight, loss=loss))
+            part = jax.tree.map(lambda a, j=j: a[j * s.samples:(j + 1) * s.samples], out)
+            evs.append(_summary(part, batch.ts, s, refs, g, loss))
     return evs

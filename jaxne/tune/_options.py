@@ -5,6 +5,9 @@
 :func:`options_from` turns either into one checked object. The old keyword ``gains=`` (the
 names to tune, which everywhere else in jaxne means a :class:`jaxne.Gains`) still works with
 a ``DeprecationWarning`` and means ``params=``.
+
+``Scoring``: how a gain set is scored on held-out samples (:func:`jaxne.tune.evaluate_gains`,
+:func:`jaxne.tune.sensitivity`), given as keywords and checked the same way.
 """
 
 from __future__ import annotations
@@ -22,7 +25,13 @@ from .._options import check_horizon, with_fields
 from ..dynamics import GAIN_NAMES
 from ..errors import ValidationError, fail
 
-__all__ = ["TuneOptions", "FIELDS", "options_from", "as_names", "check_tune_options"]
+__all__ = ["TuneOptions", "FIELDS", "options_from", "as_names", "check_tune_options", "Scoring",
+           "scoring_from", "HELDOUT_OFFSET", "VALIDATION_OFFSET"]
+
+#: Held-out sample indices start here, validation indices at ``VALIDATION_OFFSET``; training
+#: indices count from 0 and never reach either.
+HELDOUT_OFFSET = 1_000_000
+VALIDATION_OFFSET = 2_000_000
 
 
 # Any, not ``tuple | object``: it converts ``TuneOptions.params`` (a tuple once checked), and a
@@ -51,17 +60,19 @@ class TuneOptions(eqx.Module):
     ``steps`` optimiser steps; ``batch`` fresh random samples per step; ``t1`` the training and
     evaluation horizon (seconds); ``learning_rate`` the step length in log-gain space of
     :func:`jaxne.tune._train.default_optimizer`; ``clip`` (recorded for old callers, unused by
-    the default optimiser); ``epsilon`` of the smooth sign ``tanh(e/epsilon)`` used in
-    training; ``effort_weight``, ``peak_weight`` of the loss (:mod:`jaxne.tune._loss`);
-    ``heldout`` and ``validation`` (``None``: as many as ``heldout``) sample counts; ``params``
-    the gains to tune (names, or ``"alpha,sigma"``; default all five); ``peak_limit`` ``U``
-    (``None``: the problem's gains' largest held-out peak control plus
-    :data:`jaxne.tune.PEAK_SLACK`); ``guard`` accept a step only when the exact-sgn validation
-    loss does not rise; ``projection`` with the guard, project steps along the limit once one is
-    rejected for the peak; ``global_budget`` with the guard, at most this many candidates for the
-    coarse global phase before the gradient steps (:mod:`jaxne.tune._global`; 0: none). A bad
-    value raises a :class:`jaxne.errors.ValidationError` naming ``tune.FIELD``, the value and
-    the fix.
+    the default optimiser); ``epsilon`` of the smooth sign ``tanh(e/epsilon)`` used in training;
+    ``effort_weight``, ``peak_weight`` of the loss (:mod:`jaxne.tune._loss`); ``heldout`` and
+    ``validation`` (``None``: as many as ``heldout``) sample counts; ``params`` the gains to
+    tune (names, or ``"alpha,sigma"``; default all five); ``peak_limit`` ``U`` (``None``: the
+    problem's gains' largest held-out peak control times ``1 + peak_slack``: a peak is a maximum
+    sampled on the save grid, whose own resolution is far coarser than the default 0.1 %; a
+    limit of exactly the problem's peak rejected every step of sparse-arms, seed 5, where sigma
+    = 1.1 moved one validation sample's peak by +0.02 %); ``guard`` accept a step only when the
+    exact-sgn validation loss does not rise; ``projection`` with the guard, project steps along
+    the limit once one is rejected for the peak; ``global_budget`` with the guard, at most this
+    many candidates for the coarse global phase before the gradient steps
+    (:mod:`jaxne.tune._global`; 0: none). A bad value raises a
+    :class:`jaxne.errors.ValidationError` naming ``tune.FIELD``, the value and the fix.
     """
 
     steps: int = 25
@@ -76,6 +87,7 @@ class TuneOptions(eqx.Module):
     validation: int | None = None
     params: tuple = eqx.field(default=GAIN_NAMES, converter=as_names)
     peak_limit: float | None = None
+    peak_slack: float = 1e-3
     guard: bool = True
     projection: bool = True
     global_budget: int = 40
@@ -117,7 +129,7 @@ def check_tune_options(o: TuneOptions, prefix: str = "tune") -> None:
         if not _positive(getattr(o, key)):
             fail(f"{prefix}.{key}", f"must be a finite positive number, got {getattr(o, key)!r}",
                  f"pass {key} > 0 (default {getattr(TuneOptions, key)})")
-    for key in ("effort_weight", "peak_weight"):
+    for key in ("effort_weight", "peak_weight", "peak_slack"):
         if not _weight(getattr(o, key)):
             fail(f"{prefix}.{key}", f"must be a finite number >= 0, got {getattr(o, key)!r}",
                  f"pass {key} >= 0 (default {getattr(TuneOptions, key)})")
@@ -155,3 +167,55 @@ def options_from(options: TuneOptions | None, fields: dict, *, stacklevel: int =
         fields["params"] = fields.pop("gains")
     return with_fields(options, fields, TuneOptions, "tune",
                        "tune(problem, steps=10, t1=20.0); a custom loss goes in loss=")
+
+
+class Scoring(eqx.Module):
+    """How gains are scored (:func:`jaxne.tune.evaluate_gains`): over ``[0, t1]`` (seconds), on
+    ``samples`` samples with indices ``first, first + 1, ...`` (default the held-out ones, which
+    training never draws) from the PRNG ``key`` (an int seed or a key) within ``config`` (an
+    :class:`jaxne.batch.MCConfig`; ``None``: the problem's own ``sampling``), with the sgn
+    ``sign`` (``"exact"``, or ``"tanh"``: the problem's smooth sign), the loss weights
+    ``effort_weight`` and ``peak_weight``, and the peak limit ``peak_limit`` (``None``: the
+    gains' own largest peak on these samples). A bad value raises a
+    :class:`jaxne.errors.ValidationError` naming the field, the value and the fix."""
+
+    t1: float = eqx.field(converter=_as_seconds)
+    samples: int = 4
+    key: Any = 0
+    config: Any = None
+    first: int = HELDOUT_OFFSET
+    sign: str = "exact"
+    effort_weight: float = 1e-2
+    peak_weight: float = 100.0
+    peak_limit: float | None = None
+
+    def __check_init__(self):
+        check_horizon(self.t1, "t1", "pass t1 > 0 (seconds)")
+        if not _count(self.samples, 1):
+            fail("samples", f"must be an integer of at least 1, got {self.samples!r}", "pass samples=4")
+        if not _count(self.first, 0):
+            fail("first", f"must be a sample index >= 0, got {self.first!r}",
+                 f"pass first={HELDOUT_OFFSET} (the held-out samples)")
+        if self.sign not in ("exact", "tanh"):
+            fail("sign", f"must be 'exact' or 'tanh', got {self.sign!r}", "pass sign='exact'")
+        for key in ("effort_weight", "peak_weight"):
+            if not _weight(getattr(self, key)):
+                fail(key, f"must be a finite number >= 0, got {getattr(self, key)!r}",
+                     f"pass {key} >= 0 (default {getattr(Scoring, key)})")
+        if self.peak_limit is not None and not _positive(self.peak_limit):
+            fail("peak_limit", f"must be a finite positive number or None, got {self.peak_limit!r}",
+                 "pass a positive peak_limit, or None for the gains' own largest peak")
+        if isinstance(self.key, bool) or not (isinstance(self.key, (int, np.integer))
+                                                or hasattr(self.key, "dtype")):
+            fail("key", f"must be an integer seed or a jax PRNG key, got {self.key!r}", "pass key=0")
+        if self.config is not None and type(self.config).__name__ != "MCConfig":
+            fail("config", f"must be a jaxne.batch.MCConfig or None, got {type(self.config).__name__}",
+                 "pass config=jaxne.batch.MCConfig(...), or None for the problem's own sampling")
+
+
+def scoring_from(fields: dict, **defaults) -> Scoring:
+    """The :class:`Scoring` of the keyword ``fields`` (``defaults`` fill what they leave out):
+    an unknown name is refused naming it, the values are checked by :class:`Scoring`."""
+    return with_fields(None, {**defaults, **fields}, Scoring, "scoring",
+                       "evaluate_gains(problem, gains, t1=10.0, samples=4)")
+

@@ -22,7 +22,6 @@ import numpy as np
 from ..batch._draws import MCConfig, sample_batch
 from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES
 from ._loss import (
-    HELDOUT_OFFSET,
     PART_NAMES,
     BatchLoss,
     DefaultLoss,
@@ -33,6 +32,7 @@ from ._loss import (
     training_loss,
     with_parameters,
 )
+from ._options import Scoring, scoring_from
 
 __all__ = ["PARAMETER_NAMES", "COLUMNS", "sensitivity"]
 
@@ -50,17 +50,15 @@ def _row(ev, refs) -> np.ndarray:
     return np.array([loss] + [parts[k] for k in PART_NAMES] + [float(np.mean(np.log(peaks)))])
 
 
-def sensitivity(problem, *, t1: float = 10.0, samples: int = 4, key=0, params=PARAMETER_NAMES,
-                config: MCConfig | None = None, refs: dict | None = None, epsilon: float = 0.05,
-                effort_weight: float = 1e-2, peak_weight: float = 100.0,
-                peak_limit: float | None = None, step: float = 0.05, central: str | None = "exact",
-                first: int = HELDOUT_OFFSET) -> dict:
+def sensitivity(problem, *, params=PARAMETER_NAMES, refs: dict | None = None, epsilon: float = 0.05,
+                step: float = 0.05, central: str | None = "exact", **scoring) -> dict:
     """``d q / d log p`` at the problem's own gains for each parameter ``p`` in ``params`` and
-    each quantity ``q`` in :data:`COLUMNS`, over ``samples`` held-out samples.
+    each quantity ``q`` in :data:`COLUMNS`, over held-out samples.
 
-    **Arguments:** ``t1`` horizon; ``samples``, ``key`` (the held-out samples of
-    :func:`jaxne.tune.evaluate_gains`); ``params`` (names, or ``"alpha,sigma"``); ``refs`` (the
-    loss references; default from the problem's gains on these samples, with ``peak_limit``);
+    **Arguments:** ``scoring``, the keywords of :func:`jaxne.tune.evaluate_gains` (``t1``, here
+    default 10 s; ``samples``, ``key``, ``first``: the held-out samples; ``config``; the loss
+    weights; ``peak_limit``); ``params`` (names, or ``"alpha,sigma"``); ``refs`` (the loss
+    references; default from the problem's gains on these samples, with ``peak_limit``);
     ``epsilon`` of the smooth sign; ``step`` ``h`` of the central differences in ``log p``;
     ``central``: ``"exact"`` (default), ``"tanh"`` (the smooth loss itself: a check of the
     forward-mode derivative) or ``None`` (skip).
@@ -68,15 +66,18 @@ def sensitivity(problem, *, t1: float = 10.0, samples: int = 4, key=0, params=PA
     **Returns:** ``{"parameters", "values", "columns", "forward_smooth": {p: {q: d}},
     "central_<central>": {p: {q: d}}, "at": {q: value}, "refs", "settings"}``.
     """
+    sc = scoring_from(scoring, t1=10.0)
+    t1, samples, key, first = sc.t1, sc.samples, sc.key, sc.first
+    effort_weight, peak_weight = sc.effort_weight, sc.peak_weight
     names = check_names(params, PARAMETER_NAMES, field="params")
-    cfg = config or problem.sampling or MCConfig()
+    cfg = sc.config or problem.sampling or MCConfig()
     k = jax.random.PRNGKey(int(key))
     if refs is None:
         _, refs = evaluate_gains(problem, problem.gains, t1=t1, samples=samples, key=k, config=cfg,
-                                 peak_limit=peak_limit, first=first)
+                                 peak_limit=sc.peak_limit, first=first)
     smooth = problem.replace(sign="tanh", epsilon=epsilon) if problem.loop.sign == "exact" else problem
     lf = DefaultLoss.from_refs(t1, refs, effort_weight, peak_weight, output="parts_and_peak")
-    bl: BatchLoss = training_loss(smooth, t1=t1, config=cfg, refs=refs, loss=lf, names=names)
+    bl: BatchLoss = training_loss(smooth, Scoring(t1, config=cfg), refs=refs, loss=lf, names=names)
     theta = jnp.array([np.log(float(getattr(problem.gains, p))) if p in GAIN_NAMES else 0.0
                        for p in names])
     dists, mus = sample_batch(fixed_step(smooth), k, range(first, first + samples), t1, cfg)

@@ -1,5 +1,5 @@
 """``jaxne tune`` as a computation: :func:`compute` returns a :class:`TuneStudy` and writes
-nothing (:func:`jaxne.tune.write` puts it on disk, :func:`jaxne.tune.table` is what the command
+nothing (:func:`jaxne.tune.write` puts it on disk, :meth:`TuneStudy.table` is what the command
 line prints)."""
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from ..io._provenance import Phases
 from ._options import TuneOptions, options_from
 from ._pareto import check_count, pareto
 from ._sensitivity import sensitivity
+from ._table import table
 from ._train import TuneResult, tune
 
 if TYPE_CHECKING:
@@ -29,8 +30,8 @@ class TuneStudy:
     :func:`jaxne.tune.pareto` front (``pareto``, or ``None``), Theorem 1's sufficient gains
     (``theory_gains``, ``None`` when the bounds give none) and the note that says why
     (``theory_note``), and the wall time per phase (``phases``). A study built from a saved
-    ``sensitivity.json`` alone (``TuneStudy(sensitivity=...)``) is what :func:`jaxne.tune.table`
-    needs to print that table."""
+    ``sensitivity.json`` alone (``TuneStudy(sensitivity=...)``) is what :meth:`table` needs to
+    print that table."""
 
     problem: Problem | None = None
     result: TuneResult | None = None
@@ -39,6 +40,13 @@ class TuneStudy:
     theory_gains: Gains | None = None
     theory_note: str | None = None
     phases: Phases | None = None
+
+    def table(self) -> str:
+        """What ``jaxne tune`` prints of this study, in markdown: the sensitivity table (when
+        it holds one), then the peak-control limit and the held-out loss, time to 1e-3 and peak
+        control of the paper's, Theorem 1's and the tuned gains (when it holds a tuning
+        result). (``jaxne.tune.table(study)``, the earlier spelling, still works.)"""
+        return table(self)
 
 
 def compute(problem, options: TuneOptions | None = None, *, key=0, with_sensitivity: bool = False,

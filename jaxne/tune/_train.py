@@ -40,7 +40,7 @@
    gradient's proposals honest, and it enforces the limit, which a penalty only
    discourages. A validation sample's limit is its own peak under the problem's gains
    times ``U / U0`` (``U0`` the problem's largest held-out peak; with the default limit,
-   its own peak plus :data:`PEAK_SLACK`), and never above ``U``: the per-sample reference
+   its own peak plus ``TuneOptions.peak_slack``), and never above ``U``: the per-sample reference
    the training penalty uses. One limit for the validation set's largest peak let the
    other samples' peaks rise freely, and on sparse-arms (seed 5) the held-out sample that
    peaks highest behaves like one of those, not like the validation sample that peaks
@@ -99,7 +99,7 @@ from ._loss import (
     loss_and_gradient,
     training_loss,
 )
-from ._options import TuneOptions, options_from
+from ._options import Scoring, TuneOptions, options_from
 from ._projection import PEAK_MARGIN, PEAK_PROBE_STEP, peak_model, project_step, secant_update
 
 if TYPE_CHECKING:
@@ -107,12 +107,12 @@ if TYPE_CHECKING:
 
 __all__ = ["PEAK_SLACK", "MAX_STEP_SCALE", "TuneResult", "tune", "default_optimizer"]
 
-#: The default peak limit is the problem's own largest held-out peak times ``1 + PEAK_SLACK``.
-#: A peak is the largest ``||u_a||`` on the save grid (every ``save_every``, 0.5 s on the
-#: shipped scenarios): a sampled maximum whose own resolution is far coarser than 0.1 %, while
-#: a limit of exactly the problem's peak rejected every step of sparse-arms (seed 5) because
-#: sigma = 1.1 moved one validation sample's peak from 16.2442 to 16.2479 (+0.02 %).
-PEAK_SLACK = 1e-3
+#: :class:`TuneOptions`'s default ``peak_slack`` (the first release's name for it). A peak is
+#: the largest ``||u_a||`` on the save grid (every ``save_every``, 0.5 s on the shipped
+#: scenarios): a sampled maximum whose own resolution is far coarser than 0.1 %, while a limit
+#: of exactly the problem's peak rejected every step of sparse-arms (seed 5) because sigma =
+#: 1.1 moved one validation sample's peak from 16.2442 to 16.2479 (+0.02 %).
+PEAK_SLACK = TuneOptions.peak_slack
 #: With the guard, each accepted step doubles the next one's length and each rejected step
 #: halves it, between ``learning_rate / 2**k`` and ``MAX_STEP_SCALE * learning_rate`` (0.8 in
 #: log-gain space at the default 0.1, a factor 2.2 per step): a trust region in log-gain space
@@ -246,9 +246,8 @@ def _prepare(problem, opts: TuneOptions, *, loss, key, config) -> _Tuning:
                  peak_weight=opts.peak_weight, loss=loss)
     run = _references(problem, opts, score)
     run.smooth = fixed_step(problem, sign="tanh", epsilon=opts.epsilon)
-    run.batch_loss = training_loss(run.smooth, t1=t1, config=cfg, refs=run.refs, loss=loss,
-                                   names=opts.params, effort_weight=opts.effort_weight,
-                                   peak_weight=opts.peak_weight,
+    scoring = Scoring(t1, config=cfg, effort_weight=opts.effort_weight, peak_weight=opts.peak_weight)
+    run.batch_loss = training_loss(run.smooth, scoring, refs=run.refs, loss=loss, names=opts.params,
                                    peak_unit=None if loss is not None else run.u0)
     return run
 
@@ -259,7 +258,7 @@ def _references(problem, opts: TuneOptions, score: dict) -> _Tuning:
     heldout, validation, peak_limit = opts.heldout, opts.validation_samples, opts.peak_limit
     paper, refs = evaluate_gains(problem, problem.gains, samples=heldout, peak_limit=peak_limit, **score)
     if peak_limit is None:  # the problem's own peak, to the resolution of a sampled peak
-        refs["peak"] *= 1.0 + PEAK_SLACK
+        refs["peak"] *= 1.0 + opts.peak_slack
     limit = refs["peak"]
     # the limit on the validation set: the user's U, or the problem's own peak on those samples
     start, val_refs = evaluate_gains(problem, problem.gains, samples=validation,
@@ -267,7 +266,7 @@ def _references(problem, opts: TuneOptions, score: dict) -> _Tuning:
                                      refs={"effort": refs["effort"], "tracking": refs["tracking"],
                                            "peak": None}, **score)
     if peak_limit is None:
-        val_refs["peak"] *= 1.0 + PEAK_SLACK
+        val_refs["peak"] *= 1.0 + opts.peak_slack
     # ... and each validation sample's own share of it: its peak under the problem's gains
     # times U / U0 (U0 the problem's largest held-out peak), the per-sample reference of the
     # training penalty (module docstring, point 2)
@@ -547,7 +546,7 @@ def _settings(run: _Tuning, w: _Walk, chosen: dict | None, rejected: list) -> di
             "guard": o.guard, "projection": o.guard and o.projection,
             "global_budget": o.global_budget, "global_phase": w.global_summary,
             "max_step_scale": MAX_STEP_SCALE if o.guard else 1.0,
-            "peak_margin": PEAK_MARGIN,
+            "peak_margin": PEAK_MARGIN, "peak_slack": o.peak_slack,
             "peak_model": None if w.G is None else {"names": list(run.names),
                                                      "d_log_peak_d_log_gain": w.G.tolist()},
             "selection": "lowest validation loss among candidates within the peak limit on "
