@@ -162,8 +162,9 @@ class Problem(eqx.Module):
         table, _, field = key.partition(".")
         if table == "gains":
             return self.replace(gains={field: value})
-        return self.replace(realism=with_setting(self.realism, key, value, r=self.game.r,
-                                                 dt=self.options.dt))
+        return fitted_schedule(self.replace(realism=with_setting(self.realism, key, value,
+                                                                 r=self.game.r, dt=self.options.dt)),
+                               (key,))
 
     def simulate(self, *, t1: float | None = None, gains: Gains | None = None, x_star=None,
                  progress: bool = True, options: SimulationOptions | None = None,
@@ -207,6 +208,31 @@ class Problem(eqx.Module):
 
 _LOOP_KEYS = tuple(f.name for f in dataclasses.fields(LoopOptions))
 
+#: Settings that change what a step schedule was chosen for: its step, its solver.
+_SCHEDULE_FOR = ("simulation.dt", "simulation.solver")
+#: The tables of the sampled effects (:class:`jaxne.Realism`'s control, communication, sensing).
+_SAMPLED_TABLES = ("control", "communication", "sensing")
+
+
+def fitted_schedule(problem: Problem, keys) -> Problem:
+    """``problem`` without its step schedule (``options.dt_after``, e.g. the one
+    ``usv-monotone`` ships) when the dotted settings ``keys`` (``--set``'s, or
+    :meth:`Problem.with_setting`'s) change what it was chosen for: the step or the solver
+    (``--set simulation.dt=2.5e-4`` means that step throughout, not the file's coarser steps
+    later), or a sampled effect they turn on (``control.period``, whose instants are counted in
+    steps of ``dt``). A schedule the settings set themselves (``simulation.dt_after``) is kept,
+    and refused with a sampled effect, as in a file that writes both."""
+    o = problem.options
+    if not o.dt_after or "simulation.dt_after" in keys:
+        return problem
+    sampled = problem.realism.sampled and any(k.split(".")[0] in _SAMPLED_TABLES for k in keys)
+    if not (sampled or any(k in keys for k in _SCHEDULE_FOR)):
+        return problem
+    config = dict(problem.config or {})
+    if "simulation" in config:
+        config["simulation"] = {k: v for k, v in config["simulation"].items() if k != "dt_after"}
+    return problem.replace(options=dataclasses.replace(o, dt_after=()), config=config)
+
 
 
 #: The keywords of :func:`simulate` besides its own: what a run may change.
@@ -215,7 +241,7 @@ _CHANGES = ("disturbance", "loop", "saveat", "xdot0")
 _PARTS = ("plants", "coalition_graphs", "global_graph", "x0", "t1")
 
 
-def simulate(problem, *parts, t1: float | None = None, gains: Gains | None = None,
+def simulate(problem=None, *parts, t1: float | None = None, gains: Gains | None = None,
              options: SimulationOptions | None = None, x_star=None, progress: bool = True,
              **changes) -> Trajectory:
     """Simulate the paper's distributed algorithm.
@@ -223,7 +249,7 @@ def simulate(problem, *parts, t1: float | None = None, gains: Gains | None = Non
     Either ``simulate(problem, t1=None, ...)`` with a :class:`jaxne.Problem` (``t1`` may be
     the second positional argument), or the first release's parts:
     ``simulate(game, plants, coalition_graphs, global_graph, x0, t1, ...)`` (each may also be
-    given by name).
+    given by name, the game as ``game=``).
 
     **Arguments:** ``t1`` horizon (s; default the problem's); ``gains`` (:class:`jaxne.Gains`,
     or a dict of some gains replacing the problem's or the paper's); ``options``
@@ -237,7 +263,18 @@ def simulate(problem, *parts, t1: float | None = None, gains: Gains | None = Non
 
     **Returns:** a :class:`Trajectory`.
     """
+    if "game" in changes:
+        if problem is not None:
+            fail("game", "given twice (by position and by name)", "pass the game once")
+        problem = changes.pop("game")
+    if problem is None:
+        fail("simulate", "nothing to simulate", "pass a jaxne.Problem, or a game and its parts: "
+             "simulate(game, plants, coalition_graphs, global_graph, x0, t1)")
     named = {k: changes.pop(k) for k in _PARTS if k in changes}
+    if isinstance(problem, Problem) and set(named) - {"t1"}:
+        k = sorted(set(named) - {"t1"})[0]
+        fail(k, "is a part of the parts form, not used with a jaxne.Problem",
+             f"change it on the problem: simulate(problem.replace({k}=...))")
     form = ("t1",) if isinstance(problem, Problem) else _PARTS
     if len(parts) > len(form):
         fail("simulate", f"takes a problem and t1, or a game and {len(_PARTS)} parts, got "
@@ -259,8 +296,10 @@ def simulate(problem, *parts, t1: float | None = None, gains: Gains | None = Non
 def _check_changes(saveat, loop_options: dict) -> None:
     unknown = sorted(set(loop_options) - set(_LOOP_KEYS))
     if unknown:
+        own = ["t1", "gains", "options", "x_star", "progress", *_CHANGES]
         fail(unknown[0], "unknown keyword argument",
-             f"use one of {list(_LOOP_KEYS)} or pass loop=LoopOptions(...)")
+             f"use one of simulate's {own}, a part of the parts form {list(_PARTS[:4])}, or a "
+             f"LoopOptions field {list(_LOOP_KEYS)}")
     if saveat is not None and (isinstance(saveat, bool) or not isinstance(saveat, (int, float))
                                or not (math.isfinite(saveat) and saveat > 0)):
         fail("saveat", f"must be a finite positive number of seconds, got {saveat!r}",
@@ -286,6 +325,10 @@ def _simulate_problem(problem: Problem, t1, run: dict, loop_options: dict) -> Tr
 def _simulate_parts(game, parts: dict, t1, run: dict, loop_options: dict) -> Trajectory:
     """:func:`simulate` of the first release's parts (by name in ``parts``)."""
     t1 = check_horizon(t1)
+    for k in ("plants", "x0"):
+        if parts.get(k) is None:
+            fail(k, "missing", "pass a jaxne.Problem, or every part: simulate(game, plants, "
+                 "coalition_graphs, global_graph, x0, t1)")
     coalition_graphs, global_graph = parts.get("coalition_graphs"), parts.get("global_graph")
     if coalition_graphs is None or global_graph is None:
         fail("coalition_graphs" if coalition_graphs is None else "global_graph", "missing",

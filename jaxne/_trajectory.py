@@ -400,6 +400,9 @@ def _read(path):
     """``(trajectory, dataset)`` of a trajectory file, checked (:func:`_check_dataset`)."""
     import xarray as xr
 
+    if pathlib.Path(path).is_dir():
+        fail("trajectory", f"{path} is a folder, not a trajectory file",
+             f"pass the file in it: {pathlib.Path(path) / 'trajectory.nc'}")
     if not pathlib.Path(path).is_file():
         fail("trajectory", f"no file {path}", _FIX)
     try:

@@ -482,6 +482,8 @@ def test_a_shipped_step_schedule_yields_to_overrides_of_what_it_was_chosen_for()
     assert finer.options.dt_after == () and "dt_after" not in finer.raw["simulation"]
     sampled = load("usv-monotone", {"control.period": 2e-3})
     assert sampled.options.dt_after == () and sampled.realism.sampled
+    assert load("usv-monotone").with_setting("control.period", 2e-3).options.dt_after == ()
+    assert load("usv-monotone").with_setting("gains.alpha", 2.0).options.dt_after == shipped
     traj = sampled.simulate(t1=0.02, progress=False)
     assert traj.status == "ok"
     kept = load("usv-monotone", {"simulation.dt": 5e-4, "simulation.dt_after": [[10.0, 1e-3]]})

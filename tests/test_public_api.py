@@ -37,7 +37,8 @@ def test_batch_of_a_problem_rolls_out_what_montecarlo_does():
 @pytest.mark.parametrize("field, value, match", [
     ("t1", -1.0, "t1"), ("samples", 0, "samples"), ("first", -3, "first"),
     ("sign", "soft", "sign"), ("effort_weight", float("nan"), "effort_weight"),
-    ("peak_limit", 0.0, "peak_limit"), ("key", "seven", "key"), ("horizon", 1.0, "scoring.horizon"),
+    ("peak_limit", 0.0, "peak_limit"), ("key", "seven", "key"), ("horizon", 1.0, "horizon: unknown keyword"),
+    ("key", np.array([1, 2, 3]), "key"), ("key", np.float64(1.5), "key"), ("t1", None, "t1"),
 ])
 def test_scoring_keywords_are_checked_before_any_rollout(field, value, match):
     pr = load(TINY)
@@ -104,3 +105,42 @@ def test_trajectory_load_reads_what_save_wrote(tmp_path):
     np.testing.assert_array_equal(np.asarray(back.x), np.asarray(traj.x))
     with pytest.raises(jaxne.errors.ValidationError, match="t.nc"):
         jaxne.Trajectory.load(tmp_path / "missing" / "t.nc")
+
+
+def test_sensitivity_refuses_what_it_would_not_use():
+    pr = load(TINY)
+    for kw, match in (({"central": "soft"}, "central"), ({"step": 0.0}, "step"),
+                      ({"epsilon": -1.0}, "epsilon"), ({"sign": "tanh"}, "sign")):
+        with pytest.raises(jaxne.errors.ValidationError, match=match):
+            jaxne.tune.sensitivity(pr, t1=0.2, samples=1, **kw)
+
+
+def test_batch_of_checks_its_inputs():
+    pr = load(TINY)
+    for kw, match in (({"t1": -1.0}, "t1"), ({"t1": "1"}, "t1"), ({"t1": 0.3, "config": {}}, "config"),
+                      ({"t1": 0.3, "x_star": np.zeros((2, 2))}, "x_star")):
+        with pytest.raises(jaxne.errors.ValidationError, match=match):
+            jaxne.batch.Batch.of(pr, **kw)
+
+
+def test_simulate_misuse_is_one_line_each():
+    pr = load(TINY)
+    parts = dict(plants=pr.plants, coalition_graphs=pr.coalition_graphs,
+                 global_graph=pr.global_graph, x0=pr.x0)
+    by_name = jaxne.simulate(game=pr.game, **parts, t1=0.1, options=pr.options, loop=pr.loop,
+                             disturbance=pr.disturbance, progress=False)
+    np.testing.assert_array_equal(np.asarray(by_name.x),
+                                  np.asarray(jaxne.simulate(pr, 0.1, progress=False).x))
+    cases = [((), {}, "nothing to simulate"), ((None, 0.2), {}, "nothing to simulate"),
+             ((pr, 0.2), {"x0": pr.x0}, "x0: is a part"),
+             ((pr.game, None, pr.coalition_graphs, pr.global_graph, pr.x0, 0.1), {}, "plants: missing"),
+             ((pr.game,), {"game": pr.game}, "game: given twice"),
+             ((pr, 0.2), {"progres": False}, "progres: unknown keyword argument.*progress")]
+    for args, kw, match in cases:
+        with pytest.raises(jaxne.errors.ValidationError, match=match):
+            jaxne.simulate(*args, **kw)
+
+
+def test_trajectory_load_of_a_folder_names_the_file_in_it(tmp_path):
+    with pytest.raises(jaxne.errors.ValidationError, match="trajectory.nc"):
+        jaxne.Trajectory.load(tmp_path)

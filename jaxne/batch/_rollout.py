@@ -13,8 +13,9 @@ from jax.sharding import Mesh
 from jaxtyping import Array, Float
 
 from .._integrate import batch_stepping, rollout, stepping
-from .._options import SimulationOptions, save_grid
+from .._options import SimulationOptions, check_horizon, save_grid
 from ..dynamics import ClosedLoop, LoopState
+from ..errors import fail
 from ..metrics import effort_rate, norm, peak_control, relative_error
 from ._draws import MCConfig, nominal_mu, sample_inputs
 
@@ -44,8 +45,9 @@ class Batch(eqx.Module):
         dists, mus = jaxne.batch.sample_batch(problem, jax.random.PRNGKey(0), np.arange(64), 10.0)
         out = b.rollout(problem.gains, dists, mus)   # error, effort, peak_u, ... per sample
 
-    Make one with :meth:`of`; change a part with ``eqx.tree_at`` or ``dataclasses.replace``
-    (e.g. ``loop=b.loop.with_realism(...)``)."""
+    Make one with :meth:`of`, from the problem as it should run: for other effects beyond the
+    ideal loop, ``Batch.of(problem.replace(realism=...), t1)`` (the state ``y0`` carries what
+    sampled effects hold, so the loop and its state are made together)."""
 
     loop: ClosedLoop
     y0: LoopState
@@ -60,23 +62,29 @@ class Batch(eqx.Module):
         (``save_every``), with draws of the kind ``config`` makes (default the problem's own
         ``sampling``, else :class:`MCConfig`'s defaults) and the error measured against
         ``x_star`` (default the reference NE, :func:`jaxne.solve_ne`)."""
+        t1 = check_horizon(t1, "t1", "pass t1 > 0 (seconds)")
+        if config is not None and not isinstance(config, MCConfig):
+            fail("config", f"must be a jaxne.batch.MCConfig or None, got {type(config).__name__}",
+                 "pass config=jaxne.batch.MCConfig(...), or None for the problem's own sampling")
         if x_star is None:
             from ..equilibrium._oracle import solve_ne
 
             x_star = solve_ne(problem.game).x
+        x_star = problem.game.check_point(x_star, "x_star")
         cfg = config or problem.sampling or MCConfig()
         loop, y0, xs = setup(problem, t1, cfg, x_star)
         ts = jnp.asarray(save_grid(t1, float(problem.options.save_every)))
         return cls(loop, y0, xs, ts, float(t1), problem.options)
 
     def rollout(self, gains, dists, mus, *, streams=None, settings=None, adjoint=None) -> dict:
-        """:func:`batch_rollout` of this batch: one rollout per sample of ``dists`` and ``mus``
-        (a leading sample axis, from :func:`jaxne.batch.sample_batch`) with ``gains``.
+        """One rollout per sample of ``dists`` and ``mus`` (a leading sample axis, from
+        :func:`jaxne.batch.sample_batch`) with ``gains``, ``vmap``-ed in one compiled call.
         ``streams``: the samples' indices (the random draws of the loop's sampled effects);
         ``settings``: a swept ``(gains, realism)`` pair with a leading axis (either half
         ``None``: not swept); ``adjoint``: diffrax's, default checkpointed reverse mode.
         **Returns:** per sample, ``error`` ``(S, T)`` (relative error at ``ts``), ``effort``
-        ``(S, T)``, ``peak_u``, ``d_hat`` and ``mu_error`` ``(S, n)`` at ``t1``, ``finite``."""
+        ``(S, T)``, ``peak_u`` ``(S,)`` (the largest control norm), ``d_hat`` and ``mu_error``
+        ``(S, n)`` at ``t1``, and ``finite`` ``(S,)``."""
         return batch_rollout(self, gains, dists, mus, adjoint=adjoint, streams=streams,
                              settings=settings)
 

@@ -16,10 +16,9 @@ Two kinds:
 
 from __future__ import annotations
 
-import dataclasses
 import pathlib
 
-from .._problem import Problem
+from .._problem import Problem, fitted_schedule
 from ..dynamics import LoopOptions, Realism
 from ..errors import fail
 from .python_kind import build_python
@@ -54,31 +53,7 @@ def load(name_or_path, overrides=None) -> Problem:
     if overrides:
         data = apply_overrides(data, overrides)
     problem = from_dict(data, default_name=path.stem, folder=path.parent, path=path)
-    return _fitted_schedule(problem, overrides)
-
-
-#: Overrides that change what a file's step schedule was chosen for: its step, its solver.
-_SCHEDULE_FOR = ("simulation.dt", "simulation.solver")
-#: The tables of the sampled effects (:class:`jaxne.Realism`'s control, communication, sensing).
-_SAMPLED_TABLES = ("control", "communication", "sensing")
-
-
-def _fitted_schedule(problem: Problem, overrides: dict) -> Problem:
-    """``problem`` without the file's step schedule (``[simulation] dt_after``) when the
-    overrides change what it was chosen for: the step or the solver (``--set
-    simulation.dt=2.5e-4`` means that step throughout, not the file's coarser steps later), or
-    a sampled effect turned on (``--set control.period=...``, whose instants are counted in
-    steps of ``dt``). A schedule set by the overrides themselves is kept (and refused with a
-    sampled effect, as in a file that writes both)."""
-    o = problem.options
-    if not o.dt_after or "simulation.dt_after" in overrides:
-        return problem
-    sampled = problem.realism.sampled and any(k.split(".")[0] in _SAMPLED_TABLES for k in overrides)
-    if not (sampled or any(k in overrides for k in _SCHEDULE_FOR)):
-        return problem
-    config = dict(problem.config or {})
-    config["simulation"] = {k: v for k, v in config.get("simulation", {}).items() if k != "dt_after"}
-    return problem.replace(options=dataclasses.replace(o, dt_after=()), config=config)
+    return fitted_schedule(problem, overrides)
 
 
 def loads(text: str, *, default_name: str = "scenario") -> Problem:

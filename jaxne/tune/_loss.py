@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._memo import shared
+from .._options import as_gains
 from ..batch._draws import MCConfig, sample_batch
 from ..batch._rollout import Batch, batch_rollout
 from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES, FactoredGains, Gains
@@ -269,10 +270,11 @@ def _summary(out, ts, s: Scoring, refs, gains, loss) -> dict:
             "samples": [first, first + samples], "gains": gains.to_dict()}
 
 
-def evaluate_gains(problem, gains: Gains, *, refs: dict | None = None, loss=None,
+def evaluate_gains(problem, gains: Gains | dict, *, refs: dict | None = None, loss=None,
                    **scoring) -> tuple[dict, dict]:
-    """Score ``gains`` on held-out samples with the **exact** sgn on fixed Heun steps: mean
-    loss and its parts, median time to 1e-3, peak control, per-sample values.
+    """Score ``gains`` (a :class:`jaxne.Gains`, or a dict of some gains replacing the
+    problem's) on held-out samples with the **exact** sgn on fixed Heun steps: mean loss and
+    its parts, median time to 1e-3, peak control, per-sample values.
 
     ``scoring`` (keywords, checked together): ``t1`` the horizon in seconds (required);
     ``samples`` (default 4) with indices ``first, first + 1, ...`` (default the held-out ones)
@@ -289,6 +291,7 @@ def evaluate_gains(problem, gains: Gains, *, refs: dict | None = None, loss=None
     **Returns:** ``(evaluation, refs)``.
     """
     s = scoring_from(scoring)
+    gains = as_gains(gains, problem.gains)
     _, batch, dists, mus = _sampled(problem, s)
     out = batch_rollout(batch, gains, dists, mus)
     out = jax.tree.map(np.asarray, out)

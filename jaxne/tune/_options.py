@@ -26,7 +26,7 @@ from ..dynamics import GAIN_NAMES
 from ..errors import ValidationError, fail
 
 __all__ = ["TuneOptions", "FIELDS", "options_from", "as_names", "check_tune_options", "Scoring",
-           "scoring_from", "HELDOUT_OFFSET", "VALIDATION_OFFSET"]
+           "SCORING_FIELDS", "scoring_from", "HELDOUT_OFFSET", "VALIDATION_OFFSET"]
 
 #: Held-out sample indices start here, validation indices at ``VALIDATION_OFFSET``; training
 #: indices count from 0 and never reach either.
@@ -179,7 +179,7 @@ class Scoring(eqx.Module):
     gains' own largest peak on these samples). A bad value raises a
     :class:`jaxne.errors.ValidationError` naming the field, the value and the fix."""
 
-    t1: float = eqx.field(converter=_as_seconds)
+    t1: float = eqx.field(default=None, converter=_as_seconds)
     samples: int = 4
     key: Any = 0
     config: Any = None
@@ -205,17 +205,41 @@ class Scoring(eqx.Module):
         if self.peak_limit is not None and not _positive(self.peak_limit):
             fail("peak_limit", f"must be a finite positive number or None, got {self.peak_limit!r}",
                  "pass a positive peak_limit, or None for the gains' own largest peak")
-        if isinstance(self.key, bool) or not (isinstance(self.key, (int, np.integer))
-                                                or hasattr(self.key, "dtype")):
+        if not _is_key(self.key):
             fail("key", f"must be an integer seed or a jax PRNG key, got {self.key!r}", "pass key=0")
         if self.config is not None and type(self.config).__name__ != "MCConfig":
             fail("config", f"must be a jaxne.batch.MCConfig or None, got {type(self.config).__name__}",
                  "pass config=jaxne.batch.MCConfig(...), or None for the problem's own sampling")
 
 
+def _is_key(key) -> bool:
+    """An integer seed, or a jax PRNG key (raw ``uint32`` of shape ``(2,)``, or typed)."""
+    import jax
+    import jax.numpy as jnp
+
+    if isinstance(key, (bool, np.bool_)):
+        return False
+    if isinstance(key, (int, np.integer)):
+        return True
+    dtype = getattr(key, "dtype", None)
+    if dtype is None:
+        return False
+    if jnp.issubdtype(dtype, jax.dtypes.prng_key):
+        return getattr(key, "shape", None) == ()
+    return isinstance(key, jax.Array) and dtype == np.uint32 and key.shape == (2,)
+
+
+#: The scoring keywords, as :func:`jaxne.tune.evaluate_gains` documents them.
+SCORING_FIELDS = tuple(f.name for f in dataclasses.fields(Scoring))
+
+
 def scoring_from(fields: dict, **defaults) -> Scoring:
     """The :class:`Scoring` of the keyword ``fields`` (``defaults`` fill what they leave out):
-    an unknown name is refused naming it, the values are checked by :class:`Scoring`."""
-    return with_fields(None, {**defaults, **fields}, Scoring, "scoring",
-                       "evaluate_gains(problem, gains, t1=10.0, samples=4)")
+    an unknown name is refused naming it and the keywords there are, the values are checked
+    by :class:`Scoring`."""
+    unknown = sorted(set(fields) - set(SCORING_FIELDS))
+    if unknown:
+        fail(unknown[0], f"unknown keyword (given: {sorted(fields)})",
+             f"use the scoring keywords {list(SCORING_FIELDS)}")
+    return Scoring(**{**defaults, **fields})
 

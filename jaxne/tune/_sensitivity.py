@@ -21,6 +21,7 @@ import numpy as np
 
 from ..batch._draws import MCConfig, sample_batch
 from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES
+from ..errors import fail
 from ._loss import (
     PART_NAMES,
     BatchLoss,
@@ -66,12 +67,23 @@ def sensitivity(problem, *, params=PARAMETER_NAMES, refs: dict | None = None, ep
     **Returns:** ``{"parameters", "values", "columns", "forward_smooth": {p: {q: d}},
     "central_<central>": {p: {q: d}}, "at": {q: value}, "refs", "settings"}``.
     """
+    if "sign" in scoring:
+        fail("sign", "is not a keyword of sensitivity (the forward derivative is of the smooth "
+             "sign, the central differences of the sign central names)",
+             "pass central='exact' or central='tanh'")
+    if central not in ("exact", "tanh", None):
+        fail("central", f"must be 'exact', 'tanh' or None, got {central!r}", "pass central='exact'")
+    for name, v in (("step", step), ("epsilon", epsilon)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (
+                np.isfinite(v) and v > 0):
+            fail(name, f"must be a finite positive number, got {v!r}", f"pass {name}=0.05")
     sc = scoring_from(scoring, t1=10.0)
     t1, samples, key, first = sc.t1, sc.samples, sc.key, sc.first
     effort_weight, peak_weight = sc.effort_weight, sc.peak_weight
     names = check_names(params, PARAMETER_NAMES, field="params")
     cfg = sc.config or problem.sampling or MCConfig()
-    k = jax.random.PRNGKey(int(key))
+    seeded = isinstance(key, (int, np.integer))
+    k = jax.random.PRNGKey(int(key)) if seeded else key
     if refs is None:
         _, refs = evaluate_gains(problem, problem.gains, t1=t1, samples=samples, key=k, config=cfg,
                                  peak_limit=sc.peak_limit, first=first)
@@ -91,7 +103,8 @@ def sensitivity(problem, *, params=PARAMETER_NAMES, refs: dict | None = None, ep
               "forward_smooth": {p: dict(zip(COLUMNS, jac[:, i].tolist())) for i, p in enumerate(names)},
               "at": dict(zip(COLUMNS, at.tolist())), "refs": dict(refs),
               "settings": {"t1": t1, "samples": samples, "sample_indices": [first, first + samples],
-                           "seed": int(key), "epsilon": epsilon, "step": step, "central": central,
+                           "seed": int(key) if seeded else None, "epsilon": epsilon, "step": step,
+                           "central": central,
                            "effort_weight": effort_weight, "peak_weight": peak_weight,
                            "derivative": "d quantity / d log parameter"}}
     if central:
