@@ -228,9 +228,10 @@ def fitted_schedule(problem: Problem, keys) -> Problem:
     sampled = problem.realism.sampled and any(k.split(".")[0] in _SAMPLED_TABLES for k in keys)
     if not (sampled or any(k in keys for k in _SCHEDULE_FOR)):
         return problem
-    config = dict(problem.config or {})
-    if "simulation" in config:
-        config["simulation"] = {k: v for k, v in config["simulation"].items() if k != "dt_after"}
+    config = problem.config
+    if config and "simulation" in config:
+        config = {**config, "simulation": {k: v for k, v in config["simulation"].items()
+                                           if k != "dt_after"}}
     return problem.replace(options=dataclasses.replace(o, dt_after=()), config=config)
 
 
