@@ -312,10 +312,8 @@ def _simulate_problem(problem: Problem, t1, run: dict, loop_options: dict) -> Tr
     pr = problem.replace(**loop_options) if loop_options else problem
     if run["loop"] is not None:
         pr = pr.replace(loop=run["loop"])
-    opts = as_options(run["options"], default_options(pr.loop, pr.options) if "sign" in loop_options
-                      else pr.options)
-    if run["saveat"] is not None:
-        opts = dataclasses.replace(opts, save_every=float(run["saveat"]))
+    opts = _run_options(run, default_options(pr.loop, pr.options) if "sign" in loop_options
+                        else pr.options)
     lp, y = pr.build(disturbance=run["disturbance"])
     if run["xdot0"] is not None:
         y = lp.initial_state(pr.x0, run["xdot0"])
@@ -326,20 +324,19 @@ def _simulate_problem(problem: Problem, t1, run: dict, loop_options: dict) -> Tr
 def _simulate_parts(game, parts: dict, t1, run: dict, loop_options: dict) -> Trajectory:
     """:func:`simulate` of the first release's parts (by name in ``parts``)."""
     t1 = check_horizon(t1)
-    for k in ("plants", "x0"):
-        if parts.get(k) is None:
-            fail(k, "missing", "pass a jaxne.Problem, or every part: simulate(game, plants, "
-                 "coalition_graphs, global_graph, x0, t1)")
-    coalition_graphs, global_graph = parts.get("coalition_graphs"), parts.get("global_graph")
-    if coalition_graphs is None or global_graph is None:
-        fail("coalition_graphs" if coalition_graphs is None else "global_graph", "missing",
-             "pass a jaxne.Problem, or every part: simulate(game, plants, coalition_graphs, "
-             "global_graph, x0, t1)")
+    missing = [k for k in _PARTS[:4] if parts.get(k) is None]
+    if missing:
+        fail(missing[0], "missing", "pass a jaxne.Problem, or every part: simulate(game, plants, "
+             "coalition_graphs, global_graph, x0, t1)")
     lo = dataclasses.replace(run["loop"] or LoopOptions(), **loop_options)
-    opts = as_options(run["options"], default_options(lo))
-    if run["saveat"] is not None:
-        opts = dataclasses.replace(opts, save_every=float(run["saveat"]))
-    lp = ClosedLoop(game, parts.get("plants"), coalition_graphs, global_graph, run["disturbance"], lo)
-    y = lp.initial_state(parts.get("x0"), run["xdot0"])
-    return simulate_loop(lp, y, as_gains(run["gains"]), t1, options=opts, x_star=run["x_star"],
-                         progress=run["progress"])
+    lp = ClosedLoop(game, parts["plants"], parts["coalition_graphs"], parts["global_graph"],
+                    run["disturbance"], lo)
+    y = lp.initial_state(parts["x0"], run["xdot0"])
+    return simulate_loop(lp, y, as_gains(run["gains"]), t1, options=_run_options(run, default_options(lo)),
+                         x_star=run["x_star"], progress=run["progress"])
+
+
+def _run_options(run: dict, base: SimulationOptions) -> SimulationOptions:
+    """The run's ``options`` over ``base`` (a dict replaces some fields), with its ``saveat``."""
+    opts = as_options(run["options"], base)
+    return opts if run["saveat"] is None else dataclasses.replace(opts, save_every=float(run["saveat"]))

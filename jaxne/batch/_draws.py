@@ -140,7 +140,7 @@ def sample_batch(problem, key, indices, t1: float, cfg: MCConfig | None = None):
     from the PRNG ``key`` over ``[0, t1]``), stacked on a leading sample axis, with ``cfg``'s
     plant-sized fields sized to ``problem``'s plant first (:func:`sized_config`; default
     ``cfg``: the problem's own ``sampling``, else :class:`MCConfig`'s defaults)."""
-    cfg = sized_config(problem, cfg or problem.sampling or MCConfig())
+    cfg = sized_config(problem, cfg)
     mu = nominal_mu(problem)
     valid = stack_plants(problem.plants, problem.game.n).parameters_valid
     pairs = [sample_inputs(key, int(i), problem.game.n, problem.game.r, mu, t1, cfg, valid)
@@ -253,12 +253,18 @@ def _spread(plant, x0, low) -> dict:
             "parameters_valid refuses it)"}
 
 
+def config_of(problem, cfg: MCConfig | None = None) -> MCConfig:
+    """The bounds a study of ``problem`` draws within: ``cfg`` when given, else the problem's
+    own ``sampling``, else :class:`MCConfig`'s defaults."""
+    return cfg if cfg is not None else (problem.sampling or MCConfig())
+
+
 def sized_config(problem, cfg: MCConfig | None = None) -> MCConfig:
     """``cfg`` (default: the problem's ``sampling``, else ``MCConfig()``) with each field it
     leaves to the plant (``cfg.plant_sized``) replaced by :func:`plant_draws`'s value for
     ``problem``; the fields given stay as given. On the Table-I USV the sized values are the
     defaults, so ``sized_config`` changes nothing there."""
-    cfg = cfg if cfg is not None else (problem.sampling or MCConfig())
+    cfg = config_of(problem, cfg)
     if not cfg.plant_sized:
         return cfg
     sizes = plant_draws(problem)

@@ -17,7 +17,7 @@ from .._options import SimulationOptions, check_horizon, save_grid
 from ..dynamics import ClosedLoop, LoopState
 from ..errors import fail
 from ..metrics import effort_rate, norm, peak_control, relative_error
-from ._draws import MCConfig, nominal_mu, sample_inputs
+from ._draws import MCConfig, config_of, nominal_mu, sample_inputs
 
 __all__ = ["Batch", "batch_rollout", "sample_mesh", "sample_rollout", "setup"]
 
@@ -71,8 +71,7 @@ class Batch(eqx.Module):
 
             x_star = solve_ne(problem.game).x
         x_star = problem.game.check_point(x_star, "x_star")
-        cfg = config or problem.sampling or MCConfig()
-        loop, y0, xs = setup(problem, t1, cfg, x_star)
+        loop, y0, xs = setup(problem, t1, config_of(problem, config), x_star)
         ts = jnp.asarray(save_grid(t1, float(problem.options.save_every)))
         return cls(loop, y0, xs, ts, float(t1), problem.options)
 

@@ -22,7 +22,7 @@ from .._memory import check_fits
 from .._options import check_horizon
 from ..errors import fail
 from ._chunks import FIELDS, as_key, config_hash
-from ._draws import MCConfig, check_sampled_plants, sample_batch
+from ._draws import MCConfig, check_sampled_plants, config_of, sample_batch
 from ._options import StudyOptions, count
 from ._rollout import Batch, batch_rollout, sample_mesh
 
@@ -125,7 +125,7 @@ def prepare(problem, n_samples: int, key, options: StudyOptions, *, values: int 
     if problem.options.solver == "tsit5" and problem.loop.sign == "exact":
         fail("simulation.solver", "adaptive steps collapse on the exact sgn (see jaxne.rollout)",
              "use solver = 'heun' with sign = 'exact', or sign = 'tanh'")
-    cfg = options.config or problem.sampling or MCConfig()
+    cfg = config_of(problem, options.config)
     devices = list(options.devices or jax.local_devices())
     width = -(-chunk // len(devices)) * len(devices)  # padded chunk width, divisible by the devices
     every = float(problem.options.save_every)

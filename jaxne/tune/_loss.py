@@ -37,7 +37,8 @@ import numpy as np
 
 from .._memo import shared
 from .._options import as_gains
-from ..batch._draws import MCConfig, sample_batch
+from ..batch._chunks import as_key
+from ..batch._draws import config_of, sample_batch
 from ..batch._rollout import Batch, batch_rollout
 from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES, FactoredGains, Gains
 from ..equilibrium._oracle import solve_ne
@@ -209,10 +210,10 @@ def _sampled(problem, s: Scoring):
     """``(problem on fixed steps with the scoring's sign, its Batch, dists, mus)``: what
     scoring on the samples ``s.first, ..., s.first + s.samples - 1`` rolls out."""
     sc = fixed_step(problem, sign=s.sign)
-    cfg = s.config or problem.sampling or MCConfig()
+    cfg = config_of(problem, s.config)
     x_star = reference_ne(sc.game)
     batch = Batch.of(sc, s.t1, cfg, x_star)
-    k = s.key if isinstance(s.key, jax.Array) else jax.random.PRNGKey(int(s.key))
+    k = as_key(s.key)[0]
     dists, mus = sample_batch(sc, k, range(s.first, s.first + s.samples), s.t1, cfg)
     return sc, batch, dists, mus
 

@@ -22,6 +22,8 @@ import equinox as eqx
 import numpy as np
 
 from .._options import check_horizon, with_fields
+from ..batch._chunks import as_key
+from ..batch._draws import MCConfig
 from ..dynamics import GAIN_NAMES
 from ..errors import ValidationError, fail
 
@@ -205,28 +207,10 @@ class Scoring(eqx.Module):
         if self.peak_limit is not None and not _positive(self.peak_limit):
             fail("peak_limit", f"must be a finite positive number or None, got {self.peak_limit!r}",
                  "pass a positive peak_limit, or None for the gains' own largest peak")
-        if not _is_key(self.key):
-            fail("key", f"must be an integer seed or a jax PRNG key, got {self.key!r}", "pass key=0")
-        if self.config is not None and type(self.config).__name__ != "MCConfig":
+        as_key(self.key)  # an integer seed or one PRNG key, else a line naming key
+        if self.config is not None and not isinstance(self.config, MCConfig):
             fail("config", f"must be a jaxne.batch.MCConfig or None, got {type(self.config).__name__}",
                  "pass config=jaxne.batch.MCConfig(...), or None for the problem's own sampling")
-
-
-def _is_key(key) -> bool:
-    """An integer seed, or a jax PRNG key (raw ``uint32`` of shape ``(2,)``, or typed)."""
-    import jax
-    import jax.numpy as jnp
-
-    if isinstance(key, (bool, np.bool_)):
-        return False
-    if isinstance(key, (int, np.integer)):
-        return True
-    dtype = getattr(key, "dtype", None)
-    if dtype is None:
-        return False
-    if jnp.issubdtype(dtype, jax.dtypes.prng_key):
-        return getattr(key, "shape", None) == ()
-    return isinstance(key, jax.Array) and dtype == np.uint32 and key.shape == (2,)
 
 
 #: The scoring keywords, as :func:`jaxne.tune.evaluate_gains` documents them.

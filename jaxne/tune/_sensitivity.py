@@ -15,11 +15,11 @@ wherever the peak is within its limit):
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..batch._draws import MCConfig, sample_batch
+from ..batch._chunks import as_key
+from ..batch._draws import config_of, sample_batch
 from ..dynamics import GAIN_NAMES, LOOP_FACTOR_NAMES
 from ..errors import fail
 from ._loss import (
@@ -33,7 +33,7 @@ from ._loss import (
     training_loss,
     with_parameters,
 )
-from ._options import Scoring, scoring_from
+from ._options import Scoring, _positive, scoring_from
 
 __all__ = ["PARAMETER_NAMES", "COLUMNS", "sensitivity"]
 
@@ -74,16 +74,14 @@ def sensitivity(problem, *, params=PARAMETER_NAMES, refs: dict | None = None, ep
     if central not in ("exact", "tanh", None):
         fail("central", f"must be 'exact', 'tanh' or None, got {central!r}", "pass central='exact'")
     for name, v in (("step", step), ("epsilon", epsilon)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (
-                np.isfinite(v) and v > 0):
+        if not _positive(v):
             fail(name, f"must be a finite positive number, got {v!r}", f"pass {name}=0.05")
     sc = scoring_from(scoring, t1=10.0)
     t1, samples, key, first = sc.t1, sc.samples, sc.key, sc.first
     effort_weight, peak_weight = sc.effort_weight, sc.peak_weight
     names = check_names(params, PARAMETER_NAMES, field="params")
-    cfg = sc.config or problem.sampling or MCConfig()
-    seeded = isinstance(key, (int, np.integer))
-    k = jax.random.PRNGKey(int(key)) if seeded else key
+    cfg = config_of(problem, sc.config)
+    k, seed, _ = as_key(key)
     if refs is None:
         _, refs = evaluate_gains(problem, problem.gains, t1=t1, samples=samples, key=k, config=cfg,
                                  peak_limit=sc.peak_limit, first=first)
@@ -103,7 +101,7 @@ def sensitivity(problem, *, params=PARAMETER_NAMES, refs: dict | None = None, ep
               "forward_smooth": {p: dict(zip(COLUMNS, jac[:, i].tolist())) for i, p in enumerate(names)},
               "at": dict(zip(COLUMNS, at.tolist())), "refs": dict(refs),
               "settings": {"t1": t1, "samples": samples, "sample_indices": [first, first + samples],
-                           "seed": int(key) if seeded else None, "epsilon": epsilon, "step": step,
+                           "seed": seed, "epsilon": epsilon, "step": step,
                            "central": central,
                            "effort_weight": effort_weight, "peak_weight": peak_weight,
                            "derivative": "d quantity / d log parameter"}}

@@ -87,7 +87,7 @@ import optax
 
 from .._options import check_saved_size
 from .._progress import progress_bar
-from ..batch._draws import MCConfig, sample_batch
+from ..batch._draws import MCConfig, config_of, sample_batch
 from ..dynamics import Gains
 from ._global import MIN_IMPROVEMENT, PER_CALL, global_phase
 from ._loss import (
@@ -241,7 +241,7 @@ def _prepare(problem, opts: TuneOptions, *, loss, key, config) -> _Tuning:
     # the saved outputs of a training batch: error, effort, peak per save point and sample
     check_saved_size(t1, float(problem.options.save_every),
                      3 * max(opts.batch, opts.heldout, opts.validation_samples))
-    cfg = config or problem.sampling or MCConfig()
+    cfg = config_of(problem, config)
     score = dict(t1=t1, key=int(key), config=cfg, effort_weight=opts.effort_weight,
                  peak_weight=opts.peak_weight, loss=loss)
     run = _references(problem, opts, score)
